@@ -1,0 +1,120 @@
+"""Throughput benchmark: plain ``mjx.step``, via-point playback in MJX, and MuJoCo C, same work.
+
+Physics steps per second (sps) counted as batch x physics steps / wall seconds, after a warm-up
+call that compiles. All three run the stock walk from the same standing start:
+  * ``mjx_step_sps``: ``jax.vmap(mjx.step)`` under ``lax.scan`` with constant controls - the
+    ceiling for any MJX trainer at this batch;
+  * ``playback_sps``: :func:`mjx_imitation.rollout.batched_rollout` (Hermite targets, servo speed
+    limit, fall and NaN guard, link postures every control step);
+  * ``mujoco_c_sps``: ``mujoco.rollout`` on all host cores with the same command sequence.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+from mjx_imitation._mjx import mjx
+
+from mjx_imitation import playback, robot, rollout, viapoints
+
+
+def _time(fn, *args, repeats: int = 2):
+    out = fn(*args)
+    jax.block_until_ready(out)
+    best = float("inf")
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        out = fn(*args)
+        jax.block_until_ready(out)
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
+def run(batch: int = 64, seconds: float = 1.0, physics: robot.PhysicsConfig | None = None,
+        mujoco_c: bool = True, progress=print) -> dict:
+    """Measure the three throughputs; returns the ``bench`` JSON dict."""
+    physics = physics or robot.PhysicsConfig()
+    model = robot.load_model(physics)
+    mx = mjx.put_model(model)
+    statics = rollout.RobotStatics.of(model)
+    spec = rollout.RolloutSpec.from_seconds(seconds, physics)
+    walk = playback.load_motion("walk", model)
+    # Perturb each set a little, as the trainer does, so nothing can be shared across the batch.
+    rng = np.random.default_rng(0)
+    noise = rng.choice([-1.0, 0.0, 1.0], size=(batch,) + np.shape(walk.angles)) * np.radians(2.0)
+    viasets = viapoints.ViaPointSet(
+        times=jnp.broadcast_to(jnp.asarray(walk.times, jnp.float32), (batch, walk.num_viapoints)),
+        angles=jnp.asarray(walk.angles + noise, jnp.float32),
+        period=jnp.full((batch,), float(walk.period), jnp.float32),
+        loop=walk.loop, velocity_rule=walk.velocity_rule, name=walk.name,
+        steps_per_cycle=walk.steps_per_cycle,
+    )
+    physics_steps = spec.physics_steps
+
+    progress(f"bench: batch {batch}, {seconds} s simulated = {physics_steps} physics steps each")
+    play_fn = jax.jit(lambda v: rollout.batched_rollout(mx, statics, v, spec).distance[:, -1])
+    t_play = _time(play_fn, viasets)
+    playback_sps = batch * physics_steps / t_play
+    progress(f"  playback: {t_play:.3f} s -> {playback_sps:,.0f} steps/s")
+
+    start, commands = jax.jit(jax.vmap(lambda v: rollout.commands_for(v, spec)))(viasets)
+    data0 = jax.jit(jax.vmap(lambda q: rollout.initial_data(mx, statics, q)))(start)
+
+    def plain(d):
+        def body(d, _):
+            return jax.vmap(lambda x: mjx.step(mx, x))(d), None
+
+        d, _ = jax.lax.scan(body, d, None, length=physics_steps)
+        return d.qpos[:, 0]
+
+    t_plain = _time(jax.jit(plain), data0)
+    mjx_step_sps = batch * physics_steps / t_plain
+    progress(f"  mjx.step: {t_plain:.3f} s -> {mjx_step_sps:,.0f} steps/s")
+
+    mujoco_c_sps = None
+    if mujoco_c:
+        mujoco_c_sps = _bench_mujoco_c(model, np.asarray(start), np.asarray(commands), spec)
+        progress(f"  mujoco C rollout ({os.cpu_count()} threads): {mujoco_c_sps:,.0f} steps/s")
+    return {
+        "device": f"{jax.devices()[0].platform}:{jax.devices()[0].device_kind}",
+        "batch": batch,
+        "sim_seconds": spec.seconds,
+        "physics_steps_per_rollout": physics_steps,
+        "mjx_step_sps": mjx_step_sps,
+        "playback_sps": playback_sps,
+        "playback_fraction_of_mjx_step": playback_sps / mjx_step_sps,
+        "mujoco_c_sps": mujoco_c_sps,
+        "mujoco_c_threads": os.cpu_count(),
+        "jax_version": jax.__version__,
+        "mujoco_version": mujoco.__version__,
+    }
+
+
+def _bench_mujoco_c(model, start, commands, spec) -> float:
+    """mujoco.rollout over the same batch: commands held for each control interval."""
+    from mujoco import rollout as mj_rollout
+
+    batch = start.shape[0]
+    nstate = mujoco.mj_stateSize(model, mujoco.mjtState.mjSTATE_FULLPHYSICS)
+    data = mujoco.MjData(model)
+    init = np.zeros((batch, nstate))
+    for b in range(batch):
+        data.qpos[:] = robot.standing_qpos(model, start[b].astype(np.float64))
+        data.qvel[:] = 0
+        data.ctrl[:] = start[b]
+        mujoco.mj_forward(model, data)
+        mujoco.mj_getState(model, data, init[b], mujoco.mjtState.mjSTATE_FULLPHYSICS)
+    control = np.repeat(commands.astype(np.float64), spec.physics_steps_per_control, axis=1)
+    threads = os.cpu_count() or 1
+    datas = [mujoco.MjData(model) for _ in range(threads)]
+    with mj_rollout.Rollout(nthread=threads) as r:
+        r.rollout([model] * batch, datas, init, control)  # warm-up
+        t0 = time.perf_counter()
+        r.rollout([model] * batch, datas, init, control)
+        dt = time.perf_counter() - t0
+    return batch * spec.physics_steps / dt

@@ -1,0 +1,151 @@
+"""The ``mjx-imitation`` command: subcommands, each with --help.
+
+Errors a user can cause (bad files, bad values) are printed as one line, ``error: ...``, with exit
+code 2 and no traceback; JSON outputs follow the interfaces in the README.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import os
+import sys
+from pathlib import Path
+
+
+def _quiet_imports() -> None:
+    # MJX tries to import the optional Warp backend and logs a failure on every start; that is
+    # not an error for us (we use MJX's JAX implementation), so keep it off the user's screen.
+    logging.getLogger().setLevel(logging.ERROR)
+    for name in ("mujoco", "mujoco.mjx", "absl"):
+        logging.getLogger(name).setLevel(logging.ERROR)
+
+
+def _write_json(obj, path: str | None) -> None:
+    text = json.dumps(obj, indent=2)
+    if path and path != "-":
+        Path(path).parent.mkdir(parents=True, exist_ok=True)
+        Path(path).write_text(text + "\n")
+    print(text)
+
+
+def _physics_from_args(args):
+    from mjx_imitation import robot
+
+    return robot.PhysicsConfig(
+        timestep=args.timestep,
+        control_hz=args.control_hz,
+        friction_scale=args.friction_scale,
+        gain_scale=args.gain_scale,
+    )
+
+
+def _add_physics_args(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("physics (defaults: mjx_imitation.robot.PhysicsConfig)")
+    g.add_argument("--timestep", type=float, default=0.005, help="physics step in seconds (default 0.005)")
+    g.add_argument("--control-hz", type=float, default=50.0, help="servo update rate (default 50)")
+    g.add_argument("--friction-scale", type=float, default=1.0, help="scale floor/sole friction")
+    g.add_argument("--gain-scale", type=float, default=1.0, help="scale servo gains")
+
+
+def cmd_play(args) -> int:
+    from mjx_imitation import playback
+
+    if args.steps is not None and args.seconds is not None:
+        raise _UsageError("give --steps or --seconds, not both")
+    if args.steps is not None and args.steps < 1:
+        raise _UsageError(f"--steps must be >= 1, got {args.steps}")
+    if args.seconds is not None and not args.seconds > 0:
+        raise _UsageError(f"--seconds must be > 0, got {args.seconds}")
+    result = playback.play(
+        args.motion,
+        steps=args.steps,
+        seconds=args.seconds,
+        engine=args.engine,
+        physics=_physics_from_args(args),
+    )
+    _write_json(result, args.json)
+    return 0
+
+
+def cmd_bench(args) -> int:
+    from mjx_imitation import bench
+
+    if args.batch < 1:
+        raise _UsageError(f"--batch must be >= 1, got {args.batch}")
+    progress = (lambda msg: print(msg, file=sys.stderr)) if not args.quiet else (lambda msg: None)
+    result = bench.run(
+        batch=args.batch,
+        seconds=args.seconds,
+        physics=_physics_from_args(args),
+        mujoco_c=not args.no_mujoco_c,
+        progress=progress,
+    )
+    _write_json(result, args.json)
+    return 0
+
+
+class _UsageError(Exception):
+    pass
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="mjx-imitation",
+        description="Imitation learning of humanoid walking from KINECT-style demonstrations, in MJX.",
+    )
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+
+    p = sub.add_parser(
+        "play",
+        help="play a repertoire motion or a via-point file on the simulated robot",
+        description="Play a motion (stand, walk, bow, wave_right, wave_left, or a via-point file) "
+        "from its first via-point's pose and report what the robot did as JSON: motion, engine, "
+        "sim_seconds, distance_m, heading_deg, fell, steps (walking steps taken; null if not a walk).",
+    )
+    p.add_argument("motion", help="repertoire motion name or path to a .yaml/.json via-point file")
+    p.add_argument("--steps", type=int, help="walking steps to play (walks; default 10)")
+    p.add_argument("--seconds", type=float, help="seconds to simulate (overrides --steps)")
+    p.add_argument("--engine", choices=("mjx", "mujoco"), default="mjx",
+                   help="mjx (JAX, jitted; default) or mujoco (MuJoCo C, mj_step)")
+    p.add_argument("--json", metavar="OUT", help="also write the JSON to this file")
+    _add_physics_args(p)
+    p.set_defaults(func=cmd_play)
+
+    p = sub.add_parser(
+        "bench",
+        help="physics steps per second: plain mjx.step, via-point playback, MuJoCo C",
+        description="Measure physics steps/s of plain vmapped mjx.step, of the batched via-point "
+        "playback at the same batch, and of mujoco.rollout on all host cores, on the stock walk. "
+        "JSON: device, batch, mjx_step_sps, playback_sps, mujoco_c_sps.",
+    )
+    p.add_argument("--batch", type=int, default=64, help="rollouts at once (default 64)")
+    p.add_argument("--seconds", type=float, default=1.0, help="simulated seconds per rollout (default 1)")
+    p.add_argument("--no-mujoco-c", action="store_true", help="skip the MuJoCo C measurement")
+    p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
+    p.add_argument("--json", metavar="OUT", help="also write the JSON to this file")
+    _add_physics_args(p)
+    p.set_defaults(func=cmd_bench)
+    return parser
+
+
+def main(argv=None) -> int:
+    _quiet_imports()
+    os.environ.setdefault("TF_CPP_MIN_LOG_LEVEL", "2")
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    from mjx_imitation.errors import MjxImitationError
+
+    try:
+        return args.func(args)
+    except (MjxImitationError, _UsageError) as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,41 @@
+"""Typed errors for bad input, raised outside jit with exact messages.
+
+Every error names the file and, where it applies, the line or entry, so the CLI can print one
+line and exit non-zero without a traceback.
+"""
+
+from __future__ import annotations
+
+
+class MjxImitationError(Exception):
+    """Base class of every error the CLI reports to a user as one line (exit code 2)."""
+
+
+class InputFileError(MjxImitationError, ValueError):
+    """A file a user gave us is malformed.
+
+    Attributes:
+      path: the file.
+      where: a line number (int, 1-based) or an entry name (str), or None for the whole file.
+      reason: what was expected.
+    """
+
+    def __init__(self, path, reason: str, where: int | str | None = None):
+        self.path = str(path)
+        self.where = where
+        self.reason = reason
+        if where is None:
+            loc = self.path
+        elif isinstance(where, int):
+            loc = f"{self.path}:{where}"
+        else:
+            loc = f"{self.path}: {where}"
+        super().__init__(f"{loc}: {reason}")
+
+
+class ConfigError(MjxImitationError, ValueError):
+    """A configuration key or value is unknown, of the wrong type or out of range."""
+
+
+class RecordingTooShortError(MjxImitationError, ValueError):
+    """A recording is shorter than what an analysis needs (for example one motion cycle)."""

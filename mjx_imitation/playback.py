@@ -1,0 +1,138 @@
+"""The repertoire and playing one motion: what ``mjx-imitation play`` does.
+
+The repertoire is the set of via-point files in ``assets/motions/`` (stand, walk, bow, wave_right,
+wave_left); a motion is named by its file stem or given as a path to any via-point file.
+"""
+
+from __future__ import annotations
+
+import math
+from functools import lru_cache
+from pathlib import Path
+
+import jax
+import numpy as np
+from mjx_imitation._mjx import mjx
+
+from mjx_imitation import robot, rollout, viapoints
+from mjx_imitation.errors import InputFileError
+
+REPERTOIRE = ("stand", "walk", "bow", "wave_right", "wave_left")
+_SUFFIXES = (".yaml", ".yml", ".json")
+
+
+def motion_path(motion: str | Path) -> Path:
+    """A repertoire name (``walk``) or a via-point file path -> the file's path."""
+    p = Path(motion)
+    if p.suffix in _SUFFIXES or p.exists():
+        if not p.exists():
+            raise InputFileError(p, "no such via-point file")
+        return p
+    for suffix in _SUFFIXES:
+        candidate = robot.MOTIONS_DIR / f"{motion}{suffix}"
+        if candidate.exists():
+            return candidate
+    known = ", ".join(repertoire_names())
+    raise InputFileError(p, f"not a via-point file and not a repertoire motion (known: {known})")
+
+
+def repertoire_names() -> list[str]:
+    """Names of the via-point files in assets/motions (each one a module of the repertoire)."""
+    names = sorted({p.stem for s in _SUFFIXES for p in robot.MOTIONS_DIR.glob(f"*{s}")})
+    ordered = [n for n in REPERTOIRE if n in names]
+    return ordered + [n for n in names if n not in ordered]
+
+
+def load_motion(motion: str | Path, model=None) -> viapoints.ViaPointSet:
+    """Load and validate a motion against the robot's joints and ranges (angles in radians)."""
+    model = model if model is not None else robot.load_model()
+    return viapoints.load(
+        motion_path(motion), robot.JOINT_NAMES, robot.joint_ranges_deg(model), default_deg=None
+    )
+
+
+def default_seconds(viaset: viapoints.ViaPointSet, steps: int | None = None) -> float:
+    """How long a motion plays when the user gives no --seconds.
+
+    A walk (steps_per_cycle set) plays ``steps`` walking steps (10 by default); another cycle plays
+    five periods; a non-periodic motion plays to its last via-point and holds it for 2 s.
+    """
+    if viaset.loop:
+        period = float(viaset.period) - float(viaset.times[0])
+        if viaset.steps_per_cycle:
+            return (steps or 10) * period / viaset.steps_per_cycle
+        return 5 * period
+    return float(viaset.times[-1]) + 2.0
+
+
+def steps_taken(viaset: viapoints.ViaPointSet, seconds: float) -> int | None:
+    """Walking steps completed in ``seconds`` of a walk; None for motions that are not walks."""
+    if not (viaset.loop and viaset.steps_per_cycle):
+        return None
+    step_s = (float(viaset.period) - float(viaset.times[0])) / viaset.steps_per_cycle
+    return int(math.floor(seconds / step_s + 1e-9))
+
+
+@lru_cache(maxsize=8)
+def _mjx_setup(physics: robot.PhysicsConfig):
+    model = robot.load_model(physics)
+    return model, mjx.put_model(model), rollout.RobotStatics.of(model)
+
+
+@lru_cache(maxsize=8)
+def jitted_rollout(physics: robot.PhysicsConfig, spec: rollout.RolloutSpec):
+    """The jitted single rollout for a physics config and a static rollout shape (cached)."""
+    _, mx, statics = _mjx_setup(physics)
+    return jax.jit(lambda v: rollout.rollout(mx, statics, v, spec))
+
+
+def play(
+    motion: str | Path,
+    *,
+    steps: int | None = None,
+    seconds: float | None = None,
+    engine: str = "mjx",
+    physics: robot.PhysicsConfig | None = None,
+) -> dict:
+    """Play a motion once and summarise it (the ``play`` command's JSON).
+
+    Returns a dict with ``motion, engine, sim_seconds, distance_m, heading_deg, fell, steps``
+    (steps: walking steps taken before the end or the fall, None for motions that are not walks),
+    plus ``fall_time_s`` (None if it did not fall), ``max_heading_drift_deg`` and ``lateral_m``.
+    """
+    physics = physics or robot.PhysicsConfig()
+    model, _, _ = _mjx_setup(physics)
+    viaset = load_motion(motion, model)
+    sim_seconds = seconds if seconds is not None else default_seconds(viaset, steps)
+    spec = rollout.RolloutSpec.from_seconds(sim_seconds, physics)
+    if engine == "mjx":
+        traj = jax.device_get(jitted_rollout(physics, spec)(viaset))
+        traj = {k: np.asarray(v) for k, v in traj._asdict().items()}
+    elif engine == "mujoco":
+        traj = rollout.play_mujoco(model, viaset, spec)
+    else:
+        raise ValueError(f"engine must be 'mjx' or 'mujoco', got {engine!r}")
+    return summarize(viaset, traj, spec, engine)
+
+
+def summarize(viaset, traj: dict, spec: rollout.RolloutSpec, engine: str) -> dict:
+    """The play JSON from a trajectory (dict of numpy arrays as in rollout.Trajectory)."""
+    fell_steps = np.flatnonzero(traj["fell"])
+    fell = bool(fell_steps.size)
+    end = int(fell_steps[0]) if fell else spec.num_control_steps - 1
+    fall_time = (end + 1) * spec.control_dt if fell else None
+    heading0 = 0.0  # the robot is set down facing +x
+    heading = np.degrees(np.unwrap(traj["heading"][: end + 1]) - heading0)
+    walked_seconds = (end + 1) * spec.control_dt
+    return {
+        "motion": viaset.name,
+        "engine": engine,
+        "sim_seconds": round(spec.seconds, 6),
+        "distance_m": float(traj["distance"][end]),
+        "heading_deg": float(heading[-1]),
+        "max_heading_drift_deg": float(np.max(np.abs(heading))),
+        "lateral_m": float(traj["base_pos"][end, 1] - traj["base_pos"][0, 1]),
+        "fell": fell,
+        "fall_time_s": fall_time,
+        "steps": steps_taken(viaset, walked_seconds),
+    }
