@@ -33,20 +33,25 @@ def _write_json(obj, path: str | None) -> None:
 def _physics_from_args(args):
     from mjx_imitation import robot
 
-    return robot.PhysicsConfig(
-        timestep=args.timestep,
-        control_hz=args.control_hz,
-        friction_scale=args.friction_scale,
-        gain_scale=args.gain_scale,
-    )
+    base = robot.PhysicsConfig.from_file(args.config) if args.config else robot.PhysicsConfig()
+    overrides = {
+        "timestep": args.timestep,
+        "control_hz": args.control_hz,
+        "friction_scale": args.friction_scale,
+        "gain_scale": args.gain_scale,
+    }
+    import dataclasses
+
+    return dataclasses.replace(base, **{k: v for k, v in overrides.items() if v is not None})
 
 
 def _add_physics_args(p: argparse.ArgumentParser) -> None:
-    g = p.add_argument_group("physics (defaults: mjx_imitation.robot.PhysicsConfig)")
-    g.add_argument("--timestep", type=float, default=0.005, help="physics step in seconds (default 0.005)")
-    g.add_argument("--control-hz", type=float, default=50.0, help="servo update rate (default 50)")
-    g.add_argument("--friction-scale", type=float, default=1.0, help="scale floor/sole friction")
-    g.add_argument("--gain-scale", type=float, default=1.0, help="scale servo gains")
+    g = p.add_argument_group("physics (defaults: configs/physics.yaml = mjx_imitation.robot.PhysicsConfig)")
+    g.add_argument("--config", metavar="YAML", help="read the physics: section of this config file")
+    g.add_argument("--timestep", type=float, help="physics step in seconds (default 0.005)")
+    g.add_argument("--control-hz", type=float, help="servo update rate in Hz (default 50)")
+    g.add_argument("--friction-scale", type=float, help="scale floor/sole friction (default 1)")
+    g.add_argument("--gain-scale", type=float, help="scale servo gains (default 1)")
 
 
 def cmd_play(args) -> int:

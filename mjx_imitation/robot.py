@@ -89,6 +89,45 @@ class PhysicsConfig:
         if self.friction_scale <= 0 or self.gain_scale <= 0:
             raise ConfigError("physics.friction_scale and physics.gain_scale must be > 0")
 
+    @classmethod
+    def from_mapping(cls, values: dict, source: str = "physics") -> "PhysicsConfig":
+        """From a config file's ``physics:`` section; unknown keys and wrong types are errors."""
+        fields = {f.name: f.type for f in dataclasses.fields(cls)}
+        if not isinstance(values, dict):
+            raise ConfigError(f"{source}: expected a mapping of physics settings")
+        out = {}
+        for key, value in values.items():
+            if key not in fields:
+                raise ConfigError(f"{source}.{key}: unknown key (known: {', '.join(fields)})")
+            want = int if fields[key] in ("int", int) else float
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or (
+                want is int and not isinstance(value, int)
+            ):
+                raise ConfigError(f"{source}.{key}: expected {want.__name__}, got {value!r}")
+            out[key] = want(value)
+        return cls(**out)
+
+    @classmethod
+    def from_file(cls, path) -> "PhysicsConfig":
+        """The ``physics:`` section of a YAML config file (defaults for missing keys)."""
+        import yaml
+
+        from mjx_imitation.errors import InputFileError
+
+        try:
+            data = yaml.safe_load(Path(path).read_text()) or {}
+        except FileNotFoundError:
+            raise InputFileError(path, "no such config file") from None
+        except yaml.YAMLError as err:
+            line = getattr(getattr(err, "problem_mark", None), "line", None)
+            raise InputFileError(path, f"not valid YAML: {err}", None if line is None else line + 1) from None
+        if not isinstance(data, dict):
+            raise InputFileError(path, "expected a mapping at the top level")
+        try:
+            return cls.from_mapping(data.get("physics", {}))
+        except ConfigError as err:
+            raise InputFileError(path, str(err)) from None
+
     @property
     def physics_steps_per_control(self) -> int:
         return max(1, int(round(1.0 / (self.timestep * self.control_hz))))

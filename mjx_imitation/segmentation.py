@@ -1,0 +1,740 @@
+"""Motion recognition and segmentation against the robot's repertoire (paper Sec. 3, Fig. 2).
+
+Data flow::
+
+  Recording --resample (config.rate_hz) + hip frame--> human link postures phi_h[T, 11, 3]
+    --sliding windows (window_s, hop_s)--> per window: the human period tau_m (Eq. 3, robust
+      peak rule of :func:`mjx_imitation.similarity.period`), and for every module of the
+      repertoire the best alignment and its similarity S:
+        * periodic modules (walk, waves): the phase search of Eq. 4 (time warp of one robot
+          cycle P onto a human period), tried at the human period tau_m AND at a small fixed
+          set of speeds (human period = P / speed), the best kept: so a periodic module is
+          still compared fairly when tau_m is missing (a window that is not periodic) or off;
+        * non-periodic modules (stand, bow): :func:`mjx_imitation.similarity.aligned_similarity`
+          (Eq. 2, best over speed and time offset: a bow is time-aligned, not compared at one
+          fixed speed);
+      then the window's score of module m is
+          score_m = S_m - activity_weight * D_m,
+          D_m = 1/N sum_i | relu(sigma_h,i - activity_floor) - relu(sigma_r,i - activity_floor) |
+      with sigma_i the RMS deviation of link i's posture from its mean (dimensionless), over the
+      human window (sigma_h) and over the module's cycle / whole motion (sigma_r). Eq. 2 alone
+      says which POSTURES match; D says whether the same LINKS move by about as much (standing,
+      waving and walking differ mostly in which links move, and a bow starts and ends in the
+      standing posture, so S alone cannot tell "standing" from "the held ends of a bow").
+    --per frame--> each module's score and S are the Hann-weighted mean over the windows that
+      hold the frame; label = argmax score; period / phase from the window whose centre is
+      nearest (phase advanced to the frame).
+  then (numpy, :func:`segment_recording`): runs shorter than ``min_segment_s`` are merged into a
+  neighbour; frames are mapped back to the source file's frames and clock; segments.
+
+Rules and defaults are in :class:`SegmentationConfig` (documented field by field). No threshold
+there is fitted to a particular recording; they are physical scales (seconds, a noise floor of
+link postures) chosen once.
+
+The core is :func:`segment_arrays`, a pure function jitted with the config static and the
+repertoire a pytree: it can be called under a user's own ``jax.jit`` / ``jax.vmap`` (for example
+over recordings padded to one length). :func:`segment_recording` pads each recording to a length
+bucket (:func:`bucket_length`) so that many files compile a handful of times, not once each.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import math
+from typing import Any, NamedTuple, Sequence
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from mjx_imitation import similarity as sim
+from mjx_imitation import skeleton
+from mjx_imitation.errors import ConfigError, RecordingTooShortError
+
+__all__ = [
+    "SegmentationConfig",
+    "Repertoire",
+    "SegmentArrays",
+    "SegmentationResult",
+    "Segment",
+    "build_repertoire",
+    "human_link_postures",
+    "segment_arrays",
+    "segment_recording",
+    "bucket_length",
+    "pad_to",
+]
+
+
+# ----------------------------------------------------------------------------------------------
+# Config
+
+
+@dataclasses.dataclass(frozen=True)
+class SegmentationConfig:
+    """Every rule of the segmentation, with its default (hashable: a jit static argument).
+
+    Sampling and windows:
+      rate_hz: the analysis rate (Hz); recordings are resampled to it (default 30, KINECT's).
+      window_s: sliding window length (s), 3.0: two cycles of the slowest period searched.
+      hop_s: step between window starts (s), 0.2 (rounded to whole frames).
+      max_gap_s: a resampled frame farther than this from every source frame (a tracking gap)
+        is masked out (s), 0.35.
+      min_window_valid: a window with fewer valid frames than this fraction of its length does
+        not vote (0.3). Recordings shorter than ``min_recording_s`` are refused as too short.
+      min_recording_s: 1.0 s, one cycle of the repertoire's slowest loop (walk, P = 1 s).
+      smooth_s: Gaussian sigma (s) of the temporal smoothing of the human link postures
+        (renormalised), against sensor jitter; 0.05 s.
+
+    Period (Eq. 3, passed to :func:`mjx_imitation.similarity.period`):
+      min_period_s, max_period_s: the search range, 0.35 to 1.5 s (waves ~0.4-1 s, walking
+        strides ~0.9-1.4 s); min_strength 0.3 (rho at the peak; below it: not periodic);
+        period_smooth_s 0.05, min_prominence 0.1, harmonic_ratio 0.8 (see that function).
+
+    Periodic modules (Eq. 4):
+      num_alpha: phase grid size (16, refined by a parabola).
+      speeds: extra human periods tried as P / speed, besides tau_m: (0.6, 0.8, 1.0, 1.25).
+        A candidate period outside [P / max_speed, P / min_speed] is clipped to it.
+      min_speed, max_speed: 0.5, 2.5 (robot seconds per human second; also the bow's range).
+
+    Non-periodic modules (aligned Eq. 2):
+      num_speeds 7, num_offsets 17 (grid of :func:`mjx_imitation.similarity.aligned_similarity`).
+
+    Score:
+      activity_weight: weight of the link-activity mismatch D (1.0; 0 gives the paper's plain
+        argmax of S).
+      activity_floor: deviation (RMS of unit-vector differences) below which a link counts as
+        still: sensor noise and sway (0.05, about 3 degrees).
+
+    Labels:
+      min_segment_s: runs of one label shorter than this are merged into the neighbouring run
+        whose mean score for that stretch is higher (0.5 s); applied by
+        :func:`segment_recording`, not by :func:`segment_arrays`.
+    """
+
+    rate_hz: float = 30.0
+    window_s: float = 3.0
+    hop_s: float = 0.2
+    max_gap_s: float = 0.35
+    min_window_valid: float = 0.3
+    min_recording_s: float = 1.0
+    smooth_s: float = 0.05
+    min_period_s: float = 0.35
+    max_period_s: float = 1.5
+    min_strength: float = 0.3
+    period_smooth_s: float = 0.05
+    min_prominence: float = 0.1
+    harmonic_ratio: float = 0.8
+    num_alpha: int = 16
+    speeds: tuple[float, ...] = (0.6, 0.8, 1.0, 1.25)
+    min_speed: float = 0.5
+    max_speed: float = 2.5
+    num_speeds: int = 7
+    num_offsets: int = 17
+    activity_weight: float = 1.0
+    activity_floor: float = 0.05
+    min_segment_s: float = 0.5
+
+    def __post_init__(self):
+        object.__setattr__(self, "speeds", tuple(float(s) for s in self.speeds))
+        pos = ("rate_hz", "window_s", "hop_s", "min_period_s", "max_period_s", "min_speed",
+               "max_speed", "min_recording_s")  # fmt: skip
+        for name in pos:
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise ConfigError(f"SegmentationConfig.{name} must be a positive number, got {v!r}")
+        if self.min_speed > self.max_speed:
+            raise ConfigError("SegmentationConfig: min_speed must be <= max_speed")
+        if any(not s > 0 for s in self.speeds):
+            raise ConfigError("SegmentationConfig.speeds must be positive")
+        if self.window_frames < 2 * math.ceil(self.min_period_s * self.rate_hz) + 2:
+            raise ConfigError("SegmentationConfig.window_s is too short for min_period_s")
+        if self.num_alpha < 1 or self.num_speeds < 1 or self.num_offsets < 1:
+            raise ConfigError("SegmentationConfig grid sizes must be >= 1")
+
+    @property
+    def window_frames(self) -> int:
+        return int(round(self.window_s * self.rate_hz))
+
+    @property
+    def hop_frames(self) -> int:
+        return max(1, int(round(self.hop_s * self.rate_hz)))
+
+
+# ----------------------------------------------------------------------------------------------
+# Repertoire
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Repertoire:
+    """The robot's motion modules, stacked and padded (a pytree: vmap/jit friendly).
+
+    Periodic and non-periodic modules are kept in two stacks (they are compared differently);
+    ``names`` gives the order of the modules in every per-module output (periodic ones first
+    in the order of ``names``? no: ``order`` maps stack entries to name positions).
+
+    Array fields (leaves):
+      cyc_phi: [Mp, Lp, 11, 3] one robot cycle of each periodic module, frame k at robot time
+        k P / cyc_len (padding beyond cyc_len); cyc_len: [Mp] int; cyc_period_s: [Mp] P (s);
+        cyc_sigma: [Mp, 11] per-link RMS deviation over the cycle.
+      mot_phi: [Ma, La, 11, 3] each non-periodic module's whole motion at ``robot_rate_hz``;
+        mot_len: [Ma] int; mot_duration_s: [Ma] (s); mot_sigma: [Ma, 11].
+    Static fields (pytree metadata): names (all modules, in output order), periodic (bool per
+    name), cyc_index / mot_index (position in ``names`` of each stack entry), robot_rate_hz.
+    """
+
+    cyc_phi: Any
+    cyc_len: Any
+    cyc_period_s: Any
+    cyc_sigma: Any
+    mot_phi: Any
+    mot_len: Any
+    mot_duration_s: Any
+    mot_sigma: Any
+    names: tuple[str, ...] = ()
+    periodic: tuple[bool, ...] = ()
+    cyc_index: tuple[int, ...] = ()
+    mot_index: tuple[int, ...] = ()
+    robot_rate_hz: float = 50.0
+
+    @property
+    def num_modules(self) -> int:
+        return len(self.names)
+
+    def period_of(self, name: str) -> float | None:
+        """P (s) of a periodic module, None for a non-periodic one."""
+        i = self.names.index(name)
+        if not self.periodic[i]:
+            return None
+        return float(np.asarray(self.cyc_period_s)[self.cyc_index.index(i)])
+
+
+jax.tree_util.register_dataclass(
+    Repertoire,
+    data_fields=["cyc_phi", "cyc_len", "cyc_period_s", "cyc_sigma", "mot_phi", "mot_len",
+                 "mot_duration_s", "mot_sigma"],
+    meta_fields=["names", "periodic", "cyc_index", "mot_index", "robot_rate_hz"],
+)  # fmt: skip
+
+
+def _link_sigma(phi: np.ndarray) -> np.ndarray:
+    """[11] RMS deviation of each link's posture from its mean posture."""
+    c = phi.mean(axis=0)
+    return np.sqrt(np.mean(np.sum((phi - c) ** 2, axis=-1), axis=0))
+
+
+def _pad_stack(seqs: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    n = max([len(s) for s in seqs], default=1)
+    out = np.zeros((max(len(seqs), 1), n, skeleton.NUM_LINKS, 3), np.float32)
+    out[..., 2] = 1.0  # padding holds unit vectors (never read: lengths mask it)
+    for k, s in enumerate(seqs):
+        out[k, : len(s)] = s
+    return out, np.asarray([len(s) for s in seqs] or [1], np.int32)
+
+
+@functools.lru_cache(maxsize=4)
+def _build_cached(names: tuple[str, ...], cycles: int) -> Repertoire:
+    from mjx_imitation import playback, robot, rollout
+
+    physics = robot.PhysicsConfig()
+    model = robot.load_model(physics)
+    dt = physics.control_dt
+    cyc, cyc_p, cyc_idx, mot, mot_d, mot_idx, periodic = [], [], [], [], [], [], []
+    for i, name in enumerate(names):
+        viaset = playback.load_motion(name, model)
+        if viaset.loop:
+            period = float(viaset.duration())
+            frames = int(round(period / dt))
+            spec = rollout.RolloutSpec.from_seconds(cycles * period, physics)
+            lp = np.asarray(rollout.play_mujoco(model, viaset, spec)["link_postures"])
+            # control step k holds the state at time (k + 1) dt: the last whole cycle, frame 0
+            # at robot time (cycles - 1) P == 0 (mod P).
+            start = (cycles - 1) * frames - 1
+            cycle = lp[start : start + frames]
+            cyc.append(cycle)
+            cyc_p.append(frames * dt)
+            cyc_idx.append(i)
+            periodic.append(True)
+        else:
+            duration = float(viaset.times[-1])
+            spec = rollout.RolloutSpec.from_seconds(duration, physics)
+            lp = np.asarray(rollout.play_mujoco(model, viaset, spec)["link_postures"])
+            mot.append(lp)
+            mot_d.append(len(lp) * dt)
+            mot_idx.append(i)
+            periodic.append(False)
+    cyc_phi, cyc_len = _pad_stack(cyc)
+    mot_phi, mot_len = _pad_stack(mot)
+    cyc_sigma = np.stack([_link_sigma(c) for c in cyc]) if cyc else np.zeros((1, 11))
+    mot_sigma = np.stack([_link_sigma(m) for m in mot]) if mot else np.zeros((1, 11))
+    return Repertoire(
+        cyc_phi=jnp.asarray(cyc_phi),
+        cyc_len=jnp.asarray(cyc_len),
+        cyc_period_s=jnp.asarray(np.asarray(cyc_p or [1.0], np.float32)),
+        cyc_sigma=jnp.asarray(cyc_sigma, jnp.float32),
+        mot_phi=jnp.asarray(mot_phi),
+        mot_len=jnp.asarray(mot_len),
+        mot_duration_s=jnp.asarray(np.asarray(mot_d or [1.0], np.float32)),
+        mot_sigma=jnp.asarray(mot_sigma, jnp.float32),
+        names=tuple(names),
+        periodic=tuple(periodic),
+        cyc_index=tuple(cyc_idx),
+        mot_index=tuple(mot_idx),
+        robot_rate_hz=1.0 / dt,
+    )
+
+
+def build_repertoire(names: Sequence[str] | None = None, *, cycles: int = 3) -> Repertoire:
+    """The repertoire modules, recorded by playing each via-point file on the simulated robot.
+
+    Every via-point file in ``assets/motions`` is a module (``playback.repertoire_names()``), or
+    only ``names``. Each motion is played with MuJoCo C (``rollout.play_mujoco``, 50 Hz control
+    steps) from its first via-point's stance; a loop motion plays ``cycles`` cycles and its LAST
+    cycle (steady state) is the module, with its period P; a non-periodic motion plays once to its
+    last via-point and the whole of it is the module. Cached per (names, cycles): build once.
+    """
+    from mjx_imitation import playback
+
+    names = tuple(playback.repertoire_names() if names is None else names)
+    if not names:
+        raise ConfigError("the repertoire is empty: no via-point files")
+    if cycles < 2:
+        raise ConfigError("cycles must be >= 2 (the first cycle starts from rest)")
+    return _build_cached(names, int(cycles))
+
+
+# ----------------------------------------------------------------------------------------------
+# The jitted core
+
+
+class SegmentArrays(NamedTuple):
+    """Per-frame output of :func:`segment_arrays` (T frames, M modules in ``repertoire.names``).
+
+    label: [T] int32 index into ``names`` (argmax of score; -1 on frames without a vote).
+    similarity: [T] Eq. 2 S of the labelled module (NaN without a vote).
+    score: [T, M] S - activity_weight * D of every module (NaN without a vote).
+    s: [T, M] Eq. 2 similarity of every module at its best alignment.
+    period: [T] human period (s) for frames labelled with a periodic module: tau_m (the
+      Hann-weighted mean over the windows holding the frame that found a period), else the human
+      period of the best candidate of the nearest window; NaN for non-periodic labels.
+    phase: [T] phase in [0, 1) of the labelled periodic module's cycle at that frame; NaN else.
+    tau: [T] that tau_m whatever the label (NaN: no window holding the frame is periodic).
+    valid: [T] bool, the frame got a vote.
+    """
+
+    label: jax.Array
+    similarity: jax.Array
+    score: jax.Array
+    s: jax.Array
+    period: jax.Array
+    phase: jax.Array
+    tau: jax.Array
+    valid: jax.Array
+
+
+def _smooth_postures(phi, m, sigma_frames: float):
+    if sigma_frames < 0.25:
+        return phi
+    half = int(math.ceil(3 * sigma_frames))
+    k = np.exp(-0.5 * (np.arange(-half, half + 1) / sigma_frames) ** 2)
+    k = jnp.asarray(k / k.sum(), phi.dtype)
+    x = (phi * m[:, None, None]).reshape(phi.shape[0], -1)
+    conv = jax.vmap(lambda col: jnp.convolve(col, k, mode="same"), in_axes=1, out_axes=1)
+    out = conv(x).reshape(phi.shape)
+    out = out / jnp.maximum(jnp.linalg.norm(out, axis=-1, keepdims=True), 1e-9)
+    return jnp.where(m[:, None, None] > 0, out, phi)
+
+
+def _window_sigma(phi, m):
+    """[N] RMS deviation of each link from its masked mean posture."""
+    cnt = jnp.maximum(jnp.sum(m), 1.0)
+    c = jnp.sum(phi * m[:, None, None], axis=0) / cnt
+    d2 = jnp.sum((phi - c) ** 2, axis=-1)
+    return jnp.sqrt(jnp.sum(d2 * m[:, None], axis=0) / cnt)
+
+
+def _activity_mismatch(sig_h, sig_r, floor):
+    a = jnp.maximum(sig_h - floor, 0.0)
+    b = jnp.maximum(sig_r - floor, 0.0)
+    return jnp.mean(jnp.abs(a - b), axis=-1)
+
+
+def _score_window(phi, m, rep: Repertoire, config: SegmentationConfig):
+    """One window: tau_m, and per module S, score, (periodic) best human period and alpha."""
+    fs = config.rate_hz
+    per = sim.period.jitted(
+        phi, m, frame_rate_hz=fs, min_period_s=config.min_period_s,
+        max_period_s=config.max_period_s, smooth_s=config.period_smooth_s,
+        min_prominence=config.min_prominence, harmonic_ratio=config.harmonic_ratio,
+        min_strength=config.min_strength,
+    )  # fmt: skip
+    tau = per.period_s
+    sig_h = _window_sigma(phi, m)
+    n_frames = phi.shape[0]
+
+    def periodic_one(cycle, length, big_p, sig_r):
+        cands = [jnp.where(jnp.isfinite(tau), tau, big_p)] + [big_p / s for s in config.speeds]
+        hp = jnp.clip(jnp.stack(cands), big_p / config.max_speed, big_p / config.min_speed)
+
+        def one(h):
+            ph = sim.phase.jitted(phi, cycle, h, big_p, fs, config.num_alpha, mask=m,
+                                  cycle_frames=length)
+            return ph.s_max, ph.alpha_frac
+
+        s_c, a_c = jax.vmap(one)(hp)
+        s_c = jnp.where(jnp.isfinite(s_c), s_c, -jnp.inf)
+        # the tau_m candidate only counts when tau_m exists
+        s_c = s_c.at[0].set(jnp.where(jnp.isfinite(tau), s_c[0], -jnp.inf))
+        k = jnp.argmax(s_c)
+        d = _activity_mismatch(sig_h, sig_r, config.activity_floor)
+        return s_c[k], d, hp[k], a_c[k]
+
+    def motion_one(motion, length, sig_r):
+        al = sim.aligned_similarity.jitted(
+            phi, motion, frame_rate_hz=fs, robot_frame_rate_hz=rep.robot_rate_hz,
+            num_speeds=config.num_speeds, num_offsets=config.num_offsets,
+            min_speed=config.min_speed, max_speed=config.max_speed, mask=m, robot_length=length,
+        )  # fmt: skip
+        d = _activity_mismatch(sig_h, sig_r, config.activity_floor)
+        return al.similarity, d
+
+    num = len(rep.names)
+    s_all = jnp.zeros((num,), phi.dtype)
+    d_all = jnp.zeros((num,), phi.dtype)
+    hp_all = jnp.full((num,), jnp.nan, phi.dtype)
+    al_all = jnp.full((num,), jnp.nan, phi.dtype)
+    if rep.cyc_index:
+        n = len(rep.cyc_index)
+        s_p, d_p, hp_p, a_p = jax.vmap(periodic_one)(
+            rep.cyc_phi[:n], rep.cyc_len[:n], rep.cyc_period_s[:n], rep.cyc_sigma[:n]
+        )
+        idx = jnp.asarray(rep.cyc_index)
+        s_all = s_all.at[idx].set(s_p)
+        d_all = d_all.at[idx].set(d_p)
+        hp_all = hp_all.at[idx].set(hp_p)
+        al_all = al_all.at[idx].set(a_p)
+    if rep.mot_index:
+        n = len(rep.mot_index)
+        s_a, d_a = jax.vmap(motion_one)(rep.mot_phi[:n], rep.mot_len[:n], rep.mot_sigma[:n])
+        idx = jnp.asarray(rep.mot_index)
+        s_all = s_all.at[idx].set(s_a)
+        d_all = d_all.at[idx].set(d_a)
+    del n_frames
+    score = s_all - config.activity_weight * d_all
+    return tau, s_all, score, hp_all, al_all
+
+
+@functools.partial(jax.jit, static_argnames=("config",))
+def _segment_arrays(link_postures, mask, repertoire, config):
+    phi = jnp.asarray(link_postures, jnp.float32)
+    t_len = phi.shape[0]
+    m = jnp.asarray(mask).astype(phi.dtype)
+    w = config.window_frames
+    hop = config.hop_frames
+    fs = config.rate_hz
+    if t_len < w:  # pad to one window (static)
+        phi = jnp.concatenate([phi, jnp.broadcast_to(phi[-1:], (w - t_len,) + phi.shape[1:])])
+        m = jnp.concatenate([m, jnp.zeros((w - t_len,), m.dtype)])
+    total = phi.shape[0]
+    phi = _smooth_postures(phi, m, config.smooth_s * fs)
+    n_win = max(1, -(-(total - w) // hop) + 1)
+    starts = np.minimum(np.arange(n_win) * hop, total - w)
+    frame_idx = starts[:, None] + np.arange(w)[None, :]  # [n_win, w] static
+    phi_w = phi[frame_idx]
+    m_w = m[frame_idx]
+    tau, s_w, score_w, hp_w, al_w = jax.lax.map(
+        lambda args: _score_window(args[0], args[1], repertoire, config), (phi_w, m_w),
+        batch_size=min(n_win, 64),
+    )
+    win_ok = jnp.sum(m_w, axis=1) >= config.min_window_valid * w
+
+    # per frame: Hann-weighted mean over windows holding the frame
+    hann = np.sin(np.pi * (np.arange(w) + 0.5) / w) ** 2
+    wt = jnp.asarray(hann, phi.dtype)[None, :] * m_w * win_ok[:, None]  # [n_win, w]
+    flat = frame_idx.reshape(-1)
+    den = jnp.zeros((total,), phi.dtype).at[flat].add(wt.reshape(-1))
+    num_mod = len(repertoire.names)
+
+    def spread(x):  # [n_win, M] -> [total, M]
+        xs = jnp.where(win_ok[:, None], x, 0.0)
+        v = (wt[:, :, None] * xs[:, None, :]).reshape(-1, num_mod)
+        return jnp.zeros((total, num_mod), phi.dtype).at[flat].add(v)
+
+    ok = (den > 0) & (m > 0)
+    dd = jnp.where(den > 0, den, 1.0)[:, None]
+    score = jnp.where(ok[:, None], spread(score_w) / dd, jnp.nan)
+    s_f = jnp.where(ok[:, None], spread(s_w) / dd, jnp.nan)
+    label = jnp.where(ok, jnp.argmax(jnp.where(ok[:, None], score, 0.0), axis=1), -1)
+    lab0 = jnp.maximum(label, 0)
+    similarity = jnp.where(ok, jnp.take_along_axis(s_f, lab0[:, None], axis=1)[:, 0], jnp.nan)
+
+    # period / phase from the nearest valid window centre
+    t_idx = jnp.arange(total)
+    centres = jnp.asarray(starts + 0.5 * (w - 1), phi.dtype)
+    dist = jnp.abs(t_idx[:, None] - centres[None, :]) if n_win * total <= 4_000_000 else None
+    if dist is not None:
+        dist = jnp.where(win_ok[None, :], dist, jnp.inf)
+        near = jnp.argmin(dist, axis=1)
+    else:
+        near = jnp.clip(jnp.round((t_idx - 0.5 * (w - 1)) / hop).astype(jnp.int32), 0, n_win - 1)
+    is_per = jnp.asarray(repertoire.periodic, bool)[lab0] & ok
+    hp = hp_w[near, lab0]
+    # tau_m per frame: Hann-weighted mean over the windows holding the frame that found one
+    fin = jnp.isfinite(tau) & win_ok
+    wt_t = wt * fin[:, None]
+    den_t = jnp.zeros((total,), phi.dtype).at[flat].add(wt_t.reshape(-1))
+    num_t = jnp.zeros((total,), phi.dtype).at[flat].add(
+        (wt_t * jnp.where(fin, tau, 0.0)[:, None]).reshape(-1))
+    tau_f = jnp.where(den_t > 0, num_t / jnp.where(den_t > 0, den_t, 1.0), jnp.nan)
+    period = jnp.where(is_per, jnp.where(jnp.isfinite(tau_f), tau_f, hp), jnp.nan)
+    start_t = jnp.asarray(starts, phi.dtype)[near]
+    ph = jnp.mod(al_w[near, lab0] + (t_idx - start_t) / (fs * hp), 1.0)
+    phase = jnp.where(is_per, ph, jnp.nan)
+    sl = slice(0, t_len)
+    return SegmentArrays(
+        label=label[sl].astype(jnp.int32), similarity=similarity[sl], score=score[sl],
+        s=s_f[sl], period=period[sl], phase=phase[sl],
+        tau=jnp.where(ok, tau_f, jnp.nan)[sl], valid=ok[sl],
+    )  # fmt: skip
+
+
+def segment_arrays(link_postures, mask, repertoire: Repertoire,
+                   config: SegmentationConfig | None = None) -> SegmentArrays:
+    """Label every frame of a link-posture sequence with the most similar module (jitted).
+
+    Pure JAX; jitted with ``config`` static, so it composes with an outer ``jax.jit`` or
+    ``jax.vmap`` (e.g. over recordings padded to one length with :func:`pad_to`). It compiles
+    once per (T, repertoire structure, config).
+
+    Args:
+      link_postures: [T, 11, 3] human link postures (Eq. 1) at ``config.rate_hz`` (see
+        :func:`human_link_postures`).
+      mask: [T] bool/0-1, valid frames (padding and tracking gaps 0).
+      repertoire: from :func:`build_repertoire`.
+      config: :class:`SegmentationConfig` (default: its defaults).
+    Returns:
+      :class:`SegmentArrays` (per-frame label index into ``repertoire.names``, similarity,
+      score and S of every module, period, phase, tau, valid). No minimum-duration rule here.
+    """
+    return _segment_arrays(link_postures, mask, repertoire, config or SegmentationConfig())
+
+
+# ----------------------------------------------------------------------------------------------
+# Recordings
+
+
+def human_link_postures(recording, config: SegmentationConfig | None = None):
+    """A recording resampled to ``config.rate_hz``: (phi [T, 11, 3] float32, mask [T], resampled).
+
+    ``mask`` is False on frames in a tracking gap (farther than ``max_gap_s`` from every source
+    frame). The resampled :class:`~mjx_imitation.mocap.Recording` keeps the map to the source.
+    """
+    config = config or SegmentationConfig()
+    res = recording.resample(config.rate_hz)
+    phi = np.asarray(skeleton.link_postures(jnp.asarray(res.joints, jnp.float32)))
+    src_t = recording.time
+    idx = np.clip(np.searchsorted(src_t, res.time), 1, max(len(src_t) - 1, 1))
+    if len(src_t) > 1:
+        gap = np.minimum(np.abs(res.time - src_t[idx - 1]), np.abs(src_t[idx] - res.time))
+    else:
+        gap = np.zeros(len(res.time))
+    mask = gap <= config.max_gap_s
+    mask &= np.all(np.isfinite(phi), axis=(1, 2))
+    return phi.astype(np.float32), mask, res
+
+
+def bucket_length(n: int, minimum: int = 128) -> int:
+    """The padded length for ``n`` frames: ``minimum`` * 2^(k/4) rounded up to a multiple of 32.
+
+    Buckets grow by ~19 %, so padding wastes at most about a fifth and a process that segments
+    many files compiles once per bucket it meets.
+    """
+    if n <= minimum:
+        return minimum
+    k = math.ceil(4 * math.log2(n / minimum) - 1e-9)
+    b = int(math.ceil(minimum * 2 ** (k / 4) / 32) * 32)
+    return max(b, n)
+
+
+def pad_to(phi, mask, length: int):
+    """Pad (phi [T, 11, 3], mask [T]) to ``length`` frames (padding: last posture, mask 0)."""
+    phi = np.asarray(phi, np.float32)
+    mask = np.asarray(mask, bool)
+    t = phi.shape[0]
+    if length < t:
+        raise ValueError(f"cannot pad {t} frames to {length}")
+    if length == t:
+        return phi, mask
+    pad = np.broadcast_to(phi[-1:], (length - t,) + phi.shape[1:])
+    return np.concatenate([phi, pad]), np.concatenate([mask, np.zeros(length - t, bool)])
+
+
+@dataclasses.dataclass(frozen=True)
+class Segment:
+    """A run of one label: motion, start and end (s, file clock: first and last frame of the run),
+    mean similarity, mean period (s) and the phase at its first frame (None: non-periodic)."""
+
+    motion: str
+    start: float
+    end: float
+    similarity: float
+    period: float | None
+    phase: float | None
+
+    def to_json(self) -> dict:
+        return dataclasses.asdict(self)
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class SegmentationResult:
+    """Segmentation of one recording, per kept source frame.
+
+    Attributes:
+      path: the recording's file.
+      repertoire: module names (the order of ``scores`` columns).
+      time: [F] s, the source frames' times (file clock). source_frame: [F] their frame numbers.
+      label: [F] str ('' where no window voted, e.g. in a long tracking gap).
+      similarity: [F] Eq. 2 S of the label (NaN without a vote).
+      scores: [F, M] S of every module; period, phase: [F] (NaN if not periodic).
+      segments: contiguous runs (:class:`Segment`).
+      analysis: the resampled-grid arrays (time, label index, score [T, M], s, period, phase,
+        tau) for plots.
+    """
+
+    path: str
+    repertoire: tuple[str, ...]
+    time: np.ndarray
+    source_frame: np.ndarray
+    label: np.ndarray
+    similarity: np.ndarray
+    scores: np.ndarray
+    period: np.ndarray
+    phase: np.ndarray
+    segments: tuple[Segment, ...]
+    analysis: dict
+
+    def to_json(self) -> dict:
+        """``{"frames": [{time, label, similarity}], "segments": [...], "repertoire": [...]}``."""
+
+        def num(x):
+            x = float(x)
+            return round(x, 6) if math.isfinite(x) else None
+
+        frames = [
+            {"time": num(t), "label": (str(lab) or None), "similarity": num(s)}
+            for t, lab, s in zip(self.time, self.label, self.similarity)
+        ]
+        return {
+            "frames": frames,
+            "segments": [s.to_json() for s in self.segments],
+            "repertoire": list(self.repertoire),
+        }
+
+
+def _min_duration(label: np.ndarray, score: np.ndarray, valid: np.ndarray, min_frames: int):
+    """Merge runs shorter than ``min_frames`` into the neighbour run scoring higher over them."""
+    label = label.copy()
+    for _ in range(50):
+        runs = _runs(label)
+        short = [(a, b) for a, b in runs if b - a < min_frames and label[a] >= 0]
+        if not short:
+            break
+        a, b = min(short, key=lambda r: r[1] - r[0])
+        cands = []
+        if a > 0 and label[a - 1] >= 0:
+            cands.append(label[a - 1])
+        if b < len(label) and label[b] >= 0:
+            cands.append(label[b])
+        if not cands:
+            break  # an isolated short run between gaps stays
+        best = max(cands, key=lambda k: np.nanmean(score[a:b, k]))
+        if best == label[a]:
+            break
+        label[a:b] = best
+    return label
+
+
+def _runs(label: np.ndarray) -> list[tuple[int, int]]:
+    if len(label) == 0:
+        return []
+    cut = np.flatnonzero(np.diff(label) != 0) + 1
+    edges = np.concatenate([[0], cut, [len(label)]])
+    return [(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:])]
+
+
+def segment_recording(recording, repertoire: Repertoire | None = None,
+                      config: SegmentationConfig | None = None) -> SegmentationResult:
+    """Segment a :class:`~mjx_imitation.mocap.Recording` (convenience wrapper, numpy out).
+
+    Resamples to ``config.rate_hz`` (:func:`human_link_postures`), pads to
+    :func:`bucket_length`, runs :func:`segment_arrays`, applies the ``min_segment_s`` rule, maps
+    the resampled frames back to every source frame kept by the reader (nearest in time) and
+    builds the segments. Raises RecordingTooShortError (naming the file) when the recording
+    lasts less than ``config.min_recording_s`` or holds no analysable frame.
+    """
+    config = config or SegmentationConfig()
+    repertoire = repertoire if repertoire is not None else build_repertoire()
+    if recording.duration < config.min_recording_s:
+        raise RecordingTooShortError(
+            f"{recording.path}: too short to segment: {recording.duration:.3f} s of frames "
+            f"({len(recording)} kept), needs at least {config.min_recording_s:g} s (one cycle)"
+        )
+    phi, mask, res = human_link_postures(recording, config)
+    t_len = len(phi)
+    bucket = bucket_length(t_len)
+    phi_p, mask_p = pad_to(phi, mask, bucket)
+    out = jax.device_get(segment_arrays(phi_p, mask_p, repertoire, config))
+    out = {k: np.asarray(v)[:t_len] for k, v in out._asdict().items()}
+    if not out["valid"].any():
+        raise RecordingTooShortError(
+            f"{recording.path}: no analysable stretch: tracking gaps leave no window with "
+            f"{config.min_window_valid:.0%} valid frames"
+        )
+    min_frames = int(round(config.min_segment_s * config.rate_hz))
+    lab = _min_duration(out["label"], out["score"], out["valid"], min_frames)
+    names = repertoire.names
+    # map back: each source frame -> the nearest resampled frame
+    k = np.clip(np.round((recording.time - res.time[0]) * config.rate_hz).astype(int), 0,
+                t_len - 1)
+    f_lab_i = lab[k]
+    f_label = np.array([names[i] if i >= 0 else "" for i in f_lab_i], dtype=object)
+    lab0 = np.maximum(lab, 0)
+    s_lab = np.where(lab >= 0, np.take_along_axis(out["s"], lab0[:, None], 1)[:, 0], np.nan)
+    periodic = np.array(repertoire.periodic)
+    per_ok = (lab >= 0) & periodic[lab0]
+    # period/phase of the (possibly relabelled) module: tau_m, else nan; phase only if unchanged
+    period = np.where(per_ok, np.where(np.isfinite(out["tau"]), out["tau"], out["period"]), np.nan)
+    phase = np.where(per_ok & (lab == out["label"]), out["phase"], np.nan)
+    f_sim = s_lab[k]
+    f_period = period[k]
+    f_phase = phase[k]
+    segments = []
+    for a, b in _runs(f_lab_i):
+        i = f_lab_i[a]
+        if i < 0:
+            continue
+        p = f_period[a:b]
+        ph = f_phase[a:b]
+        segments.append(
+            Segment(
+                motion=names[i],
+                start=float(recording.time[a]),
+                end=float(recording.time[b - 1]),
+                similarity=float(np.nanmean(f_sim[a:b])),
+                period=(float(np.nanmean(p)) if periodic[i] and np.isfinite(p).any() else None),
+                phase=(float(ph[np.isfinite(ph)][0]) if periodic[i] and np.isfinite(ph).any()
+                       else None),
+            )
+        )
+    analysis = {
+        "time": res.time, "label": lab, "raw_label": out["label"], "score": out["score"],
+        "s": out["s"], "period": period, "phase": phase, "tau": out["tau"],
+        "valid": out["valid"],
+    }  # fmt: skip
+    return SegmentationResult(
+        path=recording.path, repertoire=names, time=np.asarray(recording.time),
+        source_frame=np.asarray(recording.source_frame), label=f_label, similarity=f_sim,
+        scores=out["s"][k], period=f_period, phase=f_phase, segments=tuple(segments),
+        analysis=analysis,
+    )  # fmt: skip
