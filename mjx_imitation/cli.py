@@ -91,8 +91,82 @@ def cmd_bench(args) -> int:
     return 0
 
 
+def cmd_segment(args) -> int:
+    from mjx_imitation import mocap, segmentation
+    from mjx_imitation.errors import InputFileError
+
+    files = [Path(f) for f in args.files]
+    for f in files:
+        if not f.exists():
+            raise InputFileError(f, "no such file")
+        if f.is_dir():
+            raise InputFileError(f, "is a directory, not a recording")
+    if args.out_dir and len({f.stem for f in files}) < len(files):
+        raise _UsageError("--out-dir needs input files with distinct stems")
+    progress = len(files) > 1 and not args.quiet
+    repertoire = segmentation.build_repertoire()
+    config = segmentation.SegmentationConfig()
+    docs, results = {}, []
+    for i, f in enumerate(files):
+        rec = mocap.read(f, args.format)
+        res = segmentation.segment_recording(rec, repertoire, config)
+        doc = res.to_json()
+        docs[str(f)] = doc
+        results.append(res)
+        if args.out_dir:
+            out = Path(args.out_dir) / f"{f.stem}.json"
+            out.parent.mkdir(parents=True, exist_ok=True)
+            out.write_text(json.dumps(doc, indent=2) + "\n")
+        if progress:
+            print(f"[{i + 1}/{len(files)}] {f}: {len(res.segments)} segments", file=sys.stderr)
+    if args.plot:
+        from mjx_imitation import plots
+
+        plots.plot_segmentation(results, args.plot)
+    if len(files) == 1:
+        obj = docs[str(files[0])]
+    elif args.by_file:
+        obj = docs
+    else:
+        obj = [dict(file=str(f), **docs[str(f)]) for f in files]
+    if args.json or not args.out_dir:
+        _write_json(obj, args.json)
+    return 0
+
+
 class _UsageError(Exception):
     pass
+
+
+def cmd_train(args) -> int:
+    from mjx_imitation import train
+
+    devices = None
+    if args.devices is not None:
+        devices = args.devices if args.devices == "all" else _int_arg("--devices", args.devices)
+    overrides = list(args.set or [])
+    if devices is not None:
+        overrides.append(f"devices={devices}")
+    train.train(args.config, args.out, overrides=overrides, resume=args.resume,
+                write_report=not args.no_report)
+    print(f"run directory: {args.out} (metrics.json, report.md, checkpoints/)")
+    return 0
+
+
+def cmd_report(args) -> int:
+    from mjx_imitation import report
+
+    path = report.write_report(args.dir)
+    print(f"wrote {path}")
+    return 0
+
+
+def _int_arg(name: str, text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise _UsageError(f"{name}: expected a number or 'all', got {text!r}") from None
+    return value
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -132,6 +206,56 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", metavar="OUT", help="also write the JSON to this file")
     _add_physics_args(p)
     p.set_defaults(func=cmd_bench)
+
+    p = sub.add_parser(
+        "segment",
+        help="recognise and segment recordings of people against the robot's repertoire",
+        description="Label every frame of each recording with the most similar repertoire "
+        "motion (paper Sec. 3) and print JSON: frames [{time, label, similarity}], segments "
+        "[{motion, start, end, similarity, period, phase}] (period/phase null for non-periodic "
+        "motions; times in seconds on the file's clock) and repertoire [names]. One file: that "
+        "object. Several files: a list of those objects, each with a leading \"file\" key "
+        "(or, with --by-file, one object {file: object}). With --out-dir, DIR/<file stem>.json "
+        "for each input (then stdout only when --json is given).",
+    )
+    p.add_argument("files", nargs="+", metavar="FILE", help="recording(s)")
+    p.add_argument("--format", default="auto",
+                   choices=("auto", "utkinect", "msr3d", "msrc12", "ntu", "bvh", "native"),
+                   help="file format (default: detected from the content)")
+    p.add_argument("--json", metavar="OUT", help="also write the JSON to this file")
+    p.add_argument("--out-dir", metavar="DIR", help="write DIR/<file stem>.json for each input")
+    p.add_argument("--by-file", action="store_true",
+                   help="several files: one JSON object keyed by file instead of a list")
+    p.add_argument("--plot", metavar="PNG",
+                   help="draw labels, similarity of every module, period and phase over time")
+    p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
+    p.set_defaults(func=cmd_segment)
+
+    p = sub.add_parser(
+        "train",
+        help="learn the walk by the Kohl & Stone policy gradient, the whole w_S sweep at once",
+        description="Run a config-driven training launch (configs/paper.yaml: the paper's sweep; "
+        "configs/quick.yaml: a small one for 2 CPU cores). DIR receives config.yaml (resolved), "
+        "orbax checkpoints, metrics.json and report.md with the figures. A killed run continues "
+        "with --resume and ends exactly as an uninterrupted one.",
+    )
+    p.add_argument("config", help="YAML config file")
+    p.add_argument("--out", required=True, metavar="DIR", help="run directory")
+    p.add_argument("--set", action="append", metavar="KEY=VALUE",
+                   help="override a config value, e.g. --set learning.num_policies=20 (repeatable)")
+    p.add_argument("--resume", action="store_true", help="continue the run in DIR from its last checkpoint")
+    p.add_argument("--devices", metavar="N|all", help="devices to shard the sweep over (default 1)")
+    p.add_argument("--no-report", action="store_true", help="do not draw the report at the end")
+    p.set_defaults(func=cmd_train)
+
+    p = sub.add_parser(
+        "report",
+        help="draw the learning figures (paper Figs. 11-14) and report.md for a run directory",
+        description="Read DIR/metrics.json and write the figures (distance, cumulative falls, E_M, "
+        "S during learning, mean over runs, one curve per w_S and the baseline) and report.md.",
+    )
+    p.add_argument("dir", metavar="DIR", help="a train run directory")
+    p.set_defaults(func=cmd_report)
     return parser
 
 

@@ -4,7 +4,8 @@ Data flow::
 
   Recording --resample (config.rate_hz) + hip frame--> human link postures phi_h[T, 11, 3]
     --sliding windows (window_s, hop_s)--> per window: the human period tau_m (Eq. 3, robust
-      peak rule of :func:`mjx_imitation.similarity.period`), and for every module of the
+      peak rule of :func:`mjx_imitation.similarity.period`, on a longer window period_window_s
+      with the same centre), and for every module of the
       repertoire the best alignment and its similarity S:
         * periodic modules (walk, waves): the phase search of Eq. 4 (time warp of one robot
           cycle P onto a human period), tried at the human period tau_m AND at a small fixed
@@ -22,8 +23,12 @@ Data flow::
       waving and walking differ mostly in which links move, and a bow starts and ends in the
       standing posture, so S alone cannot tell "standing" from "the held ends of a bow").
     --per frame--> each module's score and S are the Hann-weighted mean over the windows that
-      hold the frame; label = argmax score; period / phase from the window whose centre is
-      nearest (phase advanced to the frame).
+      hold the frame; label = argmax score; period = the Hann-weighted mean of the tau_m found
+      by those windows; phase from the nearest window (advanced to the frame).
+    Every alignment grid cell is pre-computed once per call as a bank of robot postures
+    (sim.sample_cycle for Eq. 4's warp, the aligned_similarity grid for non-periodic modules),
+    so scoring all windows against all cells is one matrix product (tests check it equals
+    sim.phase / sim.aligned_similarity cell by cell).
   then (numpy, :func:`segment_recording`): runs shorter than ``min_segment_s`` are merged into a
   neighbour; frames are mapped back to the source file's frames and clock; segments.
 
@@ -77,8 +82,11 @@ class SegmentationConfig:
 
     Sampling and windows:
       rate_hz: the analysis rate (Hz); recordings are resampled to it (default 30, KINECT's).
-      window_s: sliding window length (s), 3.0: two cycles of the slowest period searched.
-      hop_s: step between window starts (s), 0.2 (rounded to whole frames).
+      window_s: sliding window over which S and the link activity are scored (s), 2.0: short
+        enough to resolve a 1 s stand between two bows, long enough for ~2 wave cycles.
+      period_window_s: the window, centred like the scoring window, on which tau_m is found
+        (s), 3.0: two cycles of the slowest period searched (max_period_s).
+      hop_s: step between window starts (s), 0.3 (rounded to whole frames).
       max_gap_s: a resampled frame farther than this from every source frame (a tracking gap)
         is masked out (s), 0.35.
       min_window_valid: a window with fewer valid frames than this fraction of its length does
@@ -94,8 +102,11 @@ class SegmentationConfig:
 
     Periodic modules (Eq. 4):
       num_alpha: phase grid size (16, refined by a parabola).
-      speeds: extra human periods tried as P / speed, besides tau_m: (0.6, 0.8, 1.0, 1.25).
-        A candidate period outside [P / max_speed, P / min_speed] is clipped to it.
+      num_periods: the robot cycle is pre-warped (Eq. 4) at this many human periods
+        P / speed, speeds geometric in [min_speed, max_speed] (28: ~6 % apart); tau_m uses the
+        nearest one (the reported period is tau_m itself).
+      speeds: extra human periods tried as P / speed, besides tau_m: (0.6, 0.8, 1.0, 1.25),
+        so a window without a period (or with a wrong one) is still compared fairly.
       min_speed, max_speed: 0.5, 2.5 (robot seconds per human second; also the bow's range).
 
     Non-periodic modules (aligned Eq. 2):
@@ -114,8 +125,9 @@ class SegmentationConfig:
     """
 
     rate_hz: float = 30.0
-    window_s: float = 3.0
-    hop_s: float = 0.2
+    window_s: float = 2.0
+    period_window_s: float = 3.0
+    hop_s: float = 0.3
     max_gap_s: float = 0.35
     min_window_valid: float = 0.3
     min_recording_s: float = 1.0
@@ -127,6 +139,7 @@ class SegmentationConfig:
     min_prominence: float = 0.1
     harmonic_ratio: float = 0.8
     num_alpha: int = 16
+    num_periods: int = 28
     speeds: tuple[float, ...] = (0.6, 0.8, 1.0, 1.25)
     min_speed: float = 0.5
     max_speed: float = 2.5
@@ -138,7 +151,7 @@ class SegmentationConfig:
 
     def __post_init__(self):
         object.__setattr__(self, "speeds", tuple(float(s) for s in self.speeds))
-        pos = ("rate_hz", "window_s", "hop_s", "min_period_s", "max_period_s", "min_speed",
+        pos = ("rate_hz", "window_s", "period_window_s", "hop_s", "min_period_s", "max_period_s", "min_speed",
                "max_speed", "min_recording_s")  # fmt: skip
         for name in pos:
             v = getattr(self, name)
@@ -148,14 +161,18 @@ class SegmentationConfig:
             raise ConfigError("SegmentationConfig: min_speed must be <= max_speed")
         if any(not s > 0 for s in self.speeds):
             raise ConfigError("SegmentationConfig.speeds must be positive")
-        if self.window_frames < 2 * math.ceil(self.min_period_s * self.rate_hz) + 2:
-            raise ConfigError("SegmentationConfig.window_s is too short for min_period_s")
+        if self.period_window_frames < 2 * math.ceil(self.min_period_s * self.rate_hz) + 2:
+            raise ConfigError("SegmentationConfig.period_window_s is too short for min_period_s")
         if self.num_alpha < 1 or self.num_speeds < 1 or self.num_offsets < 1:
             raise ConfigError("SegmentationConfig grid sizes must be >= 1")
 
     @property
     def window_frames(self) -> int:
         return int(round(self.window_s * self.rate_hz))
+
+    @property
+    def period_window_frames(self) -> int:
+        return int(round(self.period_window_s * self.rate_hz))
 
     @property
     def hop_frames(self) -> int:
@@ -171,8 +188,8 @@ class Repertoire:
     """The robot's motion modules, stacked and padded (a pytree: vmap/jit friendly).
 
     Periodic and non-periodic modules are kept in two stacks (they are compared differently);
-    ``names`` gives the order of the modules in every per-module output (periodic ones first
-    in the order of ``names``? no: ``order`` maps stack entries to name positions).
+    ``names`` gives the order of the modules in every per-module output, and ``cyc_index`` /
+    ``mot_index`` map the entries of each stack to positions in ``names``.
 
     Array fields (leaves):
       cyc_phi: [Mp, Lp, 11, 3] one robot cycle of each periodic module, frame k at robot time
@@ -360,67 +377,152 @@ def _activity_mismatch(sig_h, sig_r, floor):
     return jnp.mean(jnp.abs(a - b), axis=-1)
 
 
-def _score_window(phi, m, rep: Repertoire, config: SegmentationConfig):
-    """One window: tau_m, and per module S, score, (periodic) best human period and alpha."""
+def _period_speeds(config: SegmentationConfig) -> np.ndarray:
+    """The speed grid (robot s per human s) at which periodic modules are pre-warped."""
+    n = config.num_periods
+    if n == 1:
+        return np.array([math.sqrt(config.min_speed * config.max_speed)])
+    return np.geomspace(config.min_speed, config.max_speed, n)
+
+
+def _nearest_speed_index(speed, config: SegmentationConfig):
+    """Index of the grid speed nearest to ``speed`` (in log), clipped to the grid."""
+    n = config.num_periods
+    if n == 1:
+        return jnp.zeros(jnp.shape(speed), jnp.int32)
+    step = math.log(config.max_speed / config.min_speed) / (n - 1)
+    k = jnp.round(jnp.log(speed / config.min_speed) / step)
+    return jnp.clip(jnp.nan_to_num(k, nan=0.0), 0, n - 1).astype(jnp.int32)
+
+
+def _banks(rep: Repertoire, config: SegmentationConfig, num_frames: int):
+    """Robot postures aligned onto a window of ``num_frames`` human frames, for every cell of the
+    alignment grids, so that scoring a window against all of them is one matrix product.
+
+    periodic: [Mp, G, A, W, N, 3], Eq. 4's warp r_phi(t P / h + alpha) (sim.sample_cycle) for the
+      human periods h = P / speed on the speed grid (G = num_periods) and alpha = a P / A.
+    aperiodic: [Ma, S, O, W, N, 3], the aligned_similarity grid (robot time = centre_o + speed_s
+      (t - t_mid), ends held), with the offsets placed at the window's middle frame t_mid.
+    """
     fs = config.rate_hz
-    per = sim.period.jitted(
-        phi, m, frame_rate_hz=fs, min_period_s=config.min_period_s,
-        max_period_s=config.max_period_s, smooth_s=config.period_smooth_s,
-        min_prominence=config.min_prominence, harmonic_ratio=config.harmonic_ratio,
-        min_strength=config.min_strength,
-    )  # fmt: skip
-    tau = per.period_s
-    sig_h = _window_sigma(phi, m)
-    n_frames = phi.shape[0]
-
-    def periodic_one(cycle, length, big_p, sig_r):
-        cands = [jnp.where(jnp.isfinite(tau), tau, big_p)] + [big_p / s for s in config.speeds]
-        hp = jnp.clip(jnp.stack(cands), big_p / config.max_speed, big_p / config.min_speed)
-
-        def one(h):
-            ph = sim.phase.jitted(phi, cycle, h, big_p, fs, config.num_alpha, mask=m,
-                                  cycle_frames=length)
-            return ph.s_max, ph.alpha_frac
-
-        s_c, a_c = jax.vmap(one)(hp)
-        s_c = jnp.where(jnp.isfinite(s_c), s_c, -jnp.inf)
-        # the tau_m candidate only counts when tau_m exists
-        s_c = s_c.at[0].set(jnp.where(jnp.isfinite(tau), s_c[0], -jnp.inf))
-        k = jnp.argmax(s_c)
-        d = _activity_mismatch(sig_h, sig_r, config.activity_floor)
-        return s_c[k], d, hp[k], a_c[k]
-
-    def motion_one(motion, length, sig_r):
-        al = sim.aligned_similarity.jitted(
-            phi, motion, frame_rate_hz=fs, robot_frame_rate_hz=rep.robot_rate_hz,
-            num_speeds=config.num_speeds, num_offsets=config.num_offsets,
-            min_speed=config.min_speed, max_speed=config.max_speed, mask=m, robot_length=length,
-        )  # fmt: skip
-        d = _activity_mismatch(sig_h, sig_r, config.activity_floor)
-        return al.similarity, d
-
-    num = len(rep.names)
-    s_all = jnp.zeros((num,), phi.dtype)
-    d_all = jnp.zeros((num,), phi.dtype)
-    hp_all = jnp.full((num,), jnp.nan, phi.dtype)
-    al_all = jnp.full((num,), jnp.nan, phi.dtype)
+    t_h = jnp.arange(num_frames, dtype=jnp.float32) / fs
+    out_p = out_a = None
     if rep.cyc_index:
         n = len(rep.cyc_index)
-        s_p, d_p, hp_p, a_p = jax.vmap(periodic_one)(
-            rep.cyc_phi[:n], rep.cyc_len[:n], rep.cyc_period_s[:n], rep.cyc_sigma[:n]
-        )
-        idx = jnp.asarray(rep.cyc_index)
-        s_all = s_all.at[idx].set(s_p)
-        d_all = d_all.at[idx].set(d_p)
-        hp_all = hp_all.at[idx].set(hp_p)
-        al_all = al_all.at[idx].set(a_p)
+        speeds = jnp.asarray(_period_speeds(config), jnp.float32)
+        fr = jnp.arange(config.num_alpha, dtype=jnp.float32) / config.num_alpha
+
+        def one(cycle, length, big_p):
+            times = (speeds[:, None, None] * t_h[None, None, :]
+                     + (fr * big_p)[None, :, None])  # [G, A, W] robot seconds
+            return sim.sample_cycle.jitted(cycle, times, big_p, length)
+
+        out_p = jax.vmap(one)(rep.cyc_phi[:n], rep.cyc_len[:n], rep.cyc_period_s[:n])
     if rep.mot_index:
         n = len(rep.mot_index)
-        s_a, d_a = jax.vmap(motion_one)(rep.mot_phi[:n], rep.mot_len[:n], rep.mot_sigma[:n])
+        if config.num_speeds == 1:
+            sp = np.array([math.sqrt(config.min_speed * config.max_speed)])
+        else:
+            sp = np.geomspace(config.min_speed, config.max_speed, config.num_speeds)
+        offs = np.array([0.5]) if config.num_offsets == 1 else np.linspace(0, 1, config.num_offsets)
+        sp = jnp.asarray(sp, jnp.float32)
+        t_mid = 0.5 * (num_frames - 1) / fs
+        fs_r = rep.robot_rate_hz
+
+        def one_a(motion, length):
+            centres = jnp.asarray(offs, jnp.float32) * (length - 1).astype(jnp.float32) / fs_r
+            times = centres[None, :, None] + sp[:, None, None] * (t_h - t_mid)[None, None, :]
+            return sim._sample_clamped(motion, times * fs_r, length)
+
+        out_a = jax.vmap(one_a)(rep.mot_phi[:n], rep.mot_len[:n])
+    return out_p, out_a
+
+
+def _parabola_frac(row, k, num):
+    """Sub-grid argmax on a circular grid of ``num`` values (as similarity.phase)."""
+    y0 = row[jnp.mod(k - 1, num)]
+    y1 = row[k]
+    y2 = row[jnp.mod(k + 1, num)]
+    den = y0 - 2.0 * y1 + y2
+    if num >= 3:
+        delta = jnp.where(den < 0, 0.5 * (y0 - y2) / jnp.where(den < 0, den, -1.0), 0.0)
+        delta = jnp.clip(delta, -0.5, 0.5)
+    else:
+        delta = jnp.zeros_like(y1)
+    return jnp.mod((k + delta) / num, 1.0)
+
+
+def _score_windows(phi_w, m_w, phi_pw, m_pw, rep: Repertoire, config: SegmentationConfig):
+    """All windows at once: tau_m, and per module S, score, best human period and alpha.
+
+    phi_w: [K, W, N, 3] smoothed human windows; m_w: [K, W] masks; phi_pw, m_pw: the period
+    windows [K, Wp, ...] with the same centres (tau_m). S of every alignment cell is
+    Eq. 2 over the window's valid frames, as one product of the masked windows with the banks.
+    """
+    fs = config.rate_hz
+    num_win, w = phi_w.shape[0], phi_w.shape[1]
+    nl = phi_w.shape[2]
+
+    def per(p, m):
+        return sim.period.jitted(
+            p, m, frame_rate_hz=fs, min_period_s=config.min_period_s,
+            max_period_s=config.max_period_s, smooth_s=config.period_smooth_s,
+            min_prominence=config.min_prominence, harmonic_ratio=config.harmonic_ratio,
+            min_strength=config.min_strength,
+        ).period_s  # fmt: skip
+
+    tau = jax.vmap(per)(phi_pw, m_pw)  # [K], on the (longer) period windows
+    sig_h = jax.vmap(_window_sigma)(phi_w, m_w)  # [K, N]
+    count = jnp.maximum(jnp.sum(m_w, axis=1), 1.0)  # [K]
+    x = (phi_w * m_w[:, :, None, None]).reshape(num_win, -1)  # [K, W*N*3]
+    bank_p, bank_a = _banks(rep, config, w)
+    hi = jax.lax.Precision.HIGHEST
+
+    num = len(rep.names)
+    s_all = jnp.zeros((num_win, num), jnp.float32)
+    d_all = jnp.zeros((num_win, num), jnp.float32)
+    hp_all = jnp.full((num_win, num), jnp.nan, jnp.float32)
+    al_all = jnp.full((num_win, num), jnp.nan, jnp.float32)
+    norm = (nl * count)[:, None]
+    if bank_p is not None:
+        mp, g, a = bank_p.shape[:3]
+        s = jnp.matmul(x, bank_p.reshape(mp * g * a, -1).T, precision=hi) / norm
+        s = s.reshape(num_win, mp, g, a)
+        big_p = rep.cyc_period_s[:mp]
+        speeds = jnp.asarray(_period_speeds(config), jnp.float32)
+        # candidates: the grid speed nearest P / tau_m (when tau_m exists) and the fixed speeds
+        k_tau = _nearest_speed_index(big_p[None, :] / tau[:, None], config)  # [K, Mp]
+        grid = _period_speeds(config)
+        fixed = np.unique([int(np.argmin(np.abs(np.log(grid / v)))) for v in config.speeds])
+        s_best_a = jnp.max(s, axis=3)  # [K, Mp, G]
+        c_tau = jnp.where(jnp.isfinite(tau)[:, None],
+                          jnp.take_along_axis(s_best_a, k_tau[:, :, None], 2)[:, :, 0], -jnp.inf)
+        cands_s = [c_tau] + [s_best_a[:, :, int(f)] for f in fixed]
+        cands_k = [k_tau] + [jnp.full_like(k_tau, int(f)) for f in fixed]
+        cs = jnp.stack(cands_s, axis=-1)
+        ck = jnp.stack(cands_k, axis=-1)
+        j = jnp.argmax(cs, axis=-1)
+        kbest = jnp.take_along_axis(ck, j[..., None], -1)[..., 0]  # [K, Mp]
+        s_p = jnp.take_along_axis(cs, j[..., None], -1)[..., 0]
+        rows = jnp.take_along_axis(s, kbest[:, :, None, None], 2)[:, :, 0, :]  # [K, Mp, A]
+        ka = jnp.argmax(rows, axis=-1)
+        frac = jax.vmap(jax.vmap(lambda r, k: _parabola_frac(r, k, a)))(rows, ka)
+        hp = big_p[None, :] / speeds[kbest]
+        d_p = _activity_mismatch(sig_h[:, None, :], rep.cyc_sigma[None, :mp], config.activity_floor)
+        idx = jnp.asarray(rep.cyc_index)
+        s_all = s_all.at[:, idx].set(s_p)
+        d_all = d_all.at[:, idx].set(d_p)
+        hp_all = hp_all.at[:, idx].set(hp)
+        al_all = al_all.at[:, idx].set(frac)
+    if bank_a is not None:
+        ma = bank_a.shape[0]
+        s = jnp.matmul(x, bank_a.reshape(ma, -1, x.shape[1]).reshape(-1, x.shape[1]).T,
+                       precision=hi) / norm
+        s_a = jnp.max(s.reshape(num_win, ma, -1), axis=-1)
+        d_a = _activity_mismatch(sig_h[:, None, :], rep.mot_sigma[None, :ma], config.activity_floor)
         idx = jnp.asarray(rep.mot_index)
-        s_all = s_all.at[idx].set(s_a)
-        d_all = d_all.at[idx].set(d_a)
-    del n_frames
+        s_all = s_all.at[:, idx].set(s_a)
+        d_all = d_all.at[:, idx].set(d_a)
     score = s_all - config.activity_weight * d_all
     return tau, s_all, score, hp_all, al_all
 
@@ -431,11 +533,12 @@ def _segment_arrays(link_postures, mask, repertoire, config):
     t_len = phi.shape[0]
     m = jnp.asarray(mask).astype(phi.dtype)
     w = config.window_frames
+    wp = max(config.period_window_frames, w)
     hop = config.hop_frames
     fs = config.rate_hz
-    if t_len < w:  # pad to one window (static)
-        phi = jnp.concatenate([phi, jnp.broadcast_to(phi[-1:], (w - t_len,) + phi.shape[1:])])
-        m = jnp.concatenate([m, jnp.zeros((w - t_len,), m.dtype)])
+    if t_len < wp:  # pad to one period window (static)
+        phi = jnp.concatenate([phi, jnp.broadcast_to(phi[-1:], (wp - t_len,) + phi.shape[1:])])
+        m = jnp.concatenate([m, jnp.zeros((wp - t_len,), m.dtype)])
     total = phi.shape[0]
     phi = _smooth_postures(phi, m, config.smooth_s * fs)
     n_win = max(1, -(-(total - w) // hop) + 1)
@@ -443,10 +546,11 @@ def _segment_arrays(link_postures, mask, repertoire, config):
     frame_idx = starts[:, None] + np.arange(w)[None, :]  # [n_win, w] static
     phi_w = phi[frame_idx]
     m_w = m[frame_idx]
-    tau, s_w, score_w, hp_w, al_w = jax.lax.map(
-        lambda args: _score_window(args[0], args[1], repertoire, config), (phi_w, m_w),
-        batch_size=min(n_win, 64),
-    )
+    centre = starts + (w - 1) // 2
+    starts_p = np.clip(centre - (wp - 1) // 2, 0, total - wp)
+    idx_p = starts_p[:, None] + np.arange(wp)[None, :]
+    tau, s_w, score_w, hp_w, al_w = _score_windows(phi_w, m_w, phi[idx_p], m[idx_p],
+                                                   repertoire, config)
     win_ok = jnp.sum(m_w, axis=1) >= config.min_window_valid * w
 
     # per frame: Hann-weighted mean over windows holding the frame

@@ -1,0 +1,285 @@
+"""Training configuration: dataclasses, YAML loading, ``--set key=value`` overrides, validation.
+
+Static settings (array shapes: M, number of via-points, trial length, runs) and traced
+hyperparameters (w_S, epsilon, eta) live side by side here, but the trainer keeps them apart: the
+shapes are compile-time constants, the hyperparameters are arrays, so a w_S sweep is a vmap.
+
+Every error is a :class:`~mjx_imitation.errors.ConfigError` naming the key, raised before any
+compilation starts.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import typing
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from mjx_imitation import robot
+from mjx_imitation.errors import ConfigError
+
+
+@dataclasses.dataclass(frozen=True)
+class TrialConfig:
+    """One trial (paper Sec. 5.2: "the robot walks 10 steps in one trial").
+
+    walking_steps: steps the walk plays (the trial lasts walking_steps x step time).
+    """
+
+    walking_steps: int = 10
+
+
+@dataclasses.dataclass(frozen=True)
+class LearningConfig:
+    """The Kohl & Stone policy gradient (paper Sec. 4.1, Eqs. 8-10).
+
+    num_policies: M, perturbed via-point sets per update (paper: 100).
+    num_updates: updates per learning run (paper: 100).
+    epsilon_deg: perturbation size epsilon for every learned parameter (degrees).
+    eta_deg: step size eta (degrees).
+    step_rule: "paper" (Eq. 10: each parameter moves +-eta toward the better side when that side's
+      average beats both others) or "normalised" (Kohl & Stone's original: the adjustment vector
+      A+ - A- (0 where A0 is best) scaled to length eta, times sqrt(number of parameters) so one
+      step moves as far as "paper" would if every parameter moved).
+    joints: names of the learned joints; empty = every joint the motion file lists.
+    viapoints: indices of the learned via-points; empty = all.
+    """
+
+    num_policies: int = 100
+    num_updates: int = 100
+    epsilon_deg: float = 2.0
+    eta_deg: float = 1.0
+    step_rule: str = "paper"
+    joints: tuple = ()
+    viapoints: tuple = ()
+
+
+@dataclasses.dataclass(frozen=True)
+class EvaluationConfig:
+    """E_L = w_S S_m + w_D D / distance_scale_m - P_L and E_M = D - P_M (paper Sec. 4.2).
+
+    The paper leaves open how D (metres) is weighed against S_m (dimensionless, at most 1); here D
+    enters E_L divided by distance_scale_m, the stock walk's distance in a trial (0.16 m for 10
+    steps), so both terms are of order 1 at the start of learning.
+
+    distance_scale_m: D's unit in E_L (m).
+    fall_penalty: P_L, subtracted from E_L when the trial falls.
+    fall_penalty_m: P_M, subtracted from E_M (metres) when the trial falls.
+    """
+
+    distance_scale_m: float = 0.16
+    fall_penalty: float = 1.0
+    fall_penalty_m: float = 0.16
+
+
+@dataclasses.dataclass(frozen=True)
+class SweepConfig:
+    """The paper's experiment: w_S from 0.0 to 1.0, 5 runs each, plus the conventional baseline.
+
+    w_s: the similarity weights (w_D = 1 - w_S).
+    runs_per_weight: learning runs per weight (different seeds).
+    baseline: include the conventional method (via-points first fitted to the demonstration by
+      trial and error, then learned with w_S = 0), with runs_per_weight runs.
+    baseline_fit_updates: updates of the fit (with M policies each: 100 x 100 = the paper's 10,000
+      trials), done by the same policy gradient with E = S_m (w_S = 1, no fall penalty).
+    """
+
+    w_s: tuple = (0.0, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0)
+    runs_per_weight: int = 5
+    baseline: bool = True
+    baseline_fit_updates: int = 100
+
+
+@dataclasses.dataclass(frozen=True)
+class DemoConfig:
+    """The human demonstration whose walk biases learning.
+
+    path: a recording (any format mocap.read knows), or "demonstrator" for the project's own
+      procedural person walking at normal speed (written into the run directory).
+    format: mocap format name or "auto".
+    """
+
+    path: str = "demonstrator"
+    format: str = "auto"
+
+
+@dataclasses.dataclass(frozen=True)
+class TrainConfig:
+    """Everything a training run needs; written to DIR/config.yaml as resolved."""
+
+    seed: int = 0
+    motion: str = "walk"
+    checkpoint_every: int = 10
+    devices: Any = 1
+    physics: robot.PhysicsConfig = dataclasses.field(default_factory=robot.PhysicsConfig)
+    trial: TrialConfig = dataclasses.field(default_factory=TrialConfig)
+    learning: LearningConfig = dataclasses.field(default_factory=LearningConfig)
+    evaluation: EvaluationConfig = dataclasses.field(default_factory=EvaluationConfig)
+    sweep: SweepConfig = dataclasses.field(default_factory=SweepConfig)
+    demo: DemoConfig = dataclasses.field(default_factory=DemoConfig)
+
+    def to_dict(self) -> dict:
+        return _to_plain(self)
+
+    @property
+    def num_runs(self) -> int:
+        return self.sweep.runs_per_weight * (len(self.sweep.w_s) + int(self.sweep.baseline))
+
+
+def _to_plain(obj):
+    if dataclasses.is_dataclass(obj):
+        return {f.name: _to_plain(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
+    if isinstance(obj, tuple):
+        return [_to_plain(x) for x in obj]
+    return obj
+
+
+def _coerce(value, hint, key: str):
+    """Check ``value`` against a field's type hint; returns the value in the field's type."""
+    if dataclasses.is_dataclass(hint):
+        if not isinstance(value, dict):
+            raise ConfigError(f"{key}: expected a mapping, got {value!r}")
+        return _from_mapping(hint, value, key)
+    if hint is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(f"{key}: expected true or false, got {value!r}")
+        return value
+    if hint is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(f"{key}: expected an integer, got {value!r}")
+        return value
+    if hint is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ConfigError(f"{key}: expected a number, got {value!r}")
+        return float(value)
+    if hint is str:
+        if not isinstance(value, str):
+            raise ConfigError(f"{key}: expected a string, got {value!r}")
+        return value
+    if hint is tuple:
+        if isinstance(value, (int, float, str)) and not isinstance(value, bool):
+            value = [value]
+        if not isinstance(value, (list, tuple)):
+            raise ConfigError(f"{key}: expected a list, got {value!r}")
+        return tuple(value)
+    return value  # Any
+
+
+def _from_mapping(cls, values: dict, prefix: str):
+    hints = typing.get_type_hints(cls)
+    names = [f.name for f in dataclasses.fields(cls)]
+    kwargs = {}
+    for key, value in values.items():
+        full = f"{prefix}.{key}" if prefix else str(key)
+        if key not in names:
+            raise ConfigError(f"{full}: unknown key (known: {', '.join(names)})")
+        kwargs[key] = _coerce(value, hints[key], full)
+    try:
+        return cls(**kwargs)
+    except ConfigError as err:
+        raise ConfigError(f"{prefix}: {err}" if prefix and not str(err).startswith(prefix) else str(err)) from None
+
+
+def validate(cfg: TrainConfig) -> TrainConfig:
+    """Range checks with the key in every message; returns cfg."""
+    L, S, E = cfg.learning, cfg.sweep, cfg.evaluation
+    checks = [
+        (L.num_policies >= 2, f"learning.num_policies: M must be >= 2, got {L.num_policies}"),
+        (L.num_updates >= 1, f"learning.num_updates: must be >= 1, got {L.num_updates}"),
+        (L.epsilon_deg > 0, f"learning.epsilon_deg: epsilon must be > 0, got {L.epsilon_deg}"),
+        (L.eta_deg > 0, f"learning.eta_deg: eta must be > 0, got {L.eta_deg}"),
+        (L.step_rule in ("paper", "normalised"),
+         f"learning.step_rule: expected 'paper' or 'normalised', got {L.step_rule!r}"),
+        (len(S.w_s) >= 1 or S.baseline, "sweep.w_s: give at least one weight (or baseline: true)"),
+        (S.runs_per_weight >= 1, f"sweep.runs_per_weight: must be >= 1, got {S.runs_per_weight}"),
+        (S.baseline_fit_updates >= 1, f"sweep.baseline_fit_updates: must be >= 1, got {S.baseline_fit_updates}"),
+        (cfg.trial.walking_steps >= 1, f"trial.walking_steps: must be >= 1, got {cfg.trial.walking_steps}"),
+        (E.distance_scale_m > 0, f"evaluation.distance_scale_m: must be > 0, got {E.distance_scale_m}"),
+        (E.fall_penalty >= 0, f"evaluation.fall_penalty: must be >= 0, got {E.fall_penalty}"),
+        (E.fall_penalty_m >= 0, f"evaluation.fall_penalty_m: must be >= 0, got {E.fall_penalty_m}"),
+        (cfg.checkpoint_every >= 1, f"checkpoint_every: must be >= 1, got {cfg.checkpoint_every}"),
+    ]
+    for ok, message in checks:
+        if not ok:
+            raise ConfigError(message)
+    for i, w in enumerate(S.w_s):
+        if isinstance(w, bool) or not isinstance(w, (int, float)) or not 0.0 <= w <= 1.0:
+            raise ConfigError(f"sweep.w_s[{i}]: w_S must be a number in [0, 1], got {w!r}")
+    for i, v in enumerate(L.viapoints):
+        if isinstance(v, bool) or not isinstance(v, int) or v < 0:
+            raise ConfigError(f"learning.viapoints[{i}]: expected a via-point index >= 0, got {v!r}")
+    for i, j in enumerate(L.joints):
+        if j not in robot.JOINT_NAMES:
+            raise ConfigError(f"learning.joints[{i}]: unknown joint {j!r}")
+    d = cfg.devices
+    if not (d == "all" or (isinstance(d, int) and not isinstance(d, bool) and d >= 1)):
+        raise ConfigError(f"devices: expected a number >= 1 or 'all', got {d!r}")
+    return cfg
+
+
+def parse_override(text: str) -> tuple[list[str], Any]:
+    """``a.b=value`` -> (["a", "b"], value parsed as YAML)."""
+    if "=" not in text:
+        raise ConfigError(f"--set {text!r}: expected key=value")
+    key, raw = text.split("=", 1)
+    key = key.strip()
+    if not key:
+        raise ConfigError(f"--set {text!r}: empty key")
+    try:
+        value = yaml.safe_load(raw) if raw.strip() else ""
+    except yaml.YAMLError:
+        value = raw
+    return key.split("."), value
+
+
+def _set_path(tree: dict, path: list[str], value) -> None:
+    node = tree
+    for part in path[:-1]:
+        child = node.get(part)
+        if child is None:
+            child = node[part] = {}
+        if not isinstance(child, dict):
+            raise ConfigError(f"{'.'.join(path)}: {part} is not a section")
+        node = child
+    node[path[-1]] = value
+
+
+def load(source=None, overrides=()) -> TrainConfig:
+    """A validated TrainConfig from a YAML path, a dict, a TrainConfig or None (defaults).
+
+    ``overrides``: ``"key.sub=value"`` strings or a dict ``{"key.sub": value}``, applied last.
+    """
+    if isinstance(source, TrainConfig):
+        tree = source.to_dict()
+    elif isinstance(source, dict):
+        tree = _deep_copy(source)
+    elif source is None:
+        tree = {}
+    else:
+        path = Path(source)
+        try:
+            tree = yaml.safe_load(path.read_text()) or {}
+        except FileNotFoundError:
+            raise ConfigError(f"{path}: no such config file") from None
+        except yaml.YAMLError as err:
+            raise ConfigError(f"{path}: not valid YAML: {err}") from None
+        if not isinstance(tree, dict):
+            raise ConfigError(f"{path}: expected a mapping at the top level")
+    items = overrides.items() if isinstance(overrides, dict) else [parse_override(o) for o in overrides]
+    for key, value in items:
+        _set_path(tree, key.split(".") if isinstance(key, str) else key, value)
+    return validate(_from_mapping(TrainConfig, tree, ""))
+
+
+def _deep_copy(tree):
+    if isinstance(tree, dict):
+        return {k: _deep_copy(v) for k, v in tree.items()}
+    if isinstance(tree, list):
+        return [_deep_copy(v) for v in tree]
+    return tree
+
+
+def dump(cfg: TrainConfig) -> str:
+    return yaml.safe_dump(cfg.to_dict(), sort_keys=False)

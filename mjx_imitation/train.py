@@ -1,0 +1,370 @@
+"""Config-driven training launches: the run loop, orbax checkpoints, metrics.json, the report.
+
+``train(config, out_dir)`` resolves and validates the config, prepares the demonstration (its
+walking cycle, tau_m and alpha_m), builds the batched update of :mod:`mjx_imitation.sweep` once,
+and steps it: first the conventional baseline's fit (its runs only, E = S_m), then the learning
+phase for every run. One jitted call per update, a ``progress_fn`` callback after each, an orbax
+checkpoint every ``checkpoint_every`` updates (orbax writes into a temporary directory and renames
+it when complete, so a run killed at any moment leaves only restorable checkpoints), and
+metrics.json rewritten with every checkpoint.
+
+Determinism: the PRNG key of every update is a pure function of (seed, run, phase, update index)
+(sweep.run_keys) and the state is checkpointed whole, so a run killed and resumed ends with the
+same result as one that was never interrupted.
+
+Layout of DIR: config.yaml (resolved), demonstration.csv/.labels.json (when the procedural
+demonstrator is used), demonstration.npz (the folded walking cycle), checkpoints/<step>/,
+metrics.json, report.md and figures (report module).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from pathlib import Path
+from typing import Callable
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from mjx_imitation import config as config_lib
+from mjx_imitation import demonstration as demo_lib
+from mjx_imitation import playback, robot, rollout, sweep
+from mjx_imitation._mjx import mjx
+from mjx_imitation.errors import ConfigError
+
+FIT_PHASE, LEARN_PHASE = 0, 1
+METRIC_FIELDS = sweep.UpdateMetrics._fields
+
+
+def _check_demo(cfg: config_lib.TrainConfig) -> None:
+    if cfg.demo.path != "demonstrator" and not Path(cfg.demo.path).exists():
+        raise ConfigError(f"demo.path: no such recording: {cfg.demo.path}")
+
+
+def _prepare_out_dir(cfg, out: Path, resume: bool) -> bool:
+    """Returns True when resuming an existing run. Raises on a config mismatch."""
+    stored = out / "config.yaml"
+    if stored.exists():
+        if not resume:
+            raise ConfigError(f"{out}: already holds a run (config.yaml); pass --resume to continue it "
+                              "or choose another --out")
+        old = config_lib.load(stored).to_dict()
+        new = cfg.to_dict()
+        diff = sorted(_diff_keys(old, new))
+        if diff:
+            raise ConfigError(f"{out}: cannot resume, the config differs from the stored one at: "
+                              + ", ".join(diff))
+        return True
+    out.mkdir(parents=True, exist_ok=True)
+    stored.write_text(config_lib.dump(cfg))
+    return False
+
+
+def _diff_keys(a, b, prefix=""):
+    if isinstance(a, dict) and isinstance(b, dict):
+        for k in sorted(set(a) | set(b)):
+            yield from _diff_keys(a.get(k), b.get(k), f"{prefix}.{k}" if prefix else k)
+    elif a != b:
+        yield prefix
+
+
+def prepare_demonstration(cfg, out: Path, walk, progress: Callable[[str], None]) -> demo_lib.WalkDemonstration:
+    """The folded demonstrated walking cycle, made once per run directory and reused on resume."""
+    cached = out / "demonstration.npz"
+    if cached.exists():
+        return demo_lib.WalkDemonstration.load(cached)
+    from mjx_imitation import mocap
+
+    if cfg.demo.path == "demonstrator":
+        path = demo_lib.procedural_recording(out / "demonstration.csv", seed=cfg.seed)
+        progress(f"demonstration: the procedural demonstrator walking at normal speed -> {path}")
+    else:
+        path = Path(cfg.demo.path)
+    recording = mocap.read(path, cfg.demo.format)
+    demo = demo_lib.from_recording(recording, walk, cfg.physics)
+    demo.save(cached)
+    progress(f"demonstration: walking {demo.start_s:.2f}-{demo.end_s:.2f} s, tau_m = {demo.period_s:.3f} s, "
+             f"alpha_m = {demo.phase_frac:.3f} of the robot cycle")
+    return demo
+
+
+class _Checkpointer:
+    """orbax CheckpointManager over {theta, cumulative_falls, fit_theta, metrics arrays}."""
+
+    def __init__(self, directory: Path):
+        import orbax.checkpoint as ocp
+
+        self._ocp = ocp
+        self.manager = ocp.CheckpointManager(
+            directory.resolve(),
+            options=ocp.CheckpointManagerOptions(max_to_keep=2, create=True, enable_async_checkpointing=False),
+        )
+
+    def latest(self):
+        return self.manager.latest_step()
+
+    def save(self, step: int, tree) -> None:
+        self.manager.save(step, args=self._ocp.args.StandardSave(tree))
+        self.manager.wait_until_finished()
+
+    def restore(self, step: int, like):
+        return self.manager.restore(step, args=self._ocp.args.StandardRestore(like))
+
+    def close(self):
+        self.manager.close()
+
+
+def _default_progress(msg: str) -> None:
+    print(msg, flush=True)
+
+
+def train(source=None, out_dir=None, *, overrides=(), resume: bool = False,
+          progress_fn: Callable[[dict], None] | None = None, log: Callable[[str], None] = _default_progress,
+          write_report: bool = True) -> dict:
+    """Run (or resume) a training launch; returns the metrics dict written to metrics.json.
+
+    Args:
+      source: a config path, dict or TrainConfig (None: defaults = the paper's settings).
+      out_dir: the run directory.
+      overrides: ``["learning.num_policies=10", ...]`` or ``{"learning.num_policies": 10}``.
+      resume: continue the run in out_dir from its latest checkpoint.
+      progress_fn: called after every update with a dict (phase, update, of, seconds, groups ->
+        means of the current via-points' distance, falls, E_M, S_m).
+      log: where text progress goes.
+    """
+    if out_dir is None:
+        raise ConfigError("train: an output directory is required (--out DIR)")
+    cfg = config_lib.load(source, overrides)
+    _check_demo(cfg)
+    out = Path(out_dir)
+    resuming = _prepare_out_dir(cfg, out, resume)
+
+    physics = cfg.physics
+    model = robot.load_model(physics)
+    walk = playback.load_motion(cfg.motion, model)
+    if not (walk.loop and walk.steps_per_cycle):
+        raise ConfigError(f"motion: {cfg.motion!r} is not a walking cycle (needs loop and steps_per_cycle)")
+    listed = _listed_joints(cfg.motion)
+    layout = sweep.ParameterLayout.of(walk, model, listed, cfg.learning.joints, cfg.learning.viapoints)
+    runs = sweep.Runs.of(cfg)
+    spec = rollout.RolloutSpec.from_seconds(playback.default_seconds(walk, cfg.trial.walking_steps), physics)
+    demo = prepare_demonstration(cfg, out, walk, log)
+    target = demo_lib.target_sequence(demo.cycle, demo.robot_period_s, spec.num_control_steps, spec.control_dt)
+
+    mx = mjx.put_model(model)
+    statics = rollout.RobotStatics.of(model)
+    update = sweep.make_update(mx, statics, layout, spec, target, cfg)
+
+    R = runs.count
+    base_rows = np.flatnonzero(runs.baseline)
+    F = cfg.sweep.baseline_fit_updates if base_rows.size else 0
+    U = cfg.learning.num_updates
+    state_tree = _empty_state(cfg, runs, layout)
+    ckpt = _Checkpointer(out / "checkpoints")
+    step = 0
+    if resuming and ckpt.latest() is not None:
+        state_tree = jax.tree_util.tree_map(np.asarray, ckpt.restore(ckpt.latest(), state_tree))
+        step = int(state_tree["step"])
+        log(f"resumed {out} at update {step} of {F + U}")
+    total = F + U
+    log(f"training: {R} runs ({', '.join(runs.groups())}), M = {cfg.learning.num_policies}, "
+        f"{layout.size} parameters, {cfg.trial.walking_steps} steps ({spec.seconds:.1f} s) per trial, "
+        f"{total} updates = {total * R * (cfg.learning.num_policies + 1)} trials"
+        + (f" (the baseline's {F} fit updates first)" if F else ""))
+
+    timing = {"compile_and_first_update_s": None, "update_s": []}
+    w_learn = jnp.asarray(runs.w_s)
+    pen_learn = jnp.ones(R, jnp.float32)
+    w_fit = jnp.ones(len(base_rows), jnp.float32)
+    pen_fit = jnp.zeros(len(base_rows), jnp.float32)
+    fit_runs = _subset_runs(runs, base_rows)
+    try:
+        while step < total:
+            t0 = time.perf_counter()
+            if step < F:
+                phase, u = FIT_PHASE, step
+                keys = sweep.run_keys(cfg.seed, fit_runs, FIT_PHASE, u)
+                st = sweep.RunState(jnp.asarray(state_tree["fit_theta"]), jnp.asarray(state_tree["fit_falls"]))
+                st, metrics = update(st, w_fit, pen_fit, keys)
+                state_tree["fit_theta"] = np.asarray(st.theta)
+                state_tree["fit_falls"] = np.asarray(st.cumulative_falls)
+                for f in METRIC_FIELDS:
+                    state_tree["fit_metrics"][f][u] = np.asarray(getattr(metrics, f), np.float32)
+                if u == F - 1:  # the fitted via-points are where the baseline's learning starts
+                    state_tree["theta"][base_rows] = state_tree["fit_theta"]
+            else:
+                phase, u = LEARN_PHASE, step - F
+                keys = sweep.run_keys(cfg.seed, runs, LEARN_PHASE, u)
+                st = sweep.RunState(jnp.asarray(state_tree["theta"]), jnp.asarray(state_tree["cumulative_falls"]))
+                st, metrics = update(st, w_learn, pen_learn, keys)
+                state_tree["theta"] = np.asarray(st.theta)
+                state_tree["cumulative_falls"] = np.asarray(st.cumulative_falls)
+                for f in METRIC_FIELDS:
+                    state_tree["metrics"][f][u] = np.asarray(getattr(metrics, f), np.float32)
+            step += 1
+            state_tree["step"] = np.asarray(step, np.int32)
+            dt = time.perf_counter() - t0
+            if timing["compile_and_first_update_s"] is None:
+                timing["compile_and_first_update_s"] = dt
+            else:
+                timing["update_s"].append(dt)
+            info = _progress_info(phase, u, F if phase == FIT_PHASE else U, dt, metrics,
+                                  fit_runs if phase == FIT_PHASE else runs)
+            log(_progress_line(info))
+            if progress_fn is not None:
+                progress_fn(info)
+            if step % cfg.checkpoint_every == 0 or step == total:
+                ckpt.save(step, state_tree)
+                _write_metrics(out, cfg, runs, layout, demo, state_tree, step, F, timing, spec)
+    except KeyboardInterrupt:
+        if step and ckpt.latest() != step:
+            ckpt.save(step, state_tree)
+            _write_metrics(out, cfg, runs, layout, demo, state_tree, step, F, timing, spec)
+        ckpt.close()
+        log(f"interrupted at update {step} of {total}; checkpoint saved: resume with --resume")
+        raise
+    ckpt.close()
+    metrics_json = _write_metrics(out, cfg, runs, layout, demo, state_tree, step, F, timing, spec)
+    if write_report:
+        try:
+            from mjx_imitation import report
+        except ImportError:
+            report = None
+        if report is not None:
+            report.write_report(out)
+            log(f"report: {out / 'report.md'}")
+    return metrics_json
+
+
+def _listed_joints(motion: str) -> list[str]:
+    import yaml
+
+    data = yaml.safe_load(playback.motion_path(motion).read_text())
+    return list(data.get("joints", []))
+
+
+def _subset_runs(runs: sweep.Runs, rows) -> sweep.Runs:
+    rows = np.asarray(rows, int)
+    return sweep.Runs(tuple(runs.labels[i] for i in rows), runs.w_s[rows], runs.seed[rows], runs.baseline[rows])
+
+
+def _progress_info(phase, u, of, seconds, metrics, runs: sweep.Runs) -> dict:
+    groups = {}
+    m = {f: np.asarray(getattr(metrics, f), np.float64) for f in METRIC_FIELDS}
+    labels = np.asarray(runs.labels)
+    for g in runs.groups():
+        sel = labels == g
+        groups[g] = {
+            "distance_m": float(m["distance"][sel].mean()),
+            "similarity": float(m["similarity"][sel].mean()),
+            "e_m": float(m["e_m"][sel].mean()),
+            "cumulative_falls": float(m["cumulative_falls"][sel].mean()),
+        }
+    return {"phase": "fit" if phase == FIT_PHASE else "learn", "update": u + 1, "of": of,
+            "seconds": seconds, "groups": groups}
+
+
+def _progress_line(info: dict) -> str:
+    head = f"[{info['phase']} {info['update']:>3}/{info['of']}] {info['seconds']:6.2f} s"
+    parts = [f"{g}: D {v['distance_m']:.3f} S {v['similarity']:.3f} falls {v['cumulative_falls']:.0f}"
+             for g, v in info["groups"].items()]
+    if len(parts) > 4:
+        parts = parts[:2] + ["..."] + parts[-2:]
+    return head + "  " + " | ".join(parts)
+
+
+def _write_metrics(out: Path, cfg, runs: sweep.Runs, layout, demo, state_tree, step: int, F: int,
+                   timing: dict, spec) -> dict:
+    done_fit = min(step, F)
+    done_learn = max(0, step - F)
+
+    def rows(arrays, n):
+        return {f: np.asarray(arrays[f][:n]).T.round(6).tolist() for f in METRIC_FIELDS}
+
+    upd = timing["update_s"]
+    result = {
+        "config": cfg.to_dict(),
+        "completed_updates": done_learn,
+        "num_updates": cfg.learning.num_updates,
+        "runs": [
+            {"index": i, "group": runs.labels[i], "w_s": float(runs.w_s[i]), "seed": int(runs.seed[i]),
+             "baseline": bool(runs.baseline[i])}
+            for i in range(runs.count)
+        ],
+        "groups": runs.groups(),
+        "fields": list(METRIC_FIELDS),
+        "per_run": rows(state_tree["metrics"], done_learn),
+        "baseline_fit": {
+            "completed_updates": done_fit,
+            "num_updates": F,
+            "runs": [int(i) for i in np.flatnonzero(runs.baseline)],
+            "per_run": rows(state_tree["fit_metrics"], done_fit),
+        },
+        "parameters": list(layout.names),
+        "demonstration": demo.summary(),
+        "trial": {"seconds": spec.seconds, "control_steps": spec.num_control_steps,
+                  "physics_steps": spec.physics_steps},
+        "timing": {
+            "compile_and_first_update_s": timing["compile_and_first_update_s"],
+            "mean_update_s": float(np.mean(upd)) if upd else None,
+            "device": f"{jax.devices()[0].platform}:{jax.devices()[0].device_kind}",
+        },
+    }
+    tmp = out / "metrics.json.tmp"
+    tmp.write_text(json.dumps(_finite_or_null(result), allow_nan=False) + "\n")
+    tmp.replace(out / "metrics.json")  # atomic: readers never see a half-written file
+    return result
+
+
+def _finite_or_null(x):
+    """JSON has no NaN: non-finite floats become null."""
+    if isinstance(x, float):
+        return x if math.isfinite(x) else None
+    if isinstance(x, dict):
+        return {k: _finite_or_null(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_finite_or_null(v) for v in x]
+    return x
+
+
+def load_run(out_dir):
+    """(config, layout, runs, state tree) of a run directory's latest checkpoint."""
+    out = Path(out_dir)
+    if not (out / "config.yaml").exists():
+        raise ConfigError(f"{out}: not a training run directory (no config.yaml)")
+    cfg = config_lib.load(out / "config.yaml")
+    model = robot.load_model(cfg.physics)
+    walk = playback.load_motion(cfg.motion, model)
+    layout = sweep.ParameterLayout.of(walk, model, _listed_joints(cfg.motion), cfg.learning.joints,
+                                      cfg.learning.viapoints)
+    runs = sweep.Runs.of(cfg)
+    ckpt = _Checkpointer(out / "checkpoints")
+    step = ckpt.latest()
+    if step is None:
+        ckpt.close()
+        raise ConfigError(f"{out}: no checkpoint yet")
+    tree = ckpt.restore(step, _empty_state(cfg, runs, layout))
+    ckpt.close()
+    return cfg, layout, runs, jax.tree_util.tree_map(np.asarray, tree)
+
+
+def _empty_state(cfg, runs: sweep.Runs, layout) -> dict:
+    R, P = runs.count, layout.size
+    nb = int(np.sum(runs.baseline))
+    F = cfg.sweep.baseline_fit_updates if nb else 0
+    U = cfg.learning.num_updates
+    theta0 = np.tile(layout.theta0().astype(np.float32), (R, 1))
+    base_rows = np.flatnonzero(runs.baseline)
+    return {
+        "theta": theta0,
+        "cumulative_falls": np.zeros(R, np.int32),
+        "fit_theta": theta0[base_rows].copy() if F else np.zeros((0, P), np.float32),
+        "fit_falls": np.zeros(nb, np.int32),
+        "metrics": {f: np.zeros((U, R), np.float32) for f in METRIC_FIELDS},
+        "fit_metrics": {f: np.zeros((F, nb), np.float32) for f in METRIC_FIELDS},
+        "step": np.zeros((), np.int32),
+    }
+

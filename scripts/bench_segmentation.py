@@ -1,0 +1,279 @@
+"""Benchmark of motion segmentation on real people, period accuracy and speed.
+
+    JAX_PLATFORMS=cpu .venv/bin/python scripts/bench_segmentation.py [--data DIR] [--json OUT]
+
+1. Recognition: every file named in ``DIR/labels.csv`` and ``DIR/extra_labels.csv`` (DIR defaults
+   to ``../shared/data/mocap`` next to the repository) is segmented once, whole, with the default
+   :class:`~mjx_imitation.segmentation.SegmentationConfig`; frames inside rows labelled stand,
+   walk, bow, wave_right, wave_left or wave_both are scored (label ranges are inclusive and in
+   the reader's ``source_frame`` units, which are the label files' units: UTKinect frame
+   numbers, 0-based frame / row indices elsewhere). A wave_both frame counts as correct when it is
+   labelled wave_right or wave_left. For the Kinect sets (utkinect, msr3d, msrc12) files holding
+   wave_right rows are also segmented MIRRORED (``Recording.mirrored()``) and those rows scored
+   as wave_left. Prints a confusion matrix, frame-wise accuracy, per-motion recall and its mean
+   over stand/walk/bow/wave_right/wave_left, overall and per dataset.
+2. Period: on every walk / wave row, the median period tau_m the segmentation reports over the
+   row's frames against an independent estimate from the raw joint tracks: the spectral peak of
+   the forward distance between the ankles (walk: one cycle per stride) or of the waving wrist's
+   sideways position in the hip frame (waves), searched over 0.25-3 s periods.
+3. Speed: segmentation of a 10-minute, 30 Hz demonstrator recording (segment_recording, after a
+   warm-up call that compiles), as x real time, with the number of CPU cores.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import os
+import sys
+import time
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from mjx_imitation import demonstrator as dm  # noqa: E402
+from mjx_imitation import mocap, segmentation as sg  # noqa: E402
+from mjx_imitation.mocap.recording import Recording, robot_frame_np  # noqa: E402
+from mjx_imitation.skeleton import JOINT_INDEX  # noqa: E402
+
+MOTIONS = ("stand", "walk", "bow", "wave_right", "wave_left")
+EVAL = MOTIONS + ("wave_both",)
+KINECT = ("utkinect", "msr3d", "msrc12")
+
+
+def dataset_of(file: str) -> str:
+    return file.split("/")[0]
+
+
+def read_labels(data: Path) -> dict[str, list[tuple[str, int, int]]]:
+    rows: dict[str, list] = defaultdict(list)
+    for name in ("labels.csv", "extra_labels.csv"):
+        p = data / name
+        if not p.exists():
+            continue
+        with open(p, newline="") as f:
+            for r in csv.DictReader(f):
+                rows[r["file"]].append((r["motion"], int(r["start_frame"]), int(r["end_frame"])))
+    return rows
+
+
+def correct(truth: str, pred: str) -> bool:
+    if truth == "wave_both":
+        return pred in ("wave_right", "wave_left")
+    return truth == pred
+
+
+def spectral_period(x: np.ndarray, rate: float, lo: float = 0.25, hi: float = 3.0) -> float:
+    """Period (s) of the strongest spectral peak of x (detrended, Hann, zero-padded)."""
+    x = np.asarray(x, float)
+    if len(x) < 8:
+        return float("nan")
+    t = np.arange(len(x))
+    x = x - np.polyval(np.polyfit(t, x, 1), t)
+    x = x * np.hanning(len(x))
+    n = 1 << int(np.ceil(np.log2(len(x) * 16)))
+    spec = np.abs(np.fft.rfft(x, n))
+    freqs = np.fft.rfftfreq(n, 1.0 / rate)
+    band = (freqs >= 1.0 / hi) & (freqs <= 1.0 / lo)
+    if not band.any():
+        return float("nan")
+    k = np.flatnonzero(band)[np.argmax(spec[band])]
+    if 0 < k < len(spec) - 1:
+        y0, y1, y2 = spec[k - 1], spec[k], spec[k + 1]
+        den = y0 - 2 * y1 + y2
+        d = 0.5 * (y0 - y2) / den if den < 0 else 0.0
+    else:
+        d = 0.0
+    return float(1.0 / ((k + d) * (freqs[1] - freqs[0])))
+
+
+def raw_period(rec: Recording, motion: str, rate: float = 30.0) -> float:
+    """Independent period estimate from raw joint tracks (not link postures)."""
+    res = rec.resample(rate)
+    origin, rot = robot_frame_np(res.joints)
+    local = np.einsum("tij,tkj->tki", rot, res.joints - origin[:, None, :])
+    if motion == "walk":
+        sig = local[:, JOINT_INDEX["ANKLE_LEFT"], 1] - local[:, JOINT_INDEX["ANKLE_RIGHT"], 1]
+    elif motion == "wave_left":
+        sig = local[:, JOINT_INDEX["WRIST_LEFT"], 0]
+    else:  # wave_right, wave_both: the right wrist sideways
+        sig = local[:, JOINT_INDEX["WRIST_RIGHT"], 0]
+    return spectral_period(sig, rate)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--data", default=str(ROOT.parent / "shared" / "data" / "mocap"))
+    ap.add_argument("--json", help="write the summary JSON here")
+    ap.add_argument("--no-speed", action="store_true", help="skip the speed benchmark")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="override a SegmentationConfig field (ablations), e.g. window_s=2.0")
+    args = ap.parse_args(argv)
+    data = Path(args.data)
+    labels = read_labels(data)
+    if not labels:
+        print(f"no label files in {data}", file=sys.stderr)
+        return 1
+    over = {}
+    for kv in args.set:
+        k, v = kv.split("=", 1)
+        over[k] = tuple(float(x) for x in v.split(",")) if "," in v else (
+            int(v) if v.isdigit() else float(v))
+    cfg = sg.SegmentationConfig(**over)
+    print(f"config: {cfg}", file=sys.stderr)
+    t0 = time.time()
+    rep = sg.build_repertoire()
+    print(f"repertoire {rep.names} built in {time.time() - t0:.1f} s", file=sys.stderr)
+
+    conf = defaultdict(lambda: defaultdict(int))  # truth -> pred -> frames
+    per_ds = defaultdict(lambda: defaultdict(lambda: [0, 0]))  # ds -> truth -> [ok, n]
+    periods = []
+    errors = []
+    files = sorted(labels)
+    for i, file in enumerate(files):
+        rows = [r for r in labels[file] if r[0] in EVAL]
+        if not rows:
+            continue
+        path = data / file
+        if not path.exists():
+            continue
+        ds = dataset_of(file)
+        try:
+            rec = mocap.read(path)
+        except Exception as e:  # noqa: BLE001 - report and go on
+            errors.append(f"{file}: {e}")
+            continue
+        variants = [(rec, {})]
+        if ds in KINECT and any(r[0] == "wave_right" for r in rows):
+            variants.append((rec.mirrored(), {"wave_right": "wave_left"}))
+        for v, remap in variants:
+            try:
+                res = sg.segment_recording(v, rep, cfg)
+            except Exception as e:  # noqa: BLE001
+                errors.append(f"{file}{' (mirrored)' if remap else ''}: {e}")
+                continue
+            for motion, a, b in rows:
+                if remap and motion not in remap:
+                    continue
+                truth = remap.get(motion, motion)
+                sel = (res.source_frame >= a) & (res.source_frame <= b)
+                for pred in res.label[sel]:
+                    pred = pred or "none"
+                    conf[truth][pred] += 1
+                    s = per_ds[ds][truth]
+                    s[0] += int(correct(truth, pred))
+                    s[1] += 1
+                if truth in ("walk", "wave_right", "wave_left", "wave_both") and sel.sum() >= 8:
+                    p_seg = res.period[sel]
+                    tau = res.analysis["tau"]
+                    t_res = res.analysis["time"]
+                    tsel = (t_res >= res.time[sel][0]) & (t_res <= res.time[sel][-1])
+                    del p_seg
+                    p_use = tau[tsel][np.isfinite(tau[tsel])]
+                    est = np.nanmedian(p_use) if len(p_use) else float("nan")
+                    ref = raw_period(v.between_source_frames(a, b), truth)
+                    periods.append({
+                        "file": file + (" (mirrored)" if remap else ""), "motion": truth,
+                        "tau_m": None if not np.isfinite(est) else float(est),
+                        "raw": None if not np.isfinite(ref) else float(ref),
+                        "error_pct": (float(100 * abs(est / ref - 1))
+                                      if np.isfinite(est) and np.isfinite(ref) else None),
+                    })  # fmt: skip
+        print(f"[{i + 1}/{len(files)}] {file}", file=sys.stderr)
+
+    def summary(counts):
+        rec_ = {}
+        tot_ok = tot_n = 0
+        for m in EVAL:
+            ok, n = counts.get(m, (0, 0))
+            if n:
+                rec_[m] = ok / n
+            tot_ok += ok
+            tot_n += n
+        mean = [rec_[m] for m in MOTIONS if m in rec_]
+        return {
+            "frames": tot_n,
+            "accuracy": tot_ok / tot_n if tot_n else None,
+            "recall": rec_,
+            "mean_recall": float(np.mean(mean)) if mean else None,
+            "frames_per_motion": {m: counts[m][1] for m in EVAL if m in counts},
+        }
+
+    overall = defaultdict(lambda: [0, 0])
+    for ds in per_ds:
+        for m, (ok, n) in per_ds[ds].items():
+            overall[m][0] += ok
+            overall[m][1] += n
+    result = {
+        "overall": summary(overall),
+        "per_dataset": {ds: summary(per_ds[ds]) for ds in sorted(per_ds)},
+        "confusion": {t: dict(conf[t]) for t in EVAL if t in conf},
+        "errors": errors,
+    }
+    # print
+    preds = list(MOTIONS) + sorted({p for t in conf for p in conf[t]} - set(MOTIONS))
+    print("\nconfusion matrix (rows: truth, columns: predicted, frames)")
+    print(f"{'':>11}" + "".join(f"{p:>11}" for p in preds))
+    for t in EVAL:
+        if t in conf:
+            print(f"{t:>11}" + "".join(f"{conf[t].get(p, 0):>11}" for p in preds))
+    for name, s in [("overall", result["overall"])] + list(result["per_dataset"].items()):
+        rec_ = ", ".join(f"{m} {v:.3f}" for m, v in s["recall"].items())
+        print(f"{name:>10}: frames {s['frames']}, accuracy {s['accuracy']:.3f}, "
+              f"mean recall {s['mean_recall'] if s['mean_recall'] is None else round(s['mean_recall'], 3)}"
+              f" | recall: {rec_}")  # fmt: skip
+    errs = [p["error_pct"] for p in periods if p["error_pct"] is not None]
+    result["period"] = {
+        "clips": periods,
+        "compared": len(errs),
+        "no_estimate": len(periods) - len(errs),
+        "median_error_pct": float(np.median(errs)) if errs else None,
+        "mean_error_pct": float(np.mean(errs)) if errs else None,
+        "within_10pct": float(np.mean(np.asarray(errs) <= 10)) if errs else None,
+    }
+    by_m = defaultdict(list)
+    for p in periods:
+        if p["error_pct"] is not None:
+            by_m[p["motion"]].append(p["error_pct"])
+    result["period"]["median_error_pct_by_motion"] = {m: float(np.median(v)) for m, v in by_m.items()}
+    print(f"\nperiod: {len(errs)} clips compared ({len(periods) - len(errs)} without an estimate), "
+          f"median error {result['period']['median_error_pct']:.1f} %, "
+          f"within 10 %: {100 * result['period']['within_10pct']:.0f} % of clips; by motion "
+          + ", ".join(f"{m} {np.median(v):.1f} % (n={len(v)})" for m, v in by_m.items()))
+    if errors:
+        print("\nerrors:\n  " + "\n  ".join(errors))
+
+    if not args.no_speed:
+        demo = dm.demonstrate(dm.default_script() * 22, seed=1)
+        n = int(600 * 30)
+        rec = Recording(path="demo-10min", format="native", time=demo.time[:n],
+                        joints=demo.joints[:n], source_frame=np.arange(n),
+                        confidence=np.ones((n, 16)))  # fmt: skip
+        sg.segment_recording(rec, rep, cfg)  # compile
+        times = []
+        for _ in range(3):
+            t1 = time.perf_counter()
+            r = sg.segment_recording(rec, rep, cfg)
+            times.append(time.perf_counter() - t1)
+        best = min(times)
+        acc = float(np.mean(r.label == demo.label[:n]))
+        result["speed"] = {
+            "recording_s": 600.0, "rate_hz": 30.0, "seconds": best,
+            "x_real_time": 600.0 / best, "cpu_cores": os.cpu_count(),
+            "demonstrator_frame_accuracy": acc,
+        }  # fmt: skip
+        print(f"\nspeed: 10 min at 30 Hz segmented in {best:.3f} s = {600 / best:.0f}x real time "
+              f"on {os.cpu_count()} CPU cores (demonstrator frame accuracy {acc:.3f})")
+    if args.json:
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.json).write_text(json.dumps(result, indent=2) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
