@@ -1,6 +1,6 @@
 # The paper's experiment (Takahashi et al. 2015, Sec. 5.2): w_S from 0.0 to 1.0, 5 learning runs
 # each, 100 updates of M = 100 perturbed via-point sets, 10 walking steps per trial, plus the
-# conventional baseline (fitted to the demonstration by 100 x 100 = 10,000 trials, then learned
+# conventional baseline (fitted to the demonstration by 10 x 1,000 = 10,000 trials, then learned
 # with w_S = 0). Meant for the GPU: 60 runs x 101 trials = 6,060 rollouts per update.
 seed: 0
 motion: walk
@@ -24,7 +24,8 @@ sweep:
   w_s: [0.0, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0]
   runs_per_weight: 5
   baseline: true
-  baseline_fit_updates: 100
+  baseline_fit_updates: 10     # x 1000 policies = the paper's 10,000 trials
+  baseline_fit_policies: 1000
 demo:
   path: demonstrator     # the project's procedural person walking at normal speed; or a recording
   format: auto

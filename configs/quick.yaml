@@ -14,6 +14,7 @@ sweep:
   w_s: [0.0, 0.6, 1.0]
   runs_per_weight: 2
   baseline: true
-  baseline_fit_updates: 4
+  baseline_fit_updates: 2
+  baseline_fit_policies: 16
 demo:
   path: demonstrator

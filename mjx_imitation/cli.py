@@ -256,6 +256,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("dir", metavar="DIR", help="a train run directory")
     p.set_defaults(func=cmd_report)
+
+    from mjx_imitation import export, viz  # their own subcommands (heavy imports stay inside them)
+
+    export.add_parser(sub)
+    viz.add_parser(sub)
     return parser
 
 

@@ -82,14 +82,17 @@ class SweepConfig:
     runs_per_weight: learning runs per weight (different seeds).
     baseline: include the conventional method (via-points first fitted to the demonstration by
       trial and error, then learned with w_S = 0), with runs_per_weight runs.
-    baseline_fit_updates: updates of the fit (with M policies each: 100 x 100 = the paper's 10,000
-      trials), done by the same policy gradient with E = S_m (w_S = 1, no fall penalty).
+    baseline_fit_updates, baseline_fit_policies: the fit's trial-and-error budget, spent by the
+      same policy gradient with E = S_m (w_S = 1, no fall penalty): updates x policies trials.
+      The paper gives only the total (10,000 trials); 10 updates of 1,000 policies keep that total
+      and run as large batches on a GPU (100 x 100 would be the same search with smaller steps).
     """
 
     w_s: tuple = (0.0, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0)
     runs_per_weight: int = 5
     baseline: bool = True
-    baseline_fit_updates: int = 100
+    baseline_fit_updates: int = 10
+    baseline_fit_policies: int = 1000
 
 
 @dataclasses.dataclass(frozen=True)
@@ -195,6 +198,8 @@ def validate(cfg: TrainConfig) -> TrainConfig:
         (len(S.w_s) >= 1 or S.baseline, "sweep.w_s: give at least one weight (or baseline: true)"),
         (S.runs_per_weight >= 1, f"sweep.runs_per_weight: must be >= 1, got {S.runs_per_weight}"),
         (S.baseline_fit_updates >= 1, f"sweep.baseline_fit_updates: must be >= 1, got {S.baseline_fit_updates}"),
+        (S.baseline_fit_policies >= 2,
+         f"sweep.baseline_fit_policies: must be >= 2, got {S.baseline_fit_policies}"),
         (cfg.trial.walking_steps >= 1, f"trial.walking_steps: must be >= 1, got {cfg.trial.walking_steps}"),
         (E.distance_scale_m > 0, f"evaluation.distance_scale_m: must be > 0, got {E.distance_scale_m}"),
         (E.fall_penalty >= 0, f"evaluation.fall_penalty: must be >= 0, got {E.fall_penalty}"),

@@ -14,6 +14,7 @@ Data flow::
         * non-periodic modules (stand, bow): :func:`mjx_imitation.similarity.aligned_similarity`
           (Eq. 2, best over speed and time offset: a bow is time-aligned, not compared at one
           fixed speed);
+      (S here weighs links by the human's link activity in the window, config.link_weights);
       then the window's score of module m is
           score_m = S_m - activity_weight * D_m,
           D_m = 1/N sum_i | relu(sigma_h,i - activity_floor) - relu(sigma_r,i - activity_floor) |
@@ -23,7 +24,9 @@ Data flow::
       waving and walking differ mostly in which links move, and a bow starts and ends in the
       standing posture, so S alone cannot tell "standing" from "the held ends of a bow").
     --per frame--> each module's score and S are the Hann-weighted mean over the windows that
-      hold the frame; label = argmax score; period = the Hann-weighted mean of the tau_m found
+      hold the frame (a bow's score only over windows aligning the frame to its moving part,
+      config.min_coverage; periodic modules barred from locally still frames, config.still_s);
+      label = argmax score; period = the Hann-weighted mean of the tau_m found
       by those windows; phase from the nearest window (advanced to the frame).
     Every alignment grid cell is pre-computed once per call as a bank of robot postures
     (sim.sample_cycle for Eq. 4's warp, the aligned_similarity grid for non-periodic modules),
@@ -117,6 +120,23 @@ class SegmentationConfig:
         argmax of S).
       activity_floor: deviation (RMS of unit-vector differences) below which a link counts as
         still: sensor noise and sway (0.05, about 3 degrees).
+      link_weights: how Eq. 2 weighs the 11 links within a window. "human" (default): link i
+        weighs link_weight_base + relu(sigma_h,i - activity_floor), the SAME weights for every
+        module of the window, so the links the person moves decide which module matches (a
+        one-arm wave is 2 of 11 links: with equal weights the other 9 make "stand" win);
+        "union": max of the human's and the module's own link activity (per module); "none":
+        equal weights, the paper's Eq. 2.
+      link_weight_base: weight of a still link (0.05, the noise floor's scale): with no link
+        moving every weight is equal and S is Eq. 2.
+      min_coverage: a non-periodic module with a moving part (bow: its start and end hold the
+        standing posture) votes for a frame only through windows whose best alignment puts the
+        frame on that moving part (robot frames farther than activity_floor, RMS over links, from
+        both end postures), and may label the frame only when those windows hold at least this
+        fraction of the frame's window weight (0.5; 0 disables). A module without a moving part
+        (stand) is not restricted.
+      still_s: a frame where every link's RMS deviation from its mean over still_s seconds around
+        it is below activity_floor is "still", and periodic modules (which move their links
+        through the whole cycle) may not label it (0.5 s; 0 disables).
 
     Labels:
       min_segment_s: runs of one label shorter than this are merged into the neighbouring run
@@ -147,6 +167,10 @@ class SegmentationConfig:
     num_offsets: int = 17
     activity_weight: float = 1.0
     activity_floor: float = 0.05
+    link_weights: str = "human"
+    link_weight_base: float = 0.05
+    min_coverage: float = 0.5
+    still_s: float = 0.5
     min_segment_s: float = 0.5
 
     def __post_init__(self):
@@ -163,6 +187,8 @@ class SegmentationConfig:
             raise ConfigError("SegmentationConfig.speeds must be positive")
         if self.period_window_frames < 2 * math.ceil(self.min_period_s * self.rate_hz) + 2:
             raise ConfigError("SegmentationConfig.period_window_s is too short for min_period_s")
+        if self.link_weights not in ("human", "union", "none"):
+            raise ConfigError("SegmentationConfig.link_weights must be 'human', 'union' or 'none'")
         if self.num_alpha < 1 or self.num_speeds < 1 or self.num_offsets < 1:
             raise ConfigError("SegmentationConfig grid sizes must be >= 1")
 
@@ -330,7 +356,8 @@ class SegmentArrays(NamedTuple):
 
     label: [T] int32 index into ``names`` (argmax of score; -1 on frames without a vote).
     similarity: [T] Eq. 2 S of the labelled module (NaN without a vote).
-    score: [T, M] S - activity_weight * D of every module (NaN without a vote).
+    score: [T, M] S - activity_weight * D of every module (NaN without a vote, or where the
+      module may not label the frame: min_coverage, still_s).
     s: [T, M] Eq. 2 similarity of every module at its best alignment.
     period: [T] human period (s) for frames labelled with a periodic module: tau_m (the
       Hann-weighted mean over the windows holding the frame that found a period), else the human
@@ -369,6 +396,23 @@ def _window_sigma(phi, m):
     c = jnp.sum(phi * m[:, None, None], axis=0) / cnt
     d2 = jnp.sum((phi - c) ** 2, axis=-1)
     return jnp.sqrt(jnp.sum(d2 * m[:, None], axis=0) / cnt)
+
+
+def _local_max_sigma(phi, m, width: int):
+    """[T] max over links of the RMS deviation of the link posture from its local mean, over a
+    centred box of ``width`` frames (masked; cumulative sums, O(T))."""
+    mm = m[:, None, None]
+    def box(x):  # centred moving sum over the time axis
+        c = jnp.concatenate([jnp.zeros((1,) + x.shape[1:], x.dtype), jnp.cumsum(x, axis=0)])
+        t = jnp.arange(x.shape[0])
+        lo = jnp.clip(t - width // 2, 0, x.shape[0])
+        hi = jnp.clip(t - width // 2 + width, 0, x.shape[0])
+        return c[hi] - c[lo]
+    n = jnp.maximum(box(m[:, None])[:, 0], 1.0)
+    mean = box(phi * mm) / n[:, None, None]
+    sq = box(jnp.sum(phi * phi, axis=-1)[..., None] * mm)[..., 0] / n[:, None]
+    var = jnp.maximum(sq - jnp.sum(mean * mean, axis=-1), 0.0)  # [T, N]
+    return jnp.where(n > 2, jnp.sqrt(jnp.max(var, axis=-1)), jnp.inf)
 
 
 def _activity_mismatch(sig_h, sig_r, floor):
@@ -420,11 +464,7 @@ def _banks(rep: Repertoire, config: SegmentationConfig, num_frames: int):
         out_p = jax.vmap(one)(rep.cyc_phi[:n], rep.cyc_len[:n], rep.cyc_period_s[:n])
     if rep.mot_index:
         n = len(rep.mot_index)
-        if config.num_speeds == 1:
-            sp = np.array([math.sqrt(config.min_speed * config.max_speed)])
-        else:
-            sp = np.geomspace(config.min_speed, config.max_speed, config.num_speeds)
-        offs = np.array([0.5]) if config.num_offsets == 1 else np.linspace(0, 1, config.num_offsets)
+        sp, offs = _aperiodic_grid(config)
         sp = jnp.asarray(sp, jnp.float32)
         t_mid = 0.5 * (num_frames - 1) / fs
         fs_r = rep.robot_rate_hz
@@ -436,6 +476,47 @@ def _banks(rep: Repertoire, config: SegmentationConfig, num_frames: int):
 
         out_a = jax.vmap(one_a)(rep.mot_phi[:n], rep.mot_len[:n])
     return out_p, out_a
+
+
+def _aperiodic_grid(config: SegmentationConfig):
+    """The (speeds, offsets) grid of the non-periodic alignment (as aligned_similarity)."""
+    if config.num_speeds == 1:
+        sp = np.array([math.sqrt(config.min_speed * config.max_speed)])
+    else:
+        sp = np.geomspace(config.min_speed, config.max_speed, config.num_speeds)
+    offs = np.array([0.5]) if config.num_offsets == 1 else np.linspace(0, 1, config.num_offsets)
+    return sp, offs
+
+
+def _aligned_robot_frames(rep: Repertoire, config: SegmentationConfig, num_frames: int, ks, ko):
+    """Robot frame (float, clamped to the motion) that grid cell (speed ks, offset ko) [K, Ma]
+    aligns to each of the ``num_frames`` window frames: [K, Ma, W] (the bank's time map)."""
+    fs = config.rate_hz
+    sp, offs = _aperiodic_grid(config)
+    t_h = jnp.arange(num_frames, dtype=jnp.float32) / fs
+    t_mid = 0.5 * (num_frames - 1) / fs
+    n = len(rep.mot_index)
+    length = rep.mot_len[:n].astype(jnp.float32)  # [Ma]
+    centre = jnp.asarray(offs, jnp.float32)[ko] * (length - 1.0)[None, :] / rep.robot_rate_hz
+    u = (centre[..., None] + jnp.asarray(sp, jnp.float32)[ks][..., None]
+         * (t_h - t_mid)[None, None, :]) * rep.robot_rate_hz
+    return jnp.clip(u, 0.0, (length - 1.0)[None, :, None])
+
+
+def _moving_part(rep: Repertoire, floor: float):
+    """[Ma, La] bool: robot frames of each non-periodic module that are part of its MOVING part,
+    i.e. whose RMS link-posture distance to both end postures (first and last frame) exceeds
+    ``floor``; a module with no such frame (stand: one held posture) is all True."""
+    n = len(rep.mot_index)
+    phi = rep.mot_phi[:n]
+    last = rep.mot_len[:n] - 1
+    first_p = phi[:, :1]
+    last_p = jnp.take_along_axis(phi, last[:, None, None, None], axis=1)
+    def dev(ref):
+        return jnp.sqrt(jnp.mean(jnp.sum((phi - ref) ** 2, axis=-1), axis=-1))
+    mov = jnp.minimum(dev(first_p), dev(last_p)) > floor
+    mov = mov & (jnp.arange(phi.shape[1])[None, :] <= last[:, None])
+    return jnp.where(jnp.any(mov, axis=1, keepdims=True), mov, True)
 
 
 def _parabola_frac(row, k, num):
@@ -474,20 +555,37 @@ def _score_windows(phi_w, m_w, phi_pw, m_pw, rep: Repertoire, config: Segmentati
     tau = jax.vmap(per)(phi_pw, m_pw)  # [K], on the (longer) period windows
     sig_h = jax.vmap(_window_sigma)(phi_w, m_w)  # [K, N]
     count = jnp.maximum(jnp.sum(m_w, axis=1), 1.0)  # [K]
-    x = (phi_w * m_w[:, :, None, None]).reshape(num_win, -1)  # [K, W*N*3]
+    # per-link sums of Eq. 2's dot products: [N, K, W*3] x [N, C, W*3] -> [N, K, C]
+    xl = jnp.transpose(phi_w * m_w[:, :, None, None], (2, 0, 1, 3)).reshape(nl, num_win, -1)
     bank_p, bank_a = _banks(rep, config, w)
     hi = jax.lax.Precision.HIGHEST
+    a_h = jnp.maximum(sig_h - config.activity_floor, 0.0)  # [K, N] human link activity
+
+    def link_weights(sig_r):  # sig_r [M, N] -> per window and module link weights [K, M, N]
+        if config.link_weights == "none":
+            return jnp.ones((num_win, sig_r.shape[0], nl), jnp.float32)
+        a = a_h[:, None, :]
+        if config.link_weights == "union":
+            a = jnp.maximum(a, jnp.maximum(sig_r - config.activity_floor, 0.0)[None])
+        return config.link_weight_base + jnp.broadcast_to(a, (num_win, sig_r.shape[0], nl))
+
+    def weighted_s(bank, wts):  # bank [M, C', W, N, 3], wts [K, M, N] -> [K, M, C']
+        mm, cc = bank.shape[0], int(np.prod(bank.shape[1:-3]))
+        bl = jnp.transpose(bank.reshape(mm * cc, w, nl, 3), (2, 0, 1, 3)).reshape(nl, mm * cc, -1)
+        sl = jnp.matmul(xl, jnp.transpose(bl, (0, 2, 1)), precision=hi)  # [N, K, M*C']
+        sl = sl.reshape(nl, num_win, mm, cc)
+        num_ = jnp.einsum("nkmc,kmn->kmc", sl, wts, precision=hi)
+        return num_ / (count[:, None, None] * jnp.sum(wts, axis=-1)[:, :, None])
 
     num = len(rep.names)
     s_all = jnp.zeros((num_win, num), jnp.float32)
     d_all = jnp.zeros((num_win, num), jnp.float32)
     hp_all = jnp.full((num_win, num), jnp.nan, jnp.float32)
     al_all = jnp.full((num_win, num), jnp.nan, jnp.float32)
-    norm = (nl * count)[:, None]
+    u_a = None
     if bank_p is not None:
         mp, g, a = bank_p.shape[:3]
-        s = jnp.matmul(x, bank_p.reshape(mp * g * a, -1).T, precision=hi) / norm
-        s = s.reshape(num_win, mp, g, a)
+        s = weighted_s(bank_p, link_weights(rep.cyc_sigma[:mp])).reshape(num_win, mp, g, a)
         big_p = rep.cyc_period_s[:mp]
         speeds = jnp.asarray(_period_speeds(config), jnp.float32)
         # candidates: the grid speed nearest P / tau_m (when tau_m exists) and the fixed speeds
@@ -515,16 +613,18 @@ def _score_windows(phi_w, m_w, phi_pw, m_pw, rep: Repertoire, config: Segmentati
         hp_all = hp_all.at[:, idx].set(hp)
         al_all = al_all.at[:, idx].set(frac)
     if bank_a is not None:
-        ma = bank_a.shape[0]
-        s = jnp.matmul(x, bank_a.reshape(ma, -1, x.shape[1]).reshape(-1, x.shape[1]).T,
-                       precision=hi) / norm
-        s_a = jnp.max(s.reshape(num_win, ma, -1), axis=-1)
+        ma, ns, no = bank_a.shape[:3]
+        s = weighted_s(bank_a, link_weights(rep.mot_sigma[:ma]))  # [K, Ma, S*O]
+        cell = jnp.argmax(s, axis=-1)
+        s_a = jnp.max(s, axis=-1)
         d_a = _activity_mismatch(sig_h[:, None, :], rep.mot_sigma[None, :ma], config.activity_floor)
         idx = jnp.asarray(rep.mot_index)
         s_all = s_all.at[:, idx].set(s_a)
         d_all = d_all.at[:, idx].set(d_a)
+        # robot frame aligned to every window frame by the best cell: [K, Ma, W]
+        u_a = _aligned_robot_frames(rep, config, w, cell // no, cell % no)
     score = s_all - config.activity_weight * d_all
-    return tau, s_all, score, hp_all, al_all
+    return tau, s_all, score, hp_all, al_all, u_a
 
 
 @functools.partial(jax.jit, static_argnames=("config",))
@@ -549,8 +649,8 @@ def _segment_arrays(link_postures, mask, repertoire, config):
     centre = starts + (w - 1) // 2
     starts_p = np.clip(centre - (wp - 1) // 2, 0, total - wp)
     idx_p = starts_p[:, None] + np.arange(wp)[None, :]
-    tau, s_w, score_w, hp_w, al_w = _score_windows(phi_w, m_w, phi[idx_p], m[idx_p],
-                                                   repertoire, config)
+    tau, s_w, score_w, hp_w, al_w, u_a = _score_windows(phi_w, m_w, phi[idx_p], m[idx_p],
+                                                        repertoire, config)
     win_ok = jnp.sum(m_w, axis=1) >= config.min_window_valid * w
 
     # per frame: Hann-weighted mean over windows holding the frame
@@ -569,7 +669,36 @@ def _segment_arrays(link_postures, mask, repertoire, config):
     dd = jnp.where(den > 0, den, 1.0)[:, None]
     score = jnp.where(ok[:, None], spread(score_w) / dd, jnp.nan)
     s_f = jnp.where(ok[:, None], spread(s_w) / dd, jnp.nan)
-    label = jnp.where(ok, jnp.argmax(jnp.where(ok[:, None], score, 0.0), axis=1), -1)
+    if u_a is not None and config.min_coverage > 0:
+        # a non-periodic module votes for a frame only through windows whose best alignment puts
+        # the frame on the module's MOVING part; it may label the frame only when such windows
+        # hold at least min_coverage of the frame's window weight.
+        mov = _moving_part(repertoire, config.activity_floor)  # [Ma, La]
+        ui = jnp.round(u_a).astype(jnp.int32)  # [K, Ma, W]
+        cov = jax.vmap(lambda mv, u: mv[u], in_axes=(0, 1), out_axes=1)(mov, ui)
+        cov = cov.astype(phi.dtype) * jnp.where(win_ok[:, None, None], 1.0, 0.0)
+        ma = cov.shape[1]
+        wc = wt[:, None, :] * cov  # [K, Ma, W]
+        den_c = jnp.zeros((total, ma), phi.dtype).at[flat].add(
+            jnp.transpose(wc, (0, 2, 1)).reshape(-1, ma))
+        idx_a = np.asarray(repertoire.mot_index)
+        sc_a = jnp.where(win_ok[:, None], score_w[:, idx_a], 0.0)  # [K, Ma]
+        num_c = jnp.zeros((total, ma), phi.dtype).at[flat].add(
+            jnp.transpose(wc * sc_a[:, :, None], (0, 2, 1)).reshape(-1, ma))
+        frac_c = den_c / dd
+        sc_cov = jnp.where(frac_c >= config.min_coverage,
+                           num_c / jnp.where(den_c > 0, den_c, 1.0), jnp.nan)
+        score = score.at[:, idx_a].set(jnp.where(ok[:, None], sc_cov, jnp.nan))
+    if config.still_s > 0 and repertoire.cyc_index:
+        # a periodic module moves its links through the whole cycle: it may not label a frame
+        # where the human is locally still (every link's RMS deviation from its mean posture over
+        # still_s around the frame below activity_floor, i.e. within sensor noise).
+        still = _local_max_sigma(phi, m, max(1, int(round(config.still_s * fs)))) \
+            < config.activity_floor
+        idx_c = np.asarray(repertoire.cyc_index)
+        score = score.at[:, idx_c].set(jnp.where(still[:, None], jnp.nan, score[:, idx_c]))
+    label = jnp.where(ok, jnp.argmax(jnp.where(ok[:, None] & jnp.isfinite(score), score, -jnp.inf),
+                                     axis=1), -1)
     lab0 = jnp.maximum(label, 0)
     similarity = jnp.where(ok, jnp.take_along_axis(s_f, lab0[:, None], axis=1)[:, 0], jnp.nan)
 
@@ -752,7 +881,12 @@ def _min_duration(label: np.ndarray, score: np.ndarray, valid: np.ndarray, min_f
             cands.append(label[b])
         if not cands:
             break  # an isolated short run between gaps stays
-        best = max(cands, key=lambda k: np.nanmean(score[a:b, k]))
+        def run_score(k):  # mean score over the run; a module not eligible there loses
+            v = score[a:b, k]
+            v = v[np.isfinite(v)]
+            return float(v.mean()) if len(v) and len(v) * 2 >= b - a else -np.inf
+
+        best = max(cands, key=run_score)
         if best == label[a]:
             break
         label[a:b] = best

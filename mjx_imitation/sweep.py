@@ -155,13 +155,14 @@ def run_keys(seed: int, runs: Runs, phase: int, update: int):
 
 
 def make_update(mx, statics, layout: ParameterLayout, spec: rollout.RolloutSpec, target_phi,
-                cfg: TrainConfig):
+                cfg: TrainConfig, num_policies: int | None = None):
     """Build ``update(state, w_s[R], penalty_on[R], keys[R]) -> (state, UpdateMetrics)`` (jitted).
 
     penalty_on: 1.0 to subtract the fall penalty from E_L, 0.0 not to (the baseline's fit).
+    num_policies: M (default cfg.learning.num_policies; the baseline's fit uses its own).
     """
     L, E = cfg.learning, cfg.evaluation
-    M = L.num_policies
+    M = num_policies or L.num_policies
     eps = math.radians(L.epsilon_deg)
     eta = math.radians(L.eta_deg)
     pg_params = policy_gradient.KohlStoneParams(

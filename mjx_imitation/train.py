@@ -157,6 +157,7 @@ def train(source=None, out_dir=None, *, overrides=(), resume: bool = False,
     mx = mjx.put_model(model)
     statics = rollout.RobotStatics.of(model)
     update = sweep.make_update(mx, statics, layout, spec, target, cfg)
+    fit_update = sweep.make_update(mx, statics, layout, spec, target, cfg, cfg.sweep.baseline_fit_policies)
 
     R = runs.count
     base_rows = np.flatnonzero(runs.baseline)
@@ -172,10 +173,11 @@ def train(source=None, out_dir=None, *, overrides=(), resume: bool = False,
     total = F + U
     log(f"training: {R} runs ({', '.join(runs.groups())}), M = {cfg.learning.num_policies}, "
         f"{layout.size} parameters, {cfg.trial.walking_steps} steps ({spec.seconds:.1f} s) per trial, "
-        f"{total} updates = {total * R * (cfg.learning.num_policies + 1)} trials"
-        + (f" (the baseline's {F} fit updates first)" if F else ""))
+        f"{U} updates = {U * R * (cfg.learning.num_policies + 1)} trials"
+        + (f", after the baseline's fit: {F} updates of {cfg.sweep.baseline_fit_policies} trials" if F else ""))
 
-    timing = {"compile_and_first_update_s": None, "update_s": []}
+    # The first update of each phase compiles (its batch differs): timed apart from the rest.
+    timing = {"first_update_s": {}, "update_s": []}
     w_learn = jnp.asarray(runs.w_s)
     pen_learn = jnp.ones(R, jnp.float32)
     w_fit = jnp.ones(len(base_rows), jnp.float32)
@@ -188,7 +190,7 @@ def train(source=None, out_dir=None, *, overrides=(), resume: bool = False,
                 phase, u = FIT_PHASE, step
                 keys = sweep.run_keys(cfg.seed, fit_runs, FIT_PHASE, u)
                 st = sweep.RunState(jnp.asarray(state_tree["fit_theta"]), jnp.asarray(state_tree["fit_falls"]))
-                st, metrics = update(st, w_fit, pen_fit, keys)
+                st, metrics = fit_update(st, w_fit, pen_fit, keys)
                 state_tree["fit_theta"] = np.asarray(st.theta)
                 state_tree["fit_falls"] = np.asarray(st.cumulative_falls)
                 for f in METRIC_FIELDS:
@@ -207,8 +209,9 @@ def train(source=None, out_dir=None, *, overrides=(), resume: bool = False,
             step += 1
             state_tree["step"] = np.asarray(step, np.int32)
             dt = time.perf_counter() - t0
-            if timing["compile_and_first_update_s"] is None:
-                timing["compile_and_first_update_s"] = dt
+            phase_name = "fit" if phase == FIT_PHASE else "learn"
+            if phase_name not in timing["first_update_s"]:
+                timing["first_update_s"][phase_name] = dt
             else:
                 timing["update_s"].append(dt)
             info = _progress_info(phase, u, F if phase == FIT_PHASE else U, dt, metrics,
@@ -308,7 +311,7 @@ def _write_metrics(out: Path, cfg, runs: sweep.Runs, layout, demo, state_tree, s
         "trial": {"seconds": spec.seconds, "control_steps": spec.num_control_steps,
                   "physics_steps": spec.physics_steps},
         "timing": {
-            "compile_and_first_update_s": timing["compile_and_first_update_s"],
+            "first_update_of_phase_s": timing["first_update_s"],
             "mean_update_s": float(np.mean(upd)) if upd else None,
             "device": f"{jax.devices()[0].platform}:{jax.devices()[0].device_kind}",
         },

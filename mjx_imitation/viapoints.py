@@ -9,8 +9,10 @@ File format
 -----------
 JSON (``.json``) or YAML (``.yaml``/``.yml``), chosen by the file's suffix; the same keys in both::
 
-    # angles in degrees, times in seconds
+    # angles in degrees, times in seconds (or milliseconds with time_unit: ms)
     name: walk                  # optional, default: the file's stem
+    time_unit: s                # optional, default s; or ms: every time and the period are in
+                                #   milliseconds (the loader divides them by 1000)
     loop: true                  # optional, default false. A loopable cycle: after the last
                                 #   via-point the motion returns smoothly to via-point 0
     period: 1.2                 # required if loop is true, forbidden otherwise: the time at which
@@ -22,6 +24,8 @@ JSON (``.json``) or YAML (``.yaml``/``.yml``), chosen by the file's suffix; the 
     viapoints:                  # at least one; times strictly increasing
       - {time: 0.0, angles: [0.0, 10.0]}        # one angle (degrees) per entry of `joints`
       - {time: 0.6, angles: [-5.0, 35.5]}
+    metadata: {}                # optional: any mapping, not interpreted (e.g. the provenance and
+                                #   servo units of an export, mjx_imitation.export); save omits it
 
 Joints of the model that ``joints`` does not list take the value of the ``default_deg`` pose given
 to :func:`load` (zeros by default). No other keys are allowed, at the top level or in a via-point,
@@ -81,6 +85,8 @@ __all__ = [
 VELOCITY_RULES: tuple[str, ...] = ("neighbours", "zero")
 
 _TOP_KEYS = ("name", "loop", "period", "velocity_rule", "steps_per_cycle", "joints", "viapoints")
+_OPTIONAL_TOP_KEYS = ("time_unit", "metadata")  # allowed too; not listed in unknown-key messages
+TIME_UNITS: dict[str, float] = {"s": 1.0, "ms": 1000.0}  # time_unit -> file units per second
 _VIAPOINT_KEYS = ("time", "angles")
 _SUFFIXES = {".json": "json", ".yaml": "yaml", ".yml": "yaml"}
 
@@ -585,10 +591,10 @@ def _number(path, where: str, x, what: str = "a number") -> float:
     return v
 
 
-def _check_keys(path, where, data: Mapping, allowed: Sequence[str]):
+def _check_keys(path, where, data: Mapping, allowed: Sequence[str], also: Sequence[str] = ()):
     for key in data:
-        if key not in allowed:
-            near = difflib.get_close_matches(str(key), allowed, n=1)
+        if key not in allowed and key not in also:
+            near = difflib.get_close_matches(str(key), tuple(allowed) + tuple(also), n=1)
             hint = f"; did you mean {near[0]!r}?" if near else ""
             raise InputFileError(
                 path, f"unknown key {key!r} (expected {', '.join(allowed)}){hint}", where
@@ -662,7 +668,7 @@ def _parse(path: Path, data, joint_names, ranges, pose) -> ViaPointSet:
         raise InputFileError(path, "empty file (expected a mapping with joints and viapoints)")
     if not isinstance(data, Mapping):
         raise InputFileError(path, f"expected a mapping at the top level, got {_type_name(data)}")
-    _check_keys(path, None, data, _TOP_KEYS)
+    _check_keys(path, None, data, _TOP_KEYS, _OPTIONAL_TOP_KEYS)
     for key in ("joints", "viapoints"):
         if key not in data:
             raise InputFileError(path, f"missing field {key!r}")
@@ -670,6 +676,16 @@ def _parse(path: Path, data, joint_names, ranges, pose) -> ViaPointSet:
     name = data.get("name", path.stem)
     if not isinstance(name, str) or not name:
         raise InputFileError(path, f"expected a non-empty string, got {_type_name(name)}", "name")
+
+    unit = data.get("time_unit", "s")
+    if not (isinstance(unit, str) and unit in TIME_UNITS):
+        shown = repr(unit) if isinstance(unit, str) else _type_name(unit)
+        raise InputFileError(path, f"unknown unit {shown} (expected 's' or 'ms')", "time_unit")
+    per_second = TIME_UNITS[unit]
+
+    metadata = data.get("metadata", {})
+    if not isinstance(metadata, Mapping):
+        raise InputFileError(path, f"expected a mapping, got {_type_name(metadata)}", "metadata")
 
     loop = data.get("loop", False)
     if not isinstance(loop, bool):
@@ -792,6 +808,9 @@ def _parse(path: Path, data, joint_names, ranges, pose) -> ViaPointSet:
             "period",
         )
 
+    if per_second != 1.0:  # division (not * 1e-3): exact for times written as seconds * 1000
+        times = times / per_second
+        period = None if period is None else period / per_second
     return ViaPointSet(
         times=times,
         angles=np.deg2rad(angles_deg),

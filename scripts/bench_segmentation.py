@@ -43,7 +43,7 @@ from mjx_imitation.skeleton import JOINT_INDEX  # noqa: E402
 
 MOTIONS = ("stand", "walk", "bow", "wave_right", "wave_left")
 EVAL = MOTIONS + ("wave_both",)
-KINECT = ("utkinect", "msr3d", "msrc12")
+KINECT = ("utkinect", "msr_action3d", "msrc12")  # dataset folders of Kinect-style sets
 
 
 def dataset_of(file: str) -> str:
@@ -122,8 +122,15 @@ def main(argv=None) -> int:
     over = {}
     for kv in args.set:
         k, v = kv.split("=", 1)
-        over[k] = tuple(float(x) for x in v.split(",")) if "," in v else (
-            int(v) if v.isdigit() else float(v))
+        if "," in v:
+            over[k] = tuple(float(x) for x in v.split(","))
+        elif v.isdigit():
+            over[k] = int(v)
+        else:
+            try:
+                over[k] = float(v)
+            except ValueError:  # a string option, e.g. link_weights=none
+                over[k] = v
     cfg = sg.SegmentationConfig(**over)
     print(f"config: {cfg}", file=sys.stderr)
     t0 = time.time()

@@ -54,6 +54,20 @@ def test_default_script_accuracy_and_order(rep, default_demo):
     acc = np.mean(res.label == default_demo.label)
     assert acc >= 0.90, acc
     order = [s.motion for s in res.segments]
+    # The bow module counts only for frames its MOVING part covers (min_coverage): the upright
+    # standing-still end of the demonstrator's bow segment may come out as a short stand run
+    # after the bow. Allow exactly that, and check the person is upright there.
+    segs = list(res.segments)
+    k = order.index("bow")
+    if k + 2 < len(order) and order[k + 1] == "stand" and order[k + 2] == "wave_left":
+        st = segs[k + 1]
+        assert st.end - st.start <= 1.5, st
+        sel = (default_demo.time >= st.start) & (default_demo.time <= st.end)
+        j = {n: i for i, n in enumerate(__import__("mjx_imitation").skeleton.JOINT_NAMES)}
+        trunk = default_demo.joints[sel, j["SHOULDER_CENTER"]] - default_demo.joints[sel, j["HIP_CENTER"]]
+        lean = np.degrees(np.arccos(trunk[:, 2] / np.linalg.norm(trunk, axis=1)))
+        assert np.all(lean < 8.0), lean.max()
+        order = order[: k + 1] + order[k + 2 :]
     assert order == ["stand", "wave_right", "walk", "bow", "wave_left", "stand"], order
     walk = [s for s in res.segments if s.motion == "walk"][0]
     assert walk.period == pytest.approx(1.1, rel=0.1)

@@ -1,0 +1,161 @@
+"""Trainer throughput: one update of a sweep, timed, next to plain mjx.step at the same batch.
+
+    python scripts/bench_train.py [--config configs/paper.yaml] [--updates 3] [--full] [--json OUT]
+
+It builds exactly what `mjx-imitation train` builds (demonstration, layout, the batched update of
+mjx_imitation.sweep), runs `--updates` learning updates of every run (after one warm-up update
+that compiles), and reports seconds per update and physics steps per second. `--full` runs the
+whole sweep (the baseline's fit updates on its runs, then all learning updates on every run) and
+times it end to end. Plain `jax.vmap(mjx.step)` under `lax.scan` at batch R x (M + 1) with the
+same trial length gives the ceiling; `mujoco.rollout` on all host cores the CPU reference.
+Checkpoints and metrics files are not written (that is the trainer's I/O, not its compute).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from mjx_imitation import cli  # noqa: E402
+
+cli._quiet_imports()
+
+import jax  # noqa: E402
+import jax.numpy as jnp  # noqa: E402
+import numpy as np  # noqa: E402
+
+from mjx_imitation import bench, config, playback, robot, rollout, sweep, train  # noqa: E402
+from mjx_imitation import demonstration as demo_lib  # noqa: E402
+from mjx_imitation._mjx import mjx  # noqa: E402
+
+
+def _full_sweep(cfg, run_dir) -> float:
+    t0 = time.perf_counter()
+    train.train(cfg, Path(run_dir), write_report=False, log=print)
+    return time.perf_counter() - t0
+
+
+def _full_only(cfg, args) -> int:
+    with tempfile.TemporaryDirectory() as tmp:
+        wall = _full_sweep(cfg, args.run_dir or Path(tmp) / "run")
+    result = {"device": f"{jax.devices()[0].platform}:{jax.devices()[0].device_kind}",
+              "config": args.config, "overrides": args.set, "sweep_wall_s": wall}
+    print(json.dumps(result, indent=2))
+    if args.json:
+        Path(args.json).write_text(json.dumps(result, indent=2) + "\n")
+    return 0
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--config", default=str(ROOT / "configs" / "paper.yaml"))
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    ap.add_argument("--updates", type=int, default=3, help="timed learning updates (after a warm-up)")
+    ap.add_argument("--full", action="store_true", help="also run and time the whole sweep")
+    ap.add_argument("--only-full", action="store_true", help="only run and time the whole sweep")
+    ap.add_argument("--run-dir", help="keep the --full run here (default: a temporary directory)")
+    ap.add_argument("--no-mujoco-c", action="store_true")
+    ap.add_argument("--json", help="write the results here")
+    args = ap.parse_args()
+
+    cfg = config.load(args.config, args.set)
+    if args.only_full:
+        return _full_only(cfg, args)
+    physics = cfg.physics
+    model = robot.load_model(physics)
+    walk = playback.load_motion(cfg.motion, model)
+    layout = sweep.ParameterLayout.of(walk, model, train._listed_joints(cfg.motion), cfg.learning.joints,
+                                      cfg.learning.viapoints)
+    runs = sweep.Runs.of(cfg)
+    spec = rollout.RolloutSpec.from_seconds(playback.default_seconds(walk, cfg.trial.walking_steps), physics)
+    with tempfile.TemporaryDirectory() as tmp:
+        demo = train.prepare_demonstration(cfg, Path(tmp), walk, print)
+    target = demo_lib.target_sequence(demo.cycle, demo.robot_period_s, spec.num_control_steps, spec.control_dt)
+    mx = mjx.put_model(model)
+    statics = rollout.RobotStatics.of(model)
+    update = sweep.make_update(mx, statics, layout, spec, target, cfg)
+
+    R, M = runs.count, cfg.learning.num_policies
+    batch = R * (M + 1)
+    steps_per_update = batch * spec.physics_steps
+    state = sweep.RunState(jnp.tile(jnp.asarray(layout.theta0(), jnp.float32), (R, 1)), jnp.zeros(R, jnp.int32))
+    w = jnp.asarray(runs.w_s)
+    pen = jnp.ones(R, jnp.float32)
+    print(f"{R} runs x {M + 1} trials = {batch} rollouts of {spec.physics_steps} physics steps per update")
+
+    t0 = time.perf_counter()
+    state, metrics = update(state, w, pen, sweep.run_keys(cfg.seed, runs, 1, 0))
+    jax.block_until_ready(metrics)
+    compile_s = time.perf_counter() - t0
+    print(f"compile + first update: {compile_s:.1f} s")
+    times = []
+    keys = [jax.block_until_ready(sweep.run_keys(cfg.seed, runs, 1, u)) for u in range(1, args.updates + 1)]
+    for u in range(1, args.updates + 1):
+        t0 = time.perf_counter()
+        state, metrics = update(state, w, pen, keys[u - 1])
+        jax.block_until_ready(metrics)
+        times.append(time.perf_counter() - t0)
+        print(f"update {u}: {times[-1]:.3f} s")
+    per_update = float(np.median(times))
+    trainer_sps = steps_per_update / per_update
+
+    # The ceiling: plain vmapped mjx.step at the same batch and trial length.
+    start, _ = jax.jit(jax.vmap(lambda th: rollout.commands_for(layout.viaset(th), spec)))(
+        jnp.tile(jnp.asarray(layout.theta0(), jnp.float32), (batch, 1)))
+    data0 = jax.jit(jax.vmap(lambda q: rollout.initial_data(mx, statics, q)))(start)
+
+    def plain(d):
+        def body(d, _):
+            return jax.vmap(lambda x: mjx.step(mx, x))(d), None
+
+        d, _ = jax.lax.scan(body, d, None, length=spec.physics_steps)
+        return d.qpos[:, 0]
+
+    plain_s = bench._time(jax.jit(plain), data0, repeats=1)
+    mjx_step_sps = steps_per_update / plain_s
+    print(f"plain mjx.step at batch {batch}: {plain_s:.3f} s -> {mjx_step_sps:,.0f} steps/s")
+
+    F = cfg.sweep.baseline_fit_updates if cfg.sweep.baseline else 0
+    nb = int(np.sum(runs.baseline))
+    Mf = cfg.sweep.baseline_fit_policies
+    sweep_steps = cfg.learning.num_updates * steps_per_update + F * nb * (Mf + 1) * spec.physics_steps
+    result = {
+        "device": f"{jax.devices()[0].platform}:{jax.devices()[0].device_kind}",
+        "config": args.config, "overrides": args.set,
+        "runs": R, "policies": M, "rollouts_per_update": batch, "physics_steps_per_trial": spec.physics_steps,
+        "compile_and_first_update_s": compile_s, "update_s": per_update,
+        "trainer_sps": trainer_sps, "mjx_step_sps": mjx_step_sps,
+        "trainer_fraction_of_mjx_step": trainer_sps / mjx_step_sps,
+        "sweep_physics_steps": sweep_steps,
+        # The fit's batch (nb x (Mf + 1)) is of the same order as the learning batch: same rate assumed.
+        "sweep_estimated_s": sweep_steps / trainer_sps,
+    }
+    if not args.no_mujoco_c:
+        from mjx_imitation import bench as b
+
+        n = min(batch, 2000)
+        st, cmds = jax.jit(jax.vmap(lambda th: rollout.commands_for(layout.viaset(th), spec)))(
+            jnp.tile(jnp.asarray(layout.theta0(), jnp.float32), (n, 1)))
+        result["mujoco_c_sps"] = b._bench_mujoco_c(model, np.asarray(st), np.asarray(cmds), spec)
+        result["mujoco_c_threads"] = os.cpu_count()
+        print(f"mujoco.rollout ({os.cpu_count()} threads, batch {n}): {result['mujoco_c_sps']:,.0f} steps/s")
+    if args.full:
+        with tempfile.TemporaryDirectory() as tmp:
+            result["sweep_wall_s"] = _full_sweep(cfg, args.run_dir or Path(tmp) / "run")
+        print(f"whole sweep: {result['sweep_wall_s']:.1f} s")
+    print(json.dumps(result, indent=2))
+    if args.json:
+        Path(args.json).write_text(json.dumps(result, indent=2) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
