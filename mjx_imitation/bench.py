@@ -35,7 +35,7 @@ def _time(fn, *args, repeats: int = 2):
     return best
 
 
-def run(batch: int = 64, seconds: float = 1.0, physics: robot.PhysicsConfig | None = None,
+def run(batch: int = 32, seconds: float = 1.0, physics: robot.PhysicsConfig | None = None,
         mujoco_c: bool = True, progress=print) -> dict:
     """Measure the three throughputs; returns the ``bench`` JSON dict."""
     physics = physics or robot.PhysicsConfig()

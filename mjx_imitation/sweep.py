@@ -155,11 +155,16 @@ def run_keys(seed: int, runs: Runs, phase: int, update: int):
 
 
 def make_update(mx, statics, layout: ParameterLayout, spec: rollout.RolloutSpec, target_phi,
-                cfg: TrainConfig, num_policies: int | None = None):
+                cfg: TrainConfig, num_policies: int | None = None, *, placement=None):
     """Build ``update(state, w_s[R], penalty_on[R], keys[R]) -> (state, UpdateMetrics)`` (jitted).
 
     penalty_on: 1.0 to subtract the fall penalty from E_L, 0.0 not to (the baseline's fit).
     num_policies: M (default cfg.learning.num_policies; the baseline's fit uses its own).
+    placement: a :class:`mjx_imitation.devices.Placement` to shard the runs over several devices
+      (None, the default: one device, plain ``jax.jit``). Sharded, the update takes host or device
+      arrays with any number of runs R, pads R to a multiple of the device count with copies of the
+      last run, runs each device's runs with ``shard_map`` (every run's M + 1 trials on one device,
+      no cross-device reduction) and returns numpy arrays with the R runs (the padding dropped).
     """
     L, E = cfg.learning, cfg.evaluation
     M = num_policies or L.num_policies
@@ -202,6 +207,16 @@ def make_update(mx, statics, layout: ParameterLayout, spec: rollout.RolloutSpec,
         return new_state.theta, cumulative, metrics
 
     batched = jax.vmap(run_update)  # over runs
+
+    if placement is not None:
+        sharded = placement.shard_runs(batched)
+
+        def sharded_update(state: RunState, w_s, penalty_on, keys):
+            theta, cumulative, metrics = sharded(state.theta, state.cumulative_falls, w_s, penalty_on, keys)
+            return RunState(theta, cumulative), metrics
+
+        sharded_update.placement = placement
+        return sharded_update
 
     @jax.jit
     def update(state: RunState, w_s, penalty_on, keys):

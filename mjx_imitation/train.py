@@ -31,7 +31,7 @@ import numpy as np
 
 from mjx_imitation import config as config_lib
 from mjx_imitation import demonstration as demo_lib
-from mjx_imitation import playback, robot, rollout, sweep
+from mjx_imitation import devices, playback, robot, rollout, sweep
 from mjx_imitation._mjx import mjx
 from mjx_imitation.errors import ConfigError
 
@@ -53,7 +53,8 @@ def _prepare_out_dir(cfg, out: Path, resume: bool) -> bool:
                               "or choose another --out")
         old = config_lib.load(stored).to_dict()
         new = cfg.to_dict()
-        diff = sorted(_diff_keys(old, new))
+        # `devices` changes where the runs are computed, not what they compute: it may differ.
+        diff = sorted(k for k in _diff_keys(old, new) if k != "devices")
         if diff:
             raise ConfigError(f"{out}: cannot resume, the config differs from the stored one at: "
                               + ", ".join(diff))
@@ -100,7 +101,8 @@ class _Checkpointer:
         self._ocp = ocp
         self.manager = ocp.CheckpointManager(
             directory.resolve(),
-            options=ocp.CheckpointManagerOptions(max_to_keep=2, create=True, enable_async_checkpointing=False),
+            options=ocp.CheckpointManagerOptions(max_to_keep=2, create=True, enable_async_checkpointing=False,
+                                                 **devices.checkpoint_options()),
         )
 
     def latest(self):
@@ -139,7 +141,11 @@ def train(source=None, out_dir=None, *, overrides=(), resume: bool = False,
         raise ConfigError("train: an output directory is required (--out DIR)")
     cfg = config_lib.load(source, overrides)
     _check_demo(cfg)
-    out = Path(out_dir)
+    # The devices (jax.distributed first, when the environment asks): a ConfigError before compiling.
+    placement = devices.placement_for(cfg.devices)
+    # Several processes: process 0 writes out_dir, the others a scratch copy (devices.py).
+    out = Path(out_dir) if devices.is_primary() else devices.scratch_dir(out_dir)
+    write_report = write_report and devices.is_primary()
     resuming = _prepare_out_dir(cfg, out, resume)
 
     physics = cfg.physics
@@ -153,11 +159,10 @@ def train(source=None, out_dir=None, *, overrides=(), resume: bool = False,
     spec = rollout.RolloutSpec.from_seconds(playback.default_seconds(walk, cfg.trial.walking_steps), physics)
     demo = prepare_demonstration(cfg, out, walk, log)
     target = demo_lib.target_sequence(demo.cycle, demo.robot_period_s, spec.num_control_steps, spec.control_dt)
+    target = devices.broadcast_from_primary(target)  # every process computes with process 0's
 
-    mx = mjx.put_model(model)
-    statics = rollout.RobotStatics.of(model)
-    update = sweep.make_update(mx, statics, layout, spec, target, cfg)
-    fit_update = sweep.make_update(mx, statics, layout, spec, target, cfg, cfg.sweep.baseline_fit_policies)
+    update = _compiled_update(cfg, model, layout, spec, target, cfg.learning.num_policies, placement)
+    fit_update = _compiled_update(cfg, model, layout, spec, target, cfg.sweep.baseline_fit_policies, placement)
 
     R = runs.count
     base_rows = np.flatnonzero(runs.baseline)
@@ -170,6 +175,9 @@ def train(source=None, out_dir=None, *, overrides=(), resume: bool = False,
         state_tree = jax.tree_util.tree_map(np.asarray, ckpt.restore(ckpt.latest(), state_tree))
         step = int(state_tree["step"])
         log(f"resumed {out} at update {step} of {F + U}")
+    if jax.process_count() > 1:  # every process starts from process 0's state (its checkpoint)
+        state_tree = devices.broadcast_from_primary(state_tree)
+        step = int(state_tree["step"])
     total = F + U
     log(f"training: {R} runs ({', '.join(runs.groups())}), M = {cfg.learning.num_policies}, "
         f"{layout.size} parameters, {cfg.trial.walking_steps} steps ({spec.seconds:.1f} s) per trial, "
@@ -177,7 +185,7 @@ def train(source=None, out_dir=None, *, overrides=(), resume: bool = False,
         + (f", after the baseline's fit: {F} updates of {cfg.sweep.baseline_fit_policies} trials" if F else ""))
 
     # The first update of each phase compiles (its batch differs): timed apart from the rest.
-    timing = {"first_update_s": {}, "update_s": []}
+    timing = {"first_update_s": {}, "update_s": [], "devices": devices.describe(placement)}
     w_learn = jnp.asarray(runs.w_s)
     pen_learn = jnp.ones(R, jnp.float32)
     w_fit = jnp.ones(len(base_rows), jnp.float32)
@@ -242,6 +250,23 @@ def train(source=None, out_dir=None, *, overrides=(), resume: bool = False,
     return metrics_json
 
 
+_UPDATES: dict = {}
+
+
+def _compiled_update(cfg, model, layout, spec, target, num_policies, placement=None):
+    """sweep.make_update, memoised on everything that defines the program, so launches in one
+    process (a notebook, the tests, a resume) share compiled code instead of recompiling."""
+    target_np = np.asarray(target)
+    key = (cfg.physics, cfg.motion, spec, cfg.learning, cfg.evaluation, layout.names, num_policies,
+           target_np.shape, hash(target_np.tobytes()), None if placement is None else placement.key)
+    if key not in _UPDATES:
+        mx = mjx.put_model(model)
+        statics = rollout.RobotStatics.of(model)
+        _UPDATES[key] = sweep.make_update(mx, statics, layout, spec, target, cfg, num_policies,
+                                          placement=placement)
+    return _UPDATES[key]
+
+
 def _listed_joints(motion: str) -> list[str]:
     import yaml
 
@@ -304,7 +329,7 @@ def _write_metrics(out: Path, cfg, runs: sweep.Runs, layout, demo, state_tree, s
             "completed_updates": done_fit,
             "num_updates": F,
             "runs": [int(i) for i in np.flatnonzero(runs.baseline)],
-            "per_run": rows(state_tree["fit_metrics"], done_fit),
+            "per_run": rows(state_tree["fit_metrics"], done_fit) if F else {f: [] for f in METRIC_FIELDS},
         },
         "parameters": list(layout.names),
         "demonstration": demo.summary(),
@@ -314,6 +339,7 @@ def _write_metrics(out: Path, cfg, runs: sweep.Runs, layout, demo, state_tree, s
             "first_update_of_phase_s": timing["first_update_s"],
             "mean_update_s": float(np.mean(upd)) if upd else None,
             "device": f"{jax.devices()[0].platform}:{jax.devices()[0].device_kind}",
+            "devices": timing.get("devices"),
         },
     }
     tmp = out / "metrics.json.tmp"
@@ -355,19 +381,21 @@ def load_run(out_dir):
 
 
 def _empty_state(cfg, runs: sweep.Runs, layout) -> dict:
-    R, P = runs.count, layout.size
+    """The checkpointed state of a run at update 0. The baseline's fit entries exist only when
+    there is a baseline (orbax cannot save zero-size arrays)."""
+    R = runs.count
     nb = int(np.sum(runs.baseline))
     F = cfg.sweep.baseline_fit_updates if nb else 0
     U = cfg.learning.num_updates
     theta0 = np.tile(layout.theta0().astype(np.float32), (R, 1))
-    base_rows = np.flatnonzero(runs.baseline)
-    return {
+    tree = {
         "theta": theta0,
         "cumulative_falls": np.zeros(R, np.int32),
-        "fit_theta": theta0[base_rows].copy() if F else np.zeros((0, P), np.float32),
-        "fit_falls": np.zeros(nb, np.int32),
         "metrics": {f: np.zeros((U, R), np.float32) for f in METRIC_FIELDS},
-        "fit_metrics": {f: np.zeros((F, nb), np.float32) for f in METRIC_FIELDS},
         "step": np.zeros((), np.int32),
     }
-
+    if F:
+        tree["fit_theta"] = theta0[np.flatnonzero(runs.baseline)].copy()
+        tree["fit_falls"] = np.zeros(nb, np.int32)
+        tree["fit_metrics"] = {f: np.zeros((F, nb), np.float32) for f in METRIC_FIELDS}
+    return tree

@@ -1,9 +1,13 @@
-"""`make demo`: the main job on data the project makes itself.
+"""`make demo`: the main job, end to end, on data the project makes itself (CPU is fine).
 
-1. Plays the robot's five repertoire motions (MuJoCo C) and the stock walk in MJX, and prints
-   what each did.
-Later stages (segmentation of the procedural demonstrator, learning, pictures) are added as they
-land; see README.md.
+1. The robot plays its five repertoire motions (MuJoCo C) and the stock walk in MJX.
+2. The procedural demonstrator performs stand -> wave right -> walk -> bow -> wave left -> stand
+   (a person of human proportions with sensor-like noise, written in the native format); the
+   recording is segmented and recognised, and compared with the demonstrator's ground truth.
+3. A small w_S sweep (configs/quick.yaml) learns the walk biased by the demonstrated walk, and the
+   report draws the paper's Figs. 11-14 and report.md.
+4. Everything is logged to a rerun recording (.rrd) to look at with `rerun out/demo/demo.rrd`.
+Outputs go to out/demo/; running it again resumes the training run instead of starting over.
 """
 
 from __future__ import annotations
@@ -20,31 +24,92 @@ from mjx_imitation import cli  # noqa: E402  (quiet MJX import first)
 
 cli._quiet_imports()
 
-from mjx_imitation import playback  # noqa: E402
+import numpy as np  # noqa: E402
+
+from mjx_imitation import demonstrator, mocap, playback, plots, segmentation, train  # noqa: E402
 
 OUT = ROOT / "out" / "demo"
 
 
-def main() -> int:
-    OUT.mkdir(parents=True, exist_ok=True)
-    print("== 1. The repertoire on the simulated robot (MuJoCo C)")
+def _step(title: str) -> float:
+    print(f"\n== {title}", flush=True)
+    return time.perf_counter()
+
+
+def play_repertoire() -> list[dict]:
     results = []
     for name in playback.repertoire_names():
-        seconds = 10.0 if name == "stand" else None
-        r = playback.play(name, seconds=seconds, engine="mujoco")
+        r = playback.play(name, seconds=10.0 if name == "stand" else None, engine="mujoco")
         results.append(r)
         steps = f", {r['steps']} steps" if r["steps"] is not None else ""
+        fell = f"FELL at {r['fall_time_s']:.2f} s" if r["fell"] else "did not fall"
         print(f"  {name:<11} {r['sim_seconds']:5.1f} s: moved {r['distance_m']:+.3f} m, heading "
-              f"{r['heading_deg']:+5.1f} deg{steps}, {'FELL at %.2f s' % r['fall_time_s'] if r['fell'] else 'did not fall'}")
-    print("== 2. The stock walk in MJX (JAX; compiles once, then runs)")
-    t0 = time.perf_counter()
+              f"{r['heading_deg']:+5.1f} deg{steps}, {fell}")
     r = playback.play("walk", steps=10, engine="mjx")
     results.append(r)
-    print(f"  walk (mjx)  {r['sim_seconds']:5.1f} s: walked {r['distance_m']:.3f} m in {r['steps']} steps, heading "
-          f"{r['heading_deg']:+.1f} deg, {'FELL' if r['fell'] else 'did not fall'} ({time.perf_counter() - t0:.0f} s wall)")
+    print(f"  walk (MJX)  {r['sim_seconds']:5.1f} s: walked {r['distance_m']:.3f} m in {r['steps']} steps, "
+          f"heading {r['heading_deg']:+.1f} deg, {'FELL' if r['fell'] else 'did not fall'}")
     (OUT / "play.json").write_text(json.dumps(results, indent=2) + "\n")
-    print(f"wrote {OUT / 'play.json'}")
-    return 0 if not any(x["fell"] for x in results) else 1
+    return results
+
+
+def segment_demonstration() -> Path:
+    demo = demonstrator.demonstrate(demonstrator.default_script(), seed=0)
+    path, labels = demonstrator.write(OUT / "demonstration.csv", demo)
+    print(f"  recording: {path} ({len(demo.time)} frames, {demo.time[-1]:.1f} s; ground truth {labels.name})")
+    rec = mocap.read(path)
+    res = segmentation.segment_recording(rec, segmentation.build_repertoire())
+    (OUT / "segmentation.json").write_text(json.dumps(res.to_json(), indent=2) + "\n")
+    for s in res.segments:
+        extra = f", period {s.period:.2f} s" if s.period is not None else ""
+        print(f"  {s.start:6.2f}-{s.end:6.2f} s  {s.motion:<11} S = {s.similarity:.3f}{extra}")
+    truth = np.asarray(demo.label)[demo.valid] if hasattr(demo, "valid") else np.asarray(demo.label)
+    n = min(len(truth), len(res.label))
+    accuracy = float(np.mean(np.asarray(res.label[:n]) == truth[:n]))
+    print(f"  frame-wise agreement with the demonstrator's ground truth: {100 * accuracy:.1f}%")
+    plots.plot_segmentation([res], OUT / "segmentation.png", titles=["procedural demonstrator"])
+    return path
+
+
+def learn() -> Path:
+    run = OUT / "run"
+    train.train(ROOT / "configs" / "quick.yaml", run, resume=True)
+    return run
+
+
+def log_rerun(recording: Path, run: Path) -> Path | None:
+    try:
+        from mjx_imitation import viz
+
+        out = OUT / "demo.rrd"
+        viz.save([recording, run], out)
+        return out
+    except Exception as err:  # the viewer is optional: say why and carry on
+        print(f"  rerun recording skipped: {err}")
+        return None
+
+
+def main() -> int:
+    OUT.mkdir(parents=True, exist_ok=True)
+    t0 = _step("1. The robot's repertoire (MuJoCo C), and the stock walk in MJX (compiles once)")
+    results = play_repertoire()
+    print(f"  ({time.perf_counter() - t0:.0f} s)")
+    t0 = _step("2. Segmentation and recognition of a demonstration by the procedural demonstrator")
+    recording = segment_demonstration()
+    print(f"  ({time.perf_counter() - t0:.0f} s)")
+    t0 = _step("3. Learning to walk biased by the demonstration: a small w_S sweep (configs/quick.yaml)")
+    run = learn()
+    print(f"  ({time.perf_counter() - t0:.0f} s)")
+    t0 = _step("4. A rerun recording of the demonstration, its segmentation and the learned walks")
+    rrd = log_rerun(recording, run)
+    print(f"  ({time.perf_counter() - t0:.0f} s)")
+    print("\n== Where to look")
+    for p in [OUT / "play.json", OUT / "segmentation.json", OUT / "segmentation.png",
+              run / "report.md", *sorted(run.glob("fig*.png")), run / "metrics.json"]:
+        print(f"  {p}")
+    if rrd:
+        print(f"  {rrd}   (open with: .venv/bin/rerun {rrd})")
+    return 0 if not any(r["fell"] for r in results) else 1
 
 
 if __name__ == "__main__":

@@ -1,6 +1,7 @@
-# Wave the right hand: the right arm is raised sideways and up (shoulder roll 135), the elbow bends
-# toward the head so the forearm points up, and the forearm swings side to side (elbow 15..75).
-# A loopable cycle of 0.8 s; the legs keep the stance.
+# Wave the right hand: the right upper arm is raised sideways and up (shoulder roll 135 deg, 45 deg
+# above horizontal) and the elbow (which bends in the frontal plane, toward the midline) swings the
+# forearm up and down around horizontal: elbow 15..75 deg puts the forearm 30 deg above to 30 deg
+# below horizontal, pointing away from the body. A loopable cycle of 0.8 s; the legs keep the stance.
 name: wave_right
 loop: true
 period: 0.8

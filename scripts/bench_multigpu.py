@@ -1,0 +1,195 @@
+"""The sweep on 1, 2 and 4 GPUs (whatever jax.devices() has): seconds per update, the whole sweep's
+wall time, physics steps per second, and the scaling efficiency.
+
+    python scripts/bench_multigpu.py [--config configs/paper.yaml] [--set KEY=VALUE ...]
+        [--counts 1,2,4] [--updates 3] [--sweep] [--merge PREVIOUS.json ...] [--json OUT]
+
+For every device count n (``devices: n``, the run axis sharded over n devices by
+mjx_imitation.devices; n = 1 is the plain one-device trainer):
+
+1. with ``--sweep``: the whole sweep, exactly as ``mjx-imitation train --devices n`` runs it (the
+   baseline's fit, then every learning update; checkpoints and metrics.json into a temporary
+   directory, no report), wall time from the call to its return, compilation included; the
+   per-update seconds of both phases come from its progress callback;
+2. ``--updates`` learning updates of every run (after one that compiles, or none when the sweep
+   already compiled the program: train memoises it), timed like the trainer's loop does them (state
+   to the devices, update, state and metrics back to the host).
+
+Scaling efficiency at n = t(1) / (n t(n)) for the update and for the sweep (speedup t(1) / t(n)).
+``--merge`` folds in results of earlier calls (one count per call when the sweep takes long), for
+the same config and device kind. Prints the JSON; ``--json`` writes it too.
+
+On CPU it runs with fake devices:
+    XLA_FLAGS=--xla_force_host_platform_device_count=4 JAX_PLATFORMS=cpu python scripts/bench_multigpu.py \
+        --config configs/quick.yaml --set trial.walking_steps=1 ... --sweep
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from mjx_imitation import cli  # noqa: E402
+
+cli._quiet_imports()
+
+import jax  # noqa: E402
+import jax.numpy as jnp  # noqa: E402
+import numpy as np  # noqa: E402
+
+from mjx_imitation import config, devices, playback, robot, rollout, sweep, train  # noqa: E402
+from mjx_imitation import demonstration as demo_lib  # noqa: E402
+
+
+def _setup(cfg):
+    model = robot.load_model(cfg.physics)
+    walk = playback.load_motion(cfg.motion, model)
+    layout = sweep.ParameterLayout.of(walk, model, train._listed_joints(cfg.motion), cfg.learning.joints,
+                                      cfg.learning.viapoints)
+    runs = sweep.Runs.of(cfg)
+    spec = rollout.RolloutSpec.from_seconds(playback.default_seconds(walk, cfg.trial.walking_steps), cfg.physics)
+    with tempfile.TemporaryDirectory() as tmp:
+        demo = train.prepare_demonstration(cfg, Path(tmp), walk, lambda m: None)
+    target = demo_lib.target_sequence(demo.cycle, demo.robot_period_s, spec.num_control_steps, spec.control_dt)
+    return model, layout, runs, spec, target
+
+
+def _time_updates(cfg, n, updates, setup, compiled_before):
+    """Seconds per learning update on n devices, timed as train.train's loop runs one."""
+    model, layout, runs, spec, target = setup
+    placement = devices.placement_for(n)
+    update = train._compiled_update(cfg, model, layout, spec, target, cfg.learning.num_policies, placement)
+    R = runs.count
+    theta = np.tile(layout.theta0().astype(np.float32), (R, 1))
+    falls = np.zeros(R, np.int32)
+    w, pen = jnp.asarray(runs.w_s), jnp.ones(R, jnp.float32)
+
+    def one(u):
+        nonlocal theta, falls
+        keys = sweep.run_keys(cfg.seed, runs, train.LEARN_PHASE, u)
+        st, metrics = update(sweep.RunState(jnp.asarray(theta), jnp.asarray(falls)), w, pen, keys)
+        theta, falls = np.asarray(st.theta), np.asarray(st.cumulative_falls)
+        for f in train.METRIC_FIELDS:
+            np.asarray(getattr(metrics, f))
+
+    t0 = time.perf_counter()
+    one(0)
+    first = time.perf_counter() - t0
+    times = []
+    for u in range(1, updates + 1):
+        t0 = time.perf_counter()
+        one(u)
+        times.append(time.perf_counter() - t0)
+    return {"first_update_s": first, "first_update_compiled": not compiled_before,
+            "update_s": float(np.median(times)) if times else None, "update_s_all": times}
+
+
+def _sweep(cfg, n, run_dir=None):
+    """The whole sweep on n devices, as `mjx-imitation train --devices n` runs it."""
+    per_phase = {"fit": [], "learn": []}
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(run_dir) / f"devices_{n}" if run_dir else Path(tmp) / "run"
+        t0 = time.perf_counter()
+        train.train(cfg, out, overrides=[f"devices={n}"], write_report=False, log=lambda m: None,
+                    progress_fn=lambda info: per_phase[info["phase"]].append(info["seconds"]))
+        wall = time.perf_counter() - t0
+    res = {"sweep_wall_s": wall}
+    for phase, secs in per_phase.items():
+        if secs:
+            res[f"{phase}_first_update_s"] = secs[0]
+            res[f"{phase}_update_s"] = float(np.median(secs[1:])) if len(secs) > 1 else None
+    return res
+
+
+def _efficiency(results: dict) -> None:
+    one = results.get("1")
+    if not one:
+        return
+    for key, r in results.items():
+        n = int(key)
+        for name in ("update_s", "sweep_wall_s", "learn_update_s"):
+            base, t = one.get(name), r.get(name)
+            if base and t:
+                r[f"{name}_speedup"] = base / t
+                r[f"{name}_efficiency"] = base / (n * t)
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--config", default=str(ROOT / "configs" / "paper.yaml"))
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    ap.add_argument("--counts", default="1,2,4", help="device counts, comma-separated (those > visible are skipped)")
+    ap.add_argument("--updates", type=int, default=3, help="timed learning updates per count (after one more)")
+    ap.add_argument("--sweep", action="store_true", help="also run and time the whole sweep per count")
+    ap.add_argument("--run-dir", help="keep the sweeps' run directories here")
+    ap.add_argument("--merge", action="append", default=[], metavar="JSON", help="earlier results to fold in")
+    ap.add_argument("--json", help="write the results here")
+    args = ap.parse_args()
+
+    devices.initialize_distributed()
+    cfg = config.load(args.config, args.set)
+    visible = jax.devices()
+    kind = f"{visible[0].platform}:{visible[0].device_kind}"
+    counts = [int(c) for c in args.counts.split(",") if c.strip()]
+    skipped = [n for n in counts if n > len(visible)]
+    counts = [n for n in counts if n <= len(visible)]
+    setup = _setup(cfg)
+    _, layout, runs, spec, _ = setup
+    R, M = runs.count, cfg.learning.num_policies
+    nb = int(np.sum(runs.baseline))
+    F = cfg.sweep.baseline_fit_updates if nb else 0
+    Mf = cfg.sweep.baseline_fit_policies
+    steps_update = R * (M + 1) * spec.physics_steps
+    steps_sweep = cfg.learning.num_updates * steps_update + F * nb * (Mf + 1) * spec.physics_steps
+
+    results: dict = {}
+    for path in args.merge:
+        prev = json.loads(Path(path).read_text())
+        if prev.get("config_resolved") != cfg.to_dict() or prev.get("device_kind") != kind:
+            print(f"--merge {path}: another config or device kind, not merged", file=sys.stderr)
+            continue
+        results.update({k: v for k, v in prev["results"].items() if int(k) not in counts})
+
+    for n in counts:
+        placement = devices.placement_for(n)
+        r = {"devices": devices.describe(placement),
+             "runs_per_device": (placement.padded(R) if placement else R) // n,
+             "padded_runs": (placement.padded(R) if placement else R) - R}
+        print(f"[{n} device(s)] {r['devices']}", file=sys.stderr, flush=True)
+        if args.sweep:
+            r.update(_sweep(cfg, n, args.run_dir))
+            r["sweep_sps"] = steps_sweep / r["sweep_wall_s"]
+            print(f"  sweep {r['sweep_wall_s']:.1f} s", file=sys.stderr, flush=True)
+        if args.updates > 0:
+            r.update(_time_updates(cfg, n, args.updates, setup, compiled_before=args.sweep))
+            if r["update_s"]:
+                r["update_sps"] = steps_update / r["update_s"]
+                print(f"  update {r['update_s']:.3f} s = {r['update_sps']:,.0f} physics steps/s",
+                      file=sys.stderr, flush=True)
+        results[str(n)] = r
+    results = dict(sorted(results.items(), key=lambda kv: int(kv[0])))
+    _efficiency(results)
+    out = {
+        "device_kind": kind, "visible_devices": len(visible), "processes": jax.process_count(),
+        "config": args.config, "overrides": args.set, "config_resolved": cfg.to_dict(),
+        "runs": R, "policies": M, "rollouts_per_update": R * (M + 1),
+        "physics_steps_per_trial": spec.physics_steps, "physics_steps_per_update": steps_update,
+        "sweep_physics_steps": steps_sweep, "skipped_counts": skipped,
+        "results": results,
+    }
+    if devices.is_primary():
+        print(json.dumps(out, indent=2))
+        if args.json:
+            Path(args.json).write_text(json.dumps(out, indent=2) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,116 @@
+"""Training launches: config errors before compiling, a tiny sweep, determinism and resume.
+
+One tiny program (2 runs, M = 3, 1 walking step, no baseline) is compiled once and shared by every
+launch in this file (train._compiled_update memoises it).
+"""
+
+import json
+
+import numpy as np
+import pytest
+
+from conftest import PROJECT_ROOT
+from mjx_imitation import config, train
+from mjx_imitation.errors import ConfigError
+
+TINY = [
+    "sweep.w_s=[0.0, 1.0]", "sweep.runs_per_weight=1", "sweep.baseline=false",
+    "learning.num_policies=3", "learning.num_updates=3", "trial.walking_steps=1", "checkpoint_every=1",
+]
+QUICK = PROJECT_ROOT / "configs" / "quick.yaml"
+
+
+@pytest.mark.parametrize(
+    "override,message",
+    [
+        ("learning.num_polices=3", "learning.num_polices: unknown key (known: num_policies"),
+        ("learning.num_policies=1", "learning.num_policies: M must be >= 2, got 1"),
+        ("learning.num_policies=many", "learning.num_policies: expected an integer, got 'many'"),
+        ("sweep.w_s=[0.0, 1.5]", "sweep.w_s[1]: w_S must be a number in [0, 1], got 1.5"),
+        ("learning.epsilon_deg=0", "learning.epsilon_deg: epsilon must be > 0, got 0.0"),
+        ("learning.step_rule=fast", "learning.step_rule: expected 'paper' or 'normalised'"),
+        ("learning.joints=[left_toe]", "learning.joints[0]: unknown joint 'left_toe'"),
+        ("physics.timestep=0.5", "physics.timestep must be in"),
+        ("devices=0", "devices: expected a number >= 1 or 'all'"),
+        ("trial=3", "trial: expected a mapping"),
+    ],
+)
+def test_bad_config_is_an_error_before_compiling(tmp_path, override, message):
+    with pytest.raises(ConfigError) as err:
+        train.train(QUICK, tmp_path / "run", overrides=[override])
+    assert message in str(err.value)
+    assert not (tmp_path / "run").exists()  # nothing written, nothing compiled
+
+
+def test_missing_demonstration(tmp_path):
+    with pytest.raises(ConfigError, match=r"demo.path: no such recording: .*nowhere.csv"):
+        train.train(QUICK, tmp_path / "run", overrides=[f"demo.path={tmp_path}/nowhere.csv"])
+
+
+def test_config_files_load_and_paper_is_the_paper():
+    paper = config.load(PROJECT_ROOT / "configs" / "paper.yaml")
+    assert paper.learning.num_policies == 100 and paper.learning.num_updates == 100
+    assert paper.trial.walking_steps == 10 and paper.sweep.runs_per_weight == 5
+    assert paper.sweep.w_s == tuple(round(0.1 * i, 1) for i in range(11))
+    assert paper.sweep.baseline_fit_updates * paper.sweep.baseline_fit_policies == 10_000
+    assert paper.num_runs == 60
+    config.load(QUICK)
+
+
+def test_overrides_parse_yaml_values():
+    cfg = config.load(QUICK, ["learning.eta_deg=0.5", "sweep.w_s=[0.2]", "demo.format=native"])
+    assert cfg.learning.eta_deg == 0.5 and cfg.sweep.w_s == (0.2,) and cfg.demo.format == "native"
+    cfg2 = config.load(QUICK, {"learning.eta_deg": 0.25})
+    assert cfg2.learning.eta_deg == 0.25
+
+
+@pytest.fixture(scope="module")
+def uninterrupted(tmp_path_factory):
+    out = tmp_path_factory.mktemp("train") / "a"
+    metrics = train.train(QUICK, out, overrides=TINY, write_report=False, log=lambda m: None)
+    return out, metrics
+
+
+def test_tiny_sweep_writes_its_run_directory(uninterrupted):
+    out, metrics = uninterrupted
+    for name in ("config.yaml", "metrics.json", "demonstration.npz", "demonstration.csv"):
+        assert (out / name).exists(), name
+    assert sorted(p.name for p in (out / "checkpoints").iterdir() if p.name.isdigit())[-1] == "3"
+    on_disk = json.loads((out / "metrics.json").read_text())
+    assert on_disk["completed_updates"] == 3 and on_disk["groups"] == ["w_S=0.0", "w_S=1.0"]
+    for field in ("distance", "cumulative_falls", "e_m", "similarity", "e_l", "trials_distance"):
+        values = np.asarray(on_disk["per_run"][field], dtype=float)
+        assert values.shape == (2, 3) and np.all(np.isfinite(values)), field
+    falls = np.asarray(on_disk["per_run"]["cumulative_falls"])
+    assert np.all(np.diff(falls, axis=1) >= 0)  # cumulative
+    assert 0.5 < on_disk["demonstration"]["period_s"] < 1.6
+    assert (config.load(out / "config.yaml").to_dict() == config.load(QUICK, TINY).to_dict())
+
+
+def test_same_seed_same_result_and_resume_after_a_kill(uninterrupted, tmp_path):
+    _, reference = uninterrupted
+    out = tmp_path / "b"
+
+    def kill_after_two(info):
+        if info["update"] == 2:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        train.train(QUICK, out, overrides=TINY, write_report=False, log=lambda m: None, progress_fn=kill_after_two)
+    partial = json.loads((out / "metrics.json").read_text())
+    assert partial["completed_updates"] == 2
+    with pytest.raises(ConfigError, match="already holds a run"):
+        train.train(QUICK, out, overrides=TINY, write_report=False, log=lambda m: None)
+    with pytest.raises(ConfigError, match=r"config differs from the stored one at: learning.eta_deg"):
+        train.train(QUICK, out, overrides=TINY + ["learning.eta_deg=9"], resume=True, log=lambda m: None)
+    resumed = train.train(QUICK, out, overrides=TINY, resume=True, write_report=False, log=lambda m: None)
+    for field in reference["per_run"]:
+        np.testing.assert_array_equal(np.asarray(resumed["per_run"][field]),
+                                      np.asarray(reference["per_run"][field]), err_msg=field)
+
+
+def test_load_run_restores_the_latest_checkpoint(uninterrupted):
+    out, _ = uninterrupted
+    cfg, layout, runs, state = train.load_run(out)
+    assert int(state["step"]) == 3 and state["theta"].shape == (runs.count, layout.size)
+    assert np.all(state["theta"] >= layout.lower - 1e-6) and np.all(state["theta"] <= layout.upper + 1e-6)
