@@ -197,6 +197,17 @@ class Placement:
         return call
 
 
+def local_constants(tree):
+    """The jax.Array leaves of a pytree (the MJX model a program closes over) moved to this process's
+    first device. With several processes mjx.put_model commits the model to jax.devices()[0], which
+    belongs to process 0, and a program may not close over another process's arrays. With one
+    process this changes nothing. Other leaves (numpy, MJX's static fields) are left as they are."""
+    if jax.process_count() == 1:
+        return tree
+    local = jax.local_devices()[0]
+    return jax.tree_util.tree_map(lambda x: jax.device_put(x, local) if isinstance(x, jax.Array) else x, tree)
+
+
 def placement_for(setting) -> Placement | None:
     """The Placement for the ``devices`` setting, or None for one device (the unsharded path).
 
@@ -235,16 +246,19 @@ def broadcast_from_primary(tree):
     return jax.tree_util.tree_map(np.asarray, multihost_utils.broadcast_one_to_all(tree))
 
 
-def checkpoint_options() -> dict:
+def checkpoint_options(directory) -> dict:
     """Extra orbax CheckpointManagerOptions: with several processes every process checkpoints on its
     own (process 0 into the run directory, the others into their scratch copy), so orbax must not
-    wait for the other processes."""
+    wait for the other processes (and, so told, it does not create the directory itself)."""
     if jax.process_count() == 1:
         return {}
     import orbax.checkpoint as ocp
+    from pathlib import Path
 
+    Path(directory).mkdir(parents=True, exist_ok=True)
     me = jax.process_index()
-    return {"multiprocessing_options": ocp.options.MultiprocessingOptions(primary_host=me, active_processes={me})}
+    return {"create": False,
+            "multiprocessing_options": ocp.options.MultiprocessingOptions(primary_host=me, active_processes={me})}
 
 
 def scratch_dir(out_dir) -> "os.PathLike":

@@ -209,6 +209,9 @@ def make_update(mx, statics, layout: ParameterLayout, spec: rollout.RolloutSpec,
     batched = jax.vmap(run_update)  # over runs
 
     if placement is not None:
+        from mjx_imitation import devices
+
+        mx, statics = devices.local_constants((mx, statics))  # what `trial` closes over
         sharded = placement.shard_runs(batched)
 
         def sharded_update(state: RunState, w_s, penalty_on, keys):

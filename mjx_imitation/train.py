@@ -101,8 +101,9 @@ class _Checkpointer:
         self._ocp = ocp
         self.manager = ocp.CheckpointManager(
             directory.resolve(),
-            options=ocp.CheckpointManagerOptions(max_to_keep=2, create=True, enable_async_checkpointing=False,
-                                                 **devices.checkpoint_options()),
+            options=ocp.CheckpointManagerOptions(**{
+                "max_to_keep": 2, "create": True, "enable_async_checkpointing": False,
+                **devices.checkpoint_options(directory)}),
         )
 
     def latest(self):
@@ -194,28 +195,31 @@ def train(source=None, out_dir=None, *, overrides=(), resume: bool = False,
     try:
         while step < total:
             t0 = time.perf_counter()
+            # The update is written into a copy and committed in one assignment, so an interrupt
+            # at any moment leaves state_tree at a whole number of updates (what gets saved).
+            new = jax.tree_util.tree_map(np.copy, state_tree)
             if step < F:
                 phase, u = FIT_PHASE, step
                 keys = sweep.run_keys(cfg.seed, fit_runs, FIT_PHASE, u)
-                st = sweep.RunState(jnp.asarray(state_tree["fit_theta"]), jnp.asarray(state_tree["fit_falls"]))
+                st = sweep.RunState(jnp.asarray(new["fit_theta"]), jnp.asarray(new["fit_falls"]))
                 st, metrics = fit_update(st, w_fit, pen_fit, keys)
-                state_tree["fit_theta"] = np.asarray(st.theta)
-                state_tree["fit_falls"] = np.asarray(st.cumulative_falls)
+                new["fit_theta"] = np.asarray(st.theta)
+                new["fit_falls"] = np.asarray(st.cumulative_falls)
                 for f in METRIC_FIELDS:
-                    state_tree["fit_metrics"][f][u] = np.asarray(getattr(metrics, f), np.float32)
+                    new["fit_metrics"][f][u] = np.asarray(getattr(metrics, f), np.float32)
                 if u == F - 1:  # the fitted via-points are where the baseline's learning starts
-                    state_tree["theta"][base_rows] = state_tree["fit_theta"]
+                    new["theta"][base_rows] = new["fit_theta"]
             else:
                 phase, u = LEARN_PHASE, step - F
                 keys = sweep.run_keys(cfg.seed, runs, LEARN_PHASE, u)
-                st = sweep.RunState(jnp.asarray(state_tree["theta"]), jnp.asarray(state_tree["cumulative_falls"]))
+                st = sweep.RunState(jnp.asarray(new["theta"]), jnp.asarray(new["cumulative_falls"]))
                 st, metrics = update(st, w_learn, pen_learn, keys)
-                state_tree["theta"] = np.asarray(st.theta)
-                state_tree["cumulative_falls"] = np.asarray(st.cumulative_falls)
+                new["theta"] = np.asarray(st.theta)
+                new["cumulative_falls"] = np.asarray(st.cumulative_falls)
                 for f in METRIC_FIELDS:
-                    state_tree["metrics"][f][u] = np.asarray(getattr(metrics, f), np.float32)
-            step += 1
-            state_tree["step"] = np.asarray(step, np.int32)
+                    new["metrics"][f][u] = np.asarray(getattr(metrics, f), np.float32)
+            new["step"] = np.asarray(step + 1, np.int32)
+            state_tree, step = new, step + 1
             dt = time.perf_counter() - t0
             phase_name = "fit" if phase == FIT_PHASE else "learn"
             if phase_name not in timing["first_update_s"]:
@@ -231,6 +235,7 @@ def train(source=None, out_dir=None, *, overrides=(), resume: bool = False,
                 ckpt.save(step, state_tree)
                 _write_metrics(out, cfg, runs, layout, demo, state_tree, step, F, timing, spec)
     except KeyboardInterrupt:
+        step = int(state_tree["step"])  # the last committed update
         if step and ckpt.latest() != step:
             ckpt.save(step, state_tree)
             _write_metrics(out, cfg, runs, layout, demo, state_tree, step, F, timing, spec)
