@@ -197,15 +197,11 @@ class Placement:
         return call
 
 
-def local_constants(tree):
-    """The jax.Array leaves of a pytree (the MJX model a program closes over) moved to this process's
-    first device. With several processes mjx.put_model commits the model to jax.devices()[0], which
-    belongs to process 0, and a program may not close over another process's arrays. With one
-    process this changes nothing. Other leaves (numpy, MJX's static fields) are left as they are."""
-    if jax.process_count() == 1:
-        return tree
-    local = jax.local_devices()[0]
-    return jax.tree_util.tree_map(lambda x: jax.device_put(x, local) if isinstance(x, jax.Array) else x, tree)
+def model_device():
+    """Where mjx.put_model puts the model: None (its default) with one process; with several, this
+    process's first device (the default, jax.devices()[0], belongs to process 0, and a program may
+    not close over arrays on another process's devices)."""
+    return None if jax.process_count() == 1 else jax.local_devices()[0]
 
 
 def placement_for(setting) -> Placement | None:

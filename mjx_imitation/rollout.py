@@ -85,7 +85,8 @@ class Trajectory(NamedTuple):
 
 
 class _Carry(NamedTuple):
-    """The physics scan's carry: simulator state, fall latch, last finite state (for NaN guard)."""
+    """The physics scan's carry: the simulator state (the last finite one, see rollout) and the
+    fall latch."""
 
     data: mjx.Data
     fell: jax.Array

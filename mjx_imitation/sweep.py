@@ -8,6 +8,10 @@ R x (M + 1) rollouts in one call.
 
 Names: :class:`ParameterLayout` maps the flat Kohl & Stone vector theta [P] to via-point angles;
 :class:`Runs` describes the runs; :func:`make_update` builds the jitted update.
+
+Several devices (``devices: N|all``): ``make_update(..., placement=...)`` shards the run axis over a
+mesh (:mod:`mjx_imitation.devices`); each device runs the same vmap over its share of the runs,
+every run's M + 1 trials on one device.
 """
 
 from __future__ import annotations
@@ -209,9 +213,6 @@ def make_update(mx, statics, layout: ParameterLayout, spec: rollout.RolloutSpec,
     batched = jax.vmap(run_update)  # over runs
 
     if placement is not None:
-        from mjx_imitation import devices
-
-        mx, statics = devices.local_constants((mx, statics))  # what `trial` closes over
         sharded = placement.shard_runs(batched)
 
         def sharded_update(state: RunState, w_s, penalty_on, keys):

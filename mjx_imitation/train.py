@@ -265,7 +265,7 @@ def _compiled_update(cfg, model, layout, spec, target, num_policies, placement=N
     key = (cfg.physics, cfg.motion, spec, cfg.learning, cfg.evaluation, layout.names, num_policies,
            target_np.shape, hash(target_np.tobytes()), None if placement is None else placement.key)
     if key not in _UPDATES:
-        mx = mjx.put_model(model)
+        mx = mjx.put_model(model, device=devices.model_device())  # None: one process
         statics = rollout.RobotStatics.of(model)
         _UPDATES[key] = sweep.make_update(mx, statics, layout, spec, target, cfg, num_policies,
                                           placement=placement)

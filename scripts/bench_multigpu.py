@@ -2,7 +2,7 @@
 wall time, physics steps per second, and the scaling efficiency.
 
     python scripts/bench_multigpu.py [--config configs/paper.yaml] [--set KEY=VALUE ...]
-        [--counts 1,2,4] [--updates 3] [--sweep] [--merge PREVIOUS.json ...] [--json OUT]
+        [--counts 1,2,4] [--updates 3] [--sweep] [--weak] [--merge PREVIOUS.json ...] [--json OUT]
 
 For every device count n (``devices: n``, the run axis sharded over n devices by
 mjx_imitation.devices; n = 1 is the plain one-device trainer):
@@ -15,7 +15,9 @@ mjx_imitation.devices; n = 1 is the plain one-device trainer):
    already compiled the program: train memoises it), timed like the trainer's loop does them (state
    to the devices, update, state and metrics back to the host).
 
-Scaling efficiency at n = t(1) / (n t(n)) for the update and for the sweep (speedup t(1) / t(n)).
+Scaling efficiency at n = t(1) / (n t(n)) for the update and for the sweep (speedup t(1) / t(n)):
+strong scaling, the same sweep on more devices. ``--weak`` multiplies sweep.runs_per_weight by n
+instead (the same runs per device; efficiency t(1) / t(n), ideally 1).
 ``--merge`` folds in results of earlier calls (one count per call when the sweep takes long), for
 the same config and device kind. Prints the JSON; ``--json`` writes it too.
 
@@ -63,7 +65,8 @@ def _setup(cfg):
 
 def _time_updates(cfg, n, updates, setup, compiled_before):
     """Seconds per learning update on n devices, timed as train.train's loop runs one."""
-    model, layout, runs, spec, target = setup
+    model, layout, _, spec, target = setup
+    runs = sweep.Runs.of(cfg)
     placement = devices.placement_for(n)
     update = train._compiled_update(cfg, model, layout, spec, target, cfg.learning.num_policies, placement)
     R = runs.count
@@ -108,7 +111,7 @@ def _sweep(cfg, n, run_dir=None):
     return res
 
 
-def _efficiency(results: dict) -> None:
+def _efficiency(results: dict, weak: bool) -> None:
     one = results.get("1")
     if not one:
         return
@@ -117,8 +120,9 @@ def _efficiency(results: dict) -> None:
         for name in ("update_s", "sweep_wall_s", "learn_update_s"):
             base, t = one.get(name), r.get(name)
             if base and t:
-                r[f"{name}_speedup"] = base / t
-                r[f"{name}_efficiency"] = base / (n * t)
+                if not weak:
+                    r[f"{name}_speedup"] = base / t
+                r[f"{name}_efficiency"] = base / t if weak else base / (n * t)
 
 
 def main() -> int:
@@ -128,6 +132,7 @@ def main() -> int:
     ap.add_argument("--counts", default="1,2,4", help="device counts, comma-separated (those > visible are skipped)")
     ap.add_argument("--updates", type=int, default=3, help="timed learning updates per count (after one more)")
     ap.add_argument("--sweep", action="store_true", help="also run and time the whole sweep per count")
+    ap.add_argument("--weak", action="store_true", help="weak scaling: sweep.runs_per_weight x n on n devices")
     ap.add_argument("--run-dir", help="keep the sweeps' run directories here")
     ap.add_argument("--merge", action="append", default=[], metavar="JSON", help="earlier results to fold in")
     ap.add_argument("--json", help="write the results here")
@@ -141,48 +146,54 @@ def main() -> int:
     skipped = [n for n in counts if n > len(visible)]
     counts = [n for n in counts if n <= len(visible)]
     setup = _setup(cfg)
-    _, layout, runs, spec, _ = setup
-    R, M = runs.count, cfg.learning.num_policies
-    nb = int(np.sum(runs.baseline))
-    F = cfg.sweep.baseline_fit_updates if nb else 0
-    Mf = cfg.sweep.baseline_fit_policies
-    steps_update = R * (M + 1) * spec.physics_steps
-    steps_sweep = cfg.learning.num_updates * steps_update + F * nb * (Mf + 1) * spec.physics_steps
+    spec = setup[3]
+
+    def sizes(c):
+        runs = sweep.Runs.of(c)
+        R, M = runs.count, c.learning.num_policies
+        nb = int(np.sum(runs.baseline))
+        F = c.sweep.baseline_fit_updates if nb else 0
+        per_update = R * (M + 1) * spec.physics_steps
+        total = c.learning.num_updates * per_update + F * nb * (c.sweep.baseline_fit_policies + 1) * spec.physics_steps
+        return R, per_update, total
 
     results: dict = {}
     for path in args.merge:
         prev = json.loads(Path(path).read_text())
-        if prev.get("config_resolved") != cfg.to_dict() or prev.get("device_kind") != kind:
-            print(f"--merge {path}: another config or device kind, not merged", file=sys.stderr)
+        if (prev.get("config_resolved") != cfg.to_dict() or prev.get("device_kind") != kind
+                or prev.get("scaling") != ("weak" if args.weak else "strong")):
+            print(f"--merge {path}: another config, device kind or scaling, not merged", file=sys.stderr)
             continue
         results.update({k: v for k, v in prev["results"].items() if int(k) not in counts})
 
     for n in counts:
+        cfg_n = config.load(cfg, {"sweep.runs_per_weight": cfg.sweep.runs_per_weight * n}) if args.weak else cfg
+        R, steps_update, steps_sweep = sizes(cfg_n)
         placement = devices.placement_for(n)
-        r = {"devices": devices.describe(placement),
+        r = {"devices": devices.describe(placement), "runs": R, "rollouts_per_update": steps_update // spec.physics_steps,
              "runs_per_device": (placement.padded(R) if placement else R) // n,
-             "padded_runs": (placement.padded(R) if placement else R) - R}
-        print(f"[{n} device(s)] {r['devices']}", file=sys.stderr, flush=True)
+             "padded_runs": (placement.padded(R) if placement else R) - R,
+             "physics_steps_per_update": steps_update, "sweep_physics_steps": steps_sweep}
+        print(f"[{n} device(s)] {r['devices']}, {R} runs", file=sys.stderr, flush=True)
         if args.sweep:
-            r.update(_sweep(cfg, n, args.run_dir))
+            r.update(_sweep(cfg_n, n, args.run_dir))
             r["sweep_sps"] = steps_sweep / r["sweep_wall_s"]
             print(f"  sweep {r['sweep_wall_s']:.1f} s", file=sys.stderr, flush=True)
         if args.updates > 0:
-            r.update(_time_updates(cfg, n, args.updates, setup, compiled_before=args.sweep))
+            r.update(_time_updates(cfg_n, n, args.updates, setup, compiled_before=args.sweep))
             if r["update_s"]:
                 r["update_sps"] = steps_update / r["update_s"]
                 print(f"  update {r['update_s']:.3f} s = {r['update_sps']:,.0f} physics steps/s",
                       file=sys.stderr, flush=True)
         results[str(n)] = r
     results = dict(sorted(results.items(), key=lambda kv: int(kv[0])))
-    _efficiency(results)
+    _efficiency(results, args.weak)
     out = {
         "device_kind": kind, "visible_devices": len(visible), "processes": jax.process_count(),
+        "jax_version": jax.__version__, "scaling": "weak" if args.weak else "strong",
         "config": args.config, "overrides": args.set, "config_resolved": cfg.to_dict(),
-        "runs": R, "policies": M, "rollouts_per_update": R * (M + 1),
-        "physics_steps_per_trial": spec.physics_steps, "physics_steps_per_update": steps_update,
-        "sweep_physics_steps": steps_sweep, "skipped_counts": skipped,
-        "results": results,
+        "policies": cfg.learning.num_policies, "physics_steps_per_trial": spec.physics_steps,
+        "skipped_counts": skipped, "results": results,
     }
     if devices.is_primary():
         print(json.dumps(out, indent=2))

@@ -14,6 +14,11 @@ exactly three programs, one per device set, and reuses them (train._compiled_upd
 - devices=8 and devices=5 with 4 visible: ConfigError naming the key, before any compilation (and
   before the run directory is made), also through ``mjx-imitation train --devices 8``.
 
+Several hosts are stood in for by two processes on this machine (2 fake CPU devices each, joined
+by jax.distributed.initialize() through JAX_COORDINATOR_ADDRESS / JAX_NUM_PROCESSES /
+JAX_PROCESS_ID, CPU collectives over gloo) running the same launch with devices=all: one more
+compilation, in both processes at once.
+
 The tiny config: configs/quick.yaml with 2 weights x 2 runs, no baseline, M = 2, 2 updates,
 1 walking step.
 """
@@ -106,15 +111,30 @@ report["programs"] = len(train._UPDATES)
 '''
 
 
+_PROCESS = r'''
+import sys, json
+from mjx_imitation import train
+
+m = train.train(sys.argv[2], sys.argv[1], overrides=json.loads(sys.argv[3]), write_report=False)
+print("DEVICES", m["timing"]["devices"])
+'''
+
+
+def _child_env(device_count: int) -> dict:
+    env = dict(os.environ)
+    env["XLA_FLAGS"] = (env.get("XLA_FLAGS", "") + f" --xla_force_host_platform_device_count={device_count}").strip()
+    env["JAX_PLATFORMS"] = "cpu"
+    for var in (devices.DISTRIBUTED_ENV, "JAX_COORDINATOR_ADDRESS", "JAX_NUM_PROCESSES", "JAX_PROCESS_ID"):
+        env.pop(var, None)
+    env["PYTHONPATH"] = os.pathsep.join([str(PROJECT_ROOT)] + [p for p in [env.get("PYTHONPATH")] if p])
+    return env
+
+
 @pytest.fixture(scope="module")
 def child(tmp_path_factory):
     """Run every sharded case in one subprocess with 4 fake CPU devices; returns its report."""
     root = tmp_path_factory.mktemp("sharding")
-    env = dict(os.environ)
-    env["XLA_FLAGS"] = (env.get("XLA_FLAGS", "") + f" --xla_force_host_platform_device_count={FAKE_DEVICES}").strip()
-    env["JAX_PLATFORMS"] = "cpu"
-    env.pop(devices.DISTRIBUTED_ENV, None)
-    env["PYTHONPATH"] = os.pathsep.join([str(PROJECT_ROOT)] + [p for p in [env.get("PYTHONPATH")] if p])
+    env = _child_env(FAKE_DEVICES)
     proc = subprocess.run(
         [sys.executable, "-c", _CHILD, str(root), str(PROJECT_ROOT / "configs" / "quick.yaml"), json.dumps(TINY)],
         env=env, cwd=str(root), capture_output=True, text=True, timeout=900,
@@ -185,6 +205,46 @@ def test_too_many_devices_is_a_config_error_before_compiling(child):
         assert not err["dir_made"] and err["programs"] == 0
         assert err["seconds"] < 30  # no MJX compilation (40-120 s here) happened
     assert child["cli_exit"] == 2 and not child["cli_dir_made"]
+
+
+def test_two_processes_match_one(child, tmp_path):
+    """jax.distributed over 2 processes x 2 devices = 4 devices, each process holding 2 runs."""
+    import socket
+
+    with socket.socket() as sock:
+        sock.bind(("localhost", 0))
+        port = sock.getsockname()[1]
+    run = tmp_path / "two_processes"
+    procs = []
+    for pid in range(2):
+        env = _child_env(2)
+        env.update(JAX_COORDINATOR_ADDRESS=f"localhost:{port}", JAX_NUM_PROCESSES="2", JAX_PROCESS_ID=str(pid))
+        procs.append(subprocess.Popen(
+            [sys.executable, "-c", _PROCESS, str(run), str(PROJECT_ROOT / "configs" / "quick.yaml"),
+             json.dumps(TINY + ["devices=all"])],
+            env=env, cwd=str(tmp_path), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True))
+    outputs = []
+    try:
+        for proc in procs:
+            outputs.append(proc.communicate(timeout=600))
+    finally:
+        for proc in procs:
+            if proc.poll() is None:
+                proc.kill()
+    for pid, (proc, (out, err)) in enumerate(zip(procs, outputs)):
+        assert proc.returncode == 0, f"process {pid} failed (exit {proc.returncode}):\n{err[-4000:]}"
+        assert "DEVICES 4 x cpu:cpu over 2 processes" in out
+    from mjx_imitation import train
+
+    metrics = json.loads((run / "metrics.json").read_text())
+    _, _, _, state = train.load_run(run)
+    got = {"completed_updates": metrics["completed_updates"], "per_run": metrics["per_run"],
+           "theta": np.asarray(state["theta"]).tolist(),
+           "cumulative_falls": np.asarray(state["cumulative_falls"]).tolist(),
+           "metrics": {k: np.asarray(v).tolist() for k, v in state["metrics"].items()}}
+    _assert_same_run(got, child["runs"]["devices=1"])
+    print("2 processes x 2 devices: largest difference from devices=1:",
+          _max_difference(got, child["runs"]["devices=1"]))
 
 
 # In this process (one CPU device): the device selection rules, no compilation.
