@@ -201,23 +201,13 @@ def train(source=None, out_dir=None, *, overrides=(), resume: bool = False,
             if step < F:
                 phase, u = FIT_PHASE, step
                 keys = sweep.run_keys(cfg.seed, fit_runs, FIT_PHASE, u)
-                st = sweep.RunState(jnp.asarray(new["fit_theta"]), jnp.asarray(new["fit_falls"]))
-                st, metrics = fit_update(st, w_fit, pen_fit, keys)
-                new["fit_theta"] = np.asarray(st.theta)
-                new["fit_falls"] = np.asarray(st.cumulative_falls)
-                for f in METRIC_FIELDS:
-                    new["fit_metrics"][f][u] = np.asarray(getattr(metrics, f), np.float32)
+                metrics = _apply_update(fit_update, new, "fit_", u, w_fit, pen_fit, keys)
                 if u == F - 1:  # the fitted via-points are where the baseline's learning starts
                     new["theta"][base_rows] = new["fit_theta"]
             else:
                 phase, u = LEARN_PHASE, step - F
                 keys = sweep.run_keys(cfg.seed, runs, LEARN_PHASE, u)
-                st = sweep.RunState(jnp.asarray(new["theta"]), jnp.asarray(new["cumulative_falls"]))
-                st, metrics = update(st, w_learn, pen_learn, keys)
-                new["theta"] = np.asarray(st.theta)
-                new["cumulative_falls"] = np.asarray(st.cumulative_falls)
-                for f in METRIC_FIELDS:
-                    new["metrics"][f][u] = np.asarray(getattr(metrics, f), np.float32)
+                metrics = _apply_update(update, new, "", u, w_learn, pen_learn, keys)
             new["step"] = np.asarray(step + 1, np.int32)
             state_tree, step = new, step + 1
             dt = time.perf_counter() - t0
@@ -253,6 +243,20 @@ def train(source=None, out_dir=None, *, overrides=(), resume: bool = False,
             report.write_report(out)
             log(f"report: {out / 'report.md'}")
     return metrics_json
+
+
+def _apply_update(update_fn, tree: dict, prefix: str, u: int, w_s, penalty_on, keys):
+    """One update of a phase's runs, written into ``tree`` (state keys ``theta``/
+    ``cumulative_falls``/``metrics``, or ``fit_theta``/``fit_falls``/``fit_metrics`` for the
+    baseline's fit: ``prefix`` ""/"fit_"). Returns the update's metrics."""
+    falls_key = f"{prefix}falls" if prefix else "cumulative_falls"
+    st = sweep.RunState(jnp.asarray(tree[f"{prefix}theta"]), jnp.asarray(tree[falls_key]))
+    st, metrics = update_fn(st, w_s, penalty_on, keys)
+    tree[f"{prefix}theta"] = np.asarray(st.theta)
+    tree[falls_key] = np.asarray(st.cumulative_falls)
+    for f in METRIC_FIELDS:
+        tree[f"{prefix}metrics"][f][u] = np.asarray(getattr(metrics, f), np.float32)
+    return metrics
 
 
 _UPDATES: dict = {}
