@@ -35,7 +35,12 @@ def plot_segmentation(results: Sequence, path, titles: Sequence[str] | None = No
         an = res.analysis
         t = an["time"]
         names = res.repertoire
-        col = {m: _COLOURS[k % len(_COLOURS)] for k, m in enumerate(names)}
+        motion_of = dict(zip(names, res.motions or names))
+        # one colour per motion; a second style of a motion (e.g. wave_right_sweep) is drawn in
+        # its motion's colour, dashed
+        col = {m: _COLOURS[k % len(_COLOURS)] for k, m in enumerate(dict.fromkeys(motion_of.values()))}
+        col.update({n: col[motion_of[n]] for n in names})
+        dashed = {n: n != motion_of[n] for n in names}
         title = titles[r_i] if titles else Path(res.path).name
         # 1. label timeline
         for seg in res.segments:
@@ -47,7 +52,7 @@ def plot_segmentation(results: Sequence, path, titles: Sequence[str] | None = No
         a_lab.set_title(f"{title}: motion segmentation (paper Fig. 10)")
         # 2. similarity of every module
         for k, m in enumerate(names):
-            a_s.plot(t, an["s"][:, k], color=col[m], lw=1.2, label=m)
+            a_s.plot(t, an["s"][:, k], color=col[m], lw=1.2, label=m, ls="--" if dashed[m] else "-")
         a_s.set_ylabel("similarity S (Eq. 2)")
         a_s.legend(loc="lower right", fontsize=8, ncol=len(names))
         a_s.set_xlim(t[0], t[-1])

@@ -17,7 +17,8 @@ Data flow::
       (S here weighs links by the human's link activity in the window, config.link_weights);
       then the window's score of module m is
           score_m = S_m - activity_weight * D_m,
-          D_m = 1/N sum_i | relu(sigma_h,i - activity_floor) - relu(sigma_r,i - activity_floor) |
+          D_m = min_c 1/N sum_i | relu(sigma_h,i - floor) - c relu(sigma_r,i - floor) |,
+          c in config.activity_scales (people move their links more than the small robot),
       with sigma_i the RMS deviation of link i's posture from its mean (dimensionless), over the
       human window (sigma_h) and over the module's cycle / whole motion (sigma_r). Eq. 2 alone
       says which POSTURES match; D says whether the same LINKS move by about as much (standing,
@@ -25,7 +26,8 @@ Data flow::
       standing posture, so S alone cannot tell "standing" from "the held ends of a bow").
     --per frame--> each module's score and S are the Hann-weighted mean over the windows that
       hold the frame (a bow's score only over windows aligning the frame to its moving part,
-      config.min_coverage; periodic modules barred from locally still frames, config.still_s);
+      config.min_coverage; periodic modules barred from locally still frames, config.still_s, unless
+      the pose alone picks them, config.still_margin);
       label = argmax score; period = the Hann-weighted mean of the tau_m found
       by those windows; phase from the nearest window (advanced to the frame).
     Every alignment grid cell is pre-computed once per call as a bank of robot postures
@@ -34,6 +36,10 @@ Data flow::
     sim.phase / sim.aligned_similarity cell by cell).
   then (numpy, :func:`segment_recording`): runs shorter than ``min_segment_s`` are merged into a
   neighbour; frames are mapped back to the source file's frames and clock; segments.
+
+A motion may have several modules, its styles (a via-point file's ``motion`` key: the waves
+are also performed as an arm sweep in front of the body): modules are scored separately, a frame
+is labelled with the motion of the best module, and a segment is a run of one motion.
 
 Rules and defaults are in :class:`SegmentationConfig` (documented field by field). No threshold
 there is fitted to a particular recording; they are physical scales (seconds, a noise floor of
@@ -120,6 +126,10 @@ class SegmentationConfig:
         argmax of S).
       activity_floor: deviation (RMS of unit-vector differences) below which a link counts as
         still: sensor noise and sway (0.05, about 3 degrees).
+      activity_scales: D compares the human's link activity with the module's scaled by the
+        best of these factors (1, 1.5, 2, 3): a person strides and swings the arms two to three
+        times as far as the 0.34 m robot's walk does, so the PATTERN of moving links is compared
+        up to a common scale; (1.0,) compares magnitudes as they are.
       link_weights: how Eq. 2 weighs the 11 links within a window. "human" (default): link i
         weighs link_weight_base + relu(sigma_h,i - activity_floor), the SAME weights for every
         module of the window, so the links the person moves decide which module matches (a
@@ -136,7 +146,12 @@ class SegmentationConfig:
         (stand) is not restricted.
       still_s: a frame where every link's RMS deviation from its mean over still_s seconds around
         it is below activity_floor is "still", and periodic modules (which move their links
-        through the whole cycle) may not label it (0.5 s; 0 disables).
+        through the whole cycle) may not label it (0.5 s; 0 disables) ...
+      still_margin: ... unless the frame's posture alone picks the periodic module: its Eq. 2 S
+        beats the best non-periodic module's S by at least this much (0.05, the mean over 11
+        links, i.e. about one link turned by a right angle; None: no exception). A raised hand
+        waved only from the wrist has no moving link but keeps the wave's pose; a person
+        standing still has no walking phase whose pose beats standing by that much.
 
     Labels:
       min_segment_s: runs of one label shorter than this are merged into the neighbouring run
@@ -167,14 +182,19 @@ class SegmentationConfig:
     num_offsets: int = 17
     activity_weight: float = 1.0
     activity_floor: float = 0.05
+    activity_scales: tuple[float, ...] = (1.0, 1.5, 2.0, 3.0)
     link_weights: str = "human"
     link_weight_base: float = 0.05
     min_coverage: float = 0.5
     still_s: float = 0.5
+    still_margin: float | None = 0.05
     min_segment_s: float = 0.5
 
     def __post_init__(self):
         object.__setattr__(self, "speeds", tuple(float(s) for s in self.speeds))
+        scales = self.activity_scales
+        scales = (scales,) if isinstance(scales, (int, float)) else scales
+        object.__setattr__(self, "activity_scales", tuple(float(s) for s in scales))
         pos = ("rate_hz", "window_s", "period_window_s", "hop_s", "min_period_s", "max_period_s", "min_speed",
                "max_speed", "min_recording_s")  # fmt: skip
         for name in pos:
@@ -185,6 +205,8 @@ class SegmentationConfig:
             raise ConfigError("SegmentationConfig: min_speed must be <= max_speed")
         if any(not s > 0 for s in self.speeds):
             raise ConfigError("SegmentationConfig.speeds must be positive")
+        if not self.activity_scales or any(not s > 0 for s in self.activity_scales):
+            raise ConfigError("SegmentationConfig.activity_scales must be positive numbers")
         if self.period_window_frames < 2 * math.ceil(self.min_period_s * self.rate_hz) + 2:
             raise ConfigError("SegmentationConfig.period_window_s is too short for min_period_s")
         if self.link_weights not in ("human", "union", "none"):
@@ -224,7 +246,10 @@ class Repertoire:
       mot_phi: [Ma, La, 11, 3] each non-periodic module's whole motion at ``robot_rate_hz``;
         mot_len: [Ma] int; mot_duration_s: [Ma] (s); mot_sigma: [Ma, 11].
     Static fields (pytree metadata): names (all modules, in output order), periodic (bool per
-    name), cyc_index / mot_index (position in ``names`` of each stack entry), robot_rate_hz.
+    name), cyc_index / mot_index (position in ``names`` of each stack entry), robot_rate_hz,
+    motions (the motion each module performs, the label it gives: its via-point file's
+    ``motion`` key, else its name; several modules may be styles of one motion, e.g.
+    wave_right and wave_right_sweep both perform wave_right; empty: the names).
     """
 
     cyc_phi: Any
@@ -240,10 +265,21 @@ class Repertoire:
     cyc_index: tuple[int, ...] = ()
     mot_index: tuple[int, ...] = ()
     robot_rate_hz: float = 50.0
+    motions: tuple[str, ...] = ()
 
     @property
     def num_modules(self) -> int:
         return len(self.names)
+
+    @property
+    def module_motions(self) -> tuple[str, ...]:
+        """The motion (label) of every module, in ``names`` order."""
+        return tuple(self.motions) if self.motions else tuple(self.names)
+
+    @property
+    def motion_names(self) -> tuple[str, ...]:
+        """The distinct motions (labels), in the order of their first module."""
+        return tuple(dict.fromkeys(self.module_motions))
 
     def period_of(self, name: str) -> float | None:
         """P (s) of a periodic module, None for a non-periodic one."""
@@ -257,7 +293,7 @@ jax.tree_util.register_dataclass(
     Repertoire,
     data_fields=["cyc_phi", "cyc_len", "cyc_period_s", "cyc_sigma", "mot_phi", "mot_len",
                  "mot_duration_s", "mot_sigma"],
-    meta_fields=["names", "periodic", "cyc_index", "mot_index", "robot_rate_hz"],
+    meta_fields=["names", "periodic", "cyc_index", "mot_index", "robot_rate_hz", "motions"],
 )  # fmt: skip
 
 
@@ -284,8 +320,10 @@ def _build_cached(names: tuple[str, ...], cycles: int) -> Repertoire:
     model = robot.load_model(physics)
     dt = physics.control_dt
     cyc, cyc_p, cyc_idx, mot, mot_d, mot_idx, periodic = [], [], [], [], [], [], []
+    motions = []
     for i, name in enumerate(names):
         viaset = playback.load_motion(name, model)
+        motions.append(viaset.motion_label)
         if viaset.loop:
             period = float(viaset.duration())
             frames = int(round(period / dt))
@@ -325,6 +363,7 @@ def _build_cached(names: tuple[str, ...], cycles: int) -> Repertoire:
         cyc_index=tuple(cyc_idx),
         mot_index=tuple(mot_idx),
         robot_rate_hz=1.0 / dt,
+        motions=tuple(motions),
     )
 
 
@@ -415,10 +454,14 @@ def _local_max_sigma(phi, m, width: int):
     return jnp.where(n > 2, jnp.sqrt(jnp.max(var, axis=-1)), jnp.inf)
 
 
-def _activity_mismatch(sig_h, sig_r, floor):
+def _activity_mismatch(sig_h, sig_r, floor, scales=(1.0,)):
+    """D: mean over links of |a_h - c a_r|, a = relu(sigma - floor), at the best c of ``scales``
+    (people move their links more than the small robot does: the pattern of which links move
+    counts, up to a common scale)."""
     a = jnp.maximum(sig_h - floor, 0.0)
     b = jnp.maximum(sig_r - floor, 0.0)
-    return jnp.mean(jnp.abs(a - b), axis=-1)
+    d = [jnp.mean(jnp.abs(a - c * b), axis=-1) for c in scales]
+    return functools.reduce(jnp.minimum, d)
 
 
 def _period_speeds(config: SegmentationConfig) -> np.ndarray:
@@ -606,7 +649,8 @@ def _score_windows(phi_w, m_w, phi_pw, m_pw, rep: Repertoire, config: Segmentati
         ka = jnp.argmax(rows, axis=-1)
         frac = jax.vmap(jax.vmap(lambda r, k: _parabola_frac(r, k, a)))(rows, ka)
         hp = big_p[None, :] / speeds[kbest]
-        d_p = _activity_mismatch(sig_h[:, None, :], rep.cyc_sigma[None, :mp], config.activity_floor)
+        d_p = _activity_mismatch(sig_h[:, None, :], rep.cyc_sigma[None, :mp], config.activity_floor,
+                                 config.activity_scales)
         idx = jnp.asarray(rep.cyc_index)
         s_all = s_all.at[:, idx].set(s_p)
         d_all = d_all.at[:, idx].set(d_p)
@@ -617,7 +661,8 @@ def _score_windows(phi_w, m_w, phi_pw, m_pw, rep: Repertoire, config: Segmentati
         s = weighted_s(bank_a, link_weights(rep.mot_sigma[:ma]))  # [K, Ma, S*O]
         cell = jnp.argmax(s, axis=-1)
         s_a = jnp.max(s, axis=-1)
-        d_a = _activity_mismatch(sig_h[:, None, :], rep.mot_sigma[None, :ma], config.activity_floor)
+        d_a = _activity_mismatch(sig_h[:, None, :], rep.mot_sigma[None, :ma], config.activity_floor,
+                                 config.activity_scales)
         idx = jnp.asarray(rep.mot_index)
         s_all = s_all.at[:, idx].set(s_a)
         d_all = d_all.at[:, idx].set(d_a)
@@ -696,7 +741,15 @@ def _segment_arrays(link_postures, mask, repertoire, config):
         still = _local_max_sigma(phi, m, max(1, int(round(config.still_s * fs)))) \
             < config.activity_floor
         idx_c = np.asarray(repertoire.cyc_index)
-        score = score.at[:, idx_c].set(jnp.where(still[:, None], jnp.nan, score[:, idx_c]))
+        barred = still[:, None]
+        if repertoire.mot_index and config.still_margin is not None:
+            # ... unless the frame's POSTURE alone says so: its S with the periodic module beats
+            # every non-periodic module's S by still_margin (a hand held up, waving from the
+            # wrist, which no link of the table sees, still has the wave's pose; a person
+            # standing still has no walking pose that beats the standing one by that much).
+            s_best_still = jnp.max(s_f[:, np.asarray(repertoire.mot_index)], axis=1)
+            barred = barred & (s_f[:, idx_c] < s_best_still[:, None] + config.still_margin)
+        score = score.at[:, idx_c].set(jnp.where(barred, jnp.nan, score[:, idx_c]))
     label = jnp.where(ok, jnp.argmax(jnp.where(ok[:, None] & jnp.isfinite(score), score, -jnp.inf),
                                      axis=1), -1)
     lab0 = jnp.maximum(label, 0)
@@ -805,8 +858,17 @@ def pad_to(phi, mask, length: int):
 
 @dataclasses.dataclass(frozen=True)
 class Segment:
-    """A run of one label: motion, start and end (s, file clock: first and last frame of the run),
-    mean similarity, mean period (s) and the phase at its first frame (None: non-periodic)."""
+    """A run of one motion (the label).
+
+    start, end: s on the file's clock, the run's first and last frame. similarity: mean S.
+    period: mean period (s); phase: the module's cycle phase at the first frame that module
+    labels; both None for a non-periodic motion. module: the repertoire entry (a style of the
+    motion; the same as ``motion`` unless a via-point file names another motion; when several
+    styles label parts of the run, the one labelling most frames). period_source: where the
+    period comes from, "autocorrelation" (tau_m, Eq. 3, found on some frames of the run) or
+    "alignment" (no tau_m anywhere in the run: the human period of the best Eq. 4 time warp, on
+    the coarse grid of candidate speeds; an estimate, not a measurement); None if not periodic.
+    """
 
     motion: str
     start: float
@@ -814,6 +876,8 @@ class Segment:
     similarity: float
     period: float | None
     phase: float | None
+    module: str = ""
+    period_source: str | None = None
 
     def to_json(self) -> dict:
         return dataclasses.asdict(self)
@@ -826,8 +890,10 @@ class SegmentationResult:
     Attributes:
       path: the recording's file.
       repertoire: module names (the order of ``scores`` columns).
+      motions: the motion (label) each module performs, in ``repertoire`` order.
       time: [F] s, the source frames' times (file clock). source_frame: [F] their frame numbers.
-      label: [F] str ('' where no window voted, e.g. in a long tracking gap).
+      label: [F] str, the motion ('' where no window voted, e.g. in a long tracking gap).
+      module: [F] str, the module (style) that gave the label ('' likewise).
       similarity: [F] Eq. 2 S of the label (NaN without a vote).
       scores: [F, M] S of every module; period, phase: [F] (NaN if not periodic).
       segments: contiguous runs (:class:`Segment`).
@@ -846,9 +912,16 @@ class SegmentationResult:
     phase: np.ndarray
     segments: tuple[Segment, ...]
     analysis: dict
+    motions: tuple[str, ...] = ()
+    module: np.ndarray | None = None
+
+    def __post_init__(self):
+        if self.module is None:  # one style per motion: the module is the label
+            object.__setattr__(self, "module", np.asarray(self.label, dtype=object).copy())
 
     def to_json(self) -> dict:
-        """``{"frames": [{time, label, similarity}], "segments": [...], "repertoire": [...]}``."""
+        """``{"frames": [{time, label, similarity}], "segments": [...], "repertoire": [...],
+        "motion_of": {module: motion}}``."""
 
         def num(x):
             x = float(x)
@@ -862,6 +935,7 @@ class SegmentationResult:
             "frames": frames,
             "segments": [s.to_json() for s in self.segments],
             "repertoire": list(self.repertoire),
+            "motion_of": dict(zip(self.repertoire, self.motions or self.repertoire)),
         }
 
 
@@ -936,7 +1010,9 @@ def segment_recording(recording, repertoire: Repertoire | None = None,
     k = np.clip(np.round((recording.time - res.time[0]) * config.rate_hz).astype(int), 0,
                 t_len - 1)
     f_lab_i = lab[k]
-    f_label = np.array([names[i] if i >= 0 else "" for i in f_lab_i], dtype=object)
+    motion_of = repertoire.module_motions
+    f_module = np.array([names[i] if i >= 0 else "" for i in f_lab_i], dtype=object)
+    f_label = np.array([motion_of[i] if i >= 0 else "" for i in f_lab_i], dtype=object)
     lab0 = np.maximum(lab, 0)
     s_lab = np.where(lab >= 0, np.take_along_axis(out["s"], lab0[:, None], 1)[:, 0], np.nan)
     periodic = np.array(repertoire.periodic)
@@ -946,23 +1022,36 @@ def segment_recording(recording, repertoire: Repertoire | None = None,
     phase = np.where(per_ok & (lab == out["label"]), out["phase"], np.nan)
     f_sim = s_lab[k]
     f_period = period[k]
+    f_tau = np.where(per_ok, out["tau"], np.nan)[k]  # tau_m (Eq. 3) alone, NaN where none
     f_phase = phase[k]
     segments = []
-    for a, b in _runs(f_lab_i):
-        i = f_lab_i[a]
-        if i < 0:
+    motion_idx = {m: j for j, m in enumerate(dict.fromkeys(motion_of))}
+    f_motion_i = np.array([motion_idx[motion_of[i]] if i >= 0 else -1 for i in f_lab_i], int)
+    for a, b in _runs(f_motion_i):  # one segment per run of one MOTION (any of its styles)
+        if f_motion_i[a] < 0:
             continue
-        p = f_period[a:b]
-        ph = f_phase[a:b]
+        mods, counts = np.unique(f_lab_i[a:b], return_counts=True)
+        i = int(mods[np.argmax(counts)])  # the style that labels most of the run
+        # the period: the mean tau_m (Eq. 3) over the frames that have one; only when no frame
+        # of the run has one, the human period of the best Eq. 4 alignment (a coarse grid),
+        # flagged by period_source so that nobody takes it for a measurement
+        tau_run = f_tau[a:b]
+        if np.isfinite(tau_run).any():
+            p, source = tau_run, "autocorrelation"
+        else:
+            p, source = f_period[a:b], "alignment"
+        ph = np.where(f_lab_i[a:b] == i, f_phase[a:b], np.nan)  # phase of that module's cycle
         segments.append(
             Segment(
-                motion=names[i],
+                motion=motion_of[i],
+                module=names[i],
                 start=float(recording.time[a]),
                 end=float(recording.time[b - 1]),
                 similarity=float(np.nanmean(f_sim[a:b])),
                 period=(float(np.nanmean(p)) if periodic[i] and np.isfinite(p).any() else None),
                 phase=(float(ph[np.isfinite(ph)][0]) if periodic[i] and np.isfinite(ph).any()
                        else None),
+                period_source=(source if periodic[i] and np.isfinite(p).any() else None),
             )
         )
     analysis = {
@@ -972,7 +1061,8 @@ def segment_recording(recording, repertoire: Repertoire | None = None,
     }  # fmt: skip
     return SegmentationResult(
         path=recording.path, repertoire=names, time=np.asarray(recording.time),
-        source_frame=np.asarray(recording.source_frame), label=f_label, similarity=f_sim,
+        source_frame=np.asarray(recording.source_frame), label=f_label, module=f_module,
+        motions=motion_of, similarity=f_sim,
         scores=out["s"][k], period=f_period, phase=f_phase, segments=tuple(segments),
         analysis=analysis,
     )  # fmt: skip

@@ -11,6 +11,9 @@ JSON (``.json``) or YAML (``.yaml``/``.yml``), chosen by the file's suffix; the 
 
     # angles in degrees, times in seconds (or milliseconds with time_unit: ms)
     name: walk                  # optional, default: the file's stem
+    motion: walk                # optional, default: the name. The motion this set performs, the
+                                #   label segmentation gives (several styles of one motion, e.g.
+                                #   wave_right and wave_right_sweep, share it)
     time_unit: s                # optional, default s; or ms: every time and the period are in
                                 #   milliseconds (the loader divides them by 1000)
     loop: true                  # optional, default false. A loopable cycle: after the last
@@ -85,7 +88,7 @@ __all__ = [
 VELOCITY_RULES: tuple[str, ...] = ("neighbours", "zero")
 
 _TOP_KEYS = ("name", "loop", "period", "velocity_rule", "steps_per_cycle", "joints", "viapoints")
-_OPTIONAL_TOP_KEYS = ("time_unit", "metadata")  # allowed too; not listed in unknown-key messages
+_OPTIONAL_TOP_KEYS = ("time_unit", "metadata", "motion")  # allowed too; not listed in unknown-key messages
 TIME_UNITS: dict[str, float] = {"s": 1.0, "ms": 1000.0}  # time_unit -> file units per second
 _VIAPOINT_KEYS = ("time", "angles")
 _SUFFIXES = {".json": "json", ".yaml": "yaml", ".yml": "yaml"}
@@ -109,6 +112,8 @@ class ViaPointSet:
       velocity_rule: ``"neighbours"`` or ``"zero"`` (static).
       name: the motion's name (static).
       steps_per_cycle: optional metadata, walking steps per cycle (static).
+      motion: the motion this set performs when it is a style of another motion (static);
+        None: the name (see :attr:`motion_label`).
 
     The static fields are part of the pytree structure: a function jitted with a set as argument
     compiles once per (loop, velocity_rule, name, steps_per_cycle, K, J). :func:`evaluate` and
@@ -122,6 +127,12 @@ class ViaPointSet:
     velocity_rule: str = "neighbours"
     name: str = "motion"
     steps_per_cycle: int | None = None
+    motion: str | None = None
+
+    @property
+    def motion_label(self) -> str:
+        """The motion this set performs (segmentation's label): ``motion``, else ``name``."""
+        return self.motion or self.name
 
     @property
     def num_viapoints(self) -> int:
@@ -144,7 +155,7 @@ class ViaPointSet:
 jax.tree_util.register_dataclass(
     ViaPointSet,
     data_fields=["times", "angles", "period"],
-    meta_fields=["loop", "velocity_rule", "name", "steps_per_cycle"],
+    meta_fields=["loop", "velocity_rule", "name", "steps_per_cycle", "motion"],
 )
 
 
@@ -676,6 +687,11 @@ def _parse(path: Path, data, joint_names, ranges, pose) -> ViaPointSet:
     name = data.get("name", path.stem)
     if not isinstance(name, str) or not name:
         raise InputFileError(path, f"expected a non-empty string, got {_type_name(name)}", "name")
+    motion = data.get("motion")
+    if motion is not None and (not isinstance(motion, str) or not motion):
+        raise InputFileError(
+            path, f"expected a non-empty string, got {_type_name(motion)}", "motion"
+        )
 
     unit = data.get("time_unit", "s")
     if not (isinstance(unit, str) and unit in TIME_UNITS):
@@ -819,6 +835,7 @@ def _parse(path: Path, data, joint_names, ranges, pose) -> ViaPointSet:
         velocity_rule=rule,
         name=name,
         steps_per_cycle=steps,
+        motion=None if motion in (None, name) else motion,
     )
 
 
@@ -861,7 +878,10 @@ def save(path, viaset: ViaPointSet, joint_names: Sequence[str]) -> None:
         raise ValueError("cannot save non-finite times or angles")
     deg = [[round(float(v), 10) for v in row] for row in np.rad2deg(angles)]
 
-    header: list[tuple[str, Any]] = [("name", viaset.name), ("loop", viaset.loop)]
+    header: list[tuple[str, Any]] = [("name", viaset.name)]
+    if viaset.motion is not None and viaset.motion != viaset.name:
+        header.append(("motion", viaset.motion))
+    header.append(("loop", viaset.loop))
     if viaset.loop:
         header.append(("period", float(np.asarray(viaset.period, dtype=np.float64))))
     header.append(("velocity_rule", viaset.velocity_rule))

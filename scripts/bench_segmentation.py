@@ -111,8 +111,13 @@ def main(argv=None) -> int:
     ap.add_argument("--data", default=str(ROOT.parent / "shared" / "data" / "mocap"))
     ap.add_argument("--json", help="write the summary JSON here")
     ap.add_argument("--no-speed", action="store_true", help="skip the speed benchmark")
+    ap.add_argument("--modules", help="comma-separated repertoire modules (default: every via-point "
+                    "file), e.g. to score without the second wave styles")
+    ap.add_argument("--rows", action="store_true",
+                    help="also print every labelled row's recall and what its frames were labelled")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                    help="override a SegmentationConfig field (ablations), e.g. window_s=2.0")
+                    help="override a SegmentationConfig field (ablations), e.g. window_s=2.0; "
+                    "null for None, a comma for a tuple (speeds=0.8,1.0)")
     args = ap.parse_args(argv)
     data = Path(args.data)
     labels = read_labels(data)
@@ -122,7 +127,9 @@ def main(argv=None) -> int:
     over = {}
     for kv in args.set:
         k, v = kv.split("=", 1)
-        if "," in v:
+        if v == "null":
+            over[k] = None
+        elif "," in v:
             over[k] = tuple(float(x) for x in v.split(","))
         elif v.isdigit():
             over[k] = int(v)
@@ -134,13 +141,14 @@ def main(argv=None) -> int:
     cfg = sg.SegmentationConfig(**over)
     print(f"config: {cfg}", file=sys.stderr)
     t0 = time.time()
-    rep = sg.build_repertoire()
+    rep = sg.build_repertoire(args.modules.split(",") if args.modules else None)
     print(f"repertoire {rep.names} built in {time.time() - t0:.1f} s", file=sys.stderr)
 
     conf = defaultdict(lambda: defaultdict(int))  # truth -> pred -> frames
     per_ds = defaultdict(lambda: defaultdict(lambda: [0, 0]))  # ds -> truth -> [ok, n]
     periods = []
     errors = []
+    row_results = []  # one entry per scored label row (and per mirrored copy)
     files = sorted(labels)
     for i, file in enumerate(files):
         rows = [r for r in labels[file] if r[0] in EVAL]
@@ -169,6 +177,15 @@ def main(argv=None) -> int:
                     continue
                 truth = remap.get(motion, motion)
                 sel = (res.source_frame >= a) & (res.source_frame <= b)
+                hist = defaultdict(int)
+                for pred in res.label[sel]:
+                    hist[pred or "none"] += 1
+                row_results.append({
+                    "file": file + (" (mirrored)" if remap else ""), "motion": truth,
+                    "start": a, "end": b, "frames": int(sel.sum()),
+                    "recall": (sum(n for p, n in hist.items() if correct(truth, p)) / max(sel.sum(), 1)),
+                    "predicted": dict(hist),
+                })  # fmt: skip
                 for pred in res.label[sel]:
                     pred = pred or "none"
                     conf[truth][pred] += 1
@@ -183,8 +200,11 @@ def main(argv=None) -> int:
                     del p_seg
                     p_use = tau[tsel][np.isfinite(tau[tsel])]
                     est = np.nanmedian(p_use) if len(p_use) else float("nan")
-                    ref = raw_period(v.between_source_frames(a, b), truth)
+                    clip = v.between_source_frames(a, b)
+                    ref = raw_period(clip, truth)
+                    cycles = clip.duration / ref if np.isfinite(ref) and ref > 0 else 0.0
                     periods.append({
+                        "duration_s": float(clip.duration), "raw_cycles": float(cycles),
                         "file": file + (" (mirrored)" if remap else ""), "motion": truth,
                         "tau_m": None if not np.isfinite(est) else float(est),
                         "raw": None if not np.isfinite(ref) else float(ref),
@@ -221,6 +241,7 @@ def main(argv=None) -> int:
         "per_dataset": {ds: summary(per_ds[ds]) for ds in sorted(per_ds)},
         "confusion": {t: dict(conf[t]) for t in EVAL if t in conf},
         "errors": errors,
+        "rows": row_results,
     }
     # print
     preds = list(MOTIONS) + sorted({p for t in conf for p in conf[t]} - set(MOTIONS))
@@ -234,6 +255,12 @@ def main(argv=None) -> int:
         print(f"{name:>10}: frames {s['frames']}, accuracy {s['accuracy']:.3f}, "
               f"mean recall {s['mean_recall'] if s['mean_recall'] is None else round(s['mean_recall'], 3)}"
               f" | recall: {rec_}")  # fmt: skip
+    if args.rows:
+        print("\nrows (worst first): recall, frames, file, truth [start, end] -> predicted frames")
+        for r in sorted(row_results, key=lambda r: r["recall"]):
+            hist = ", ".join(f"{p} {n}" for p, n in sorted(r["predicted"].items(), key=lambda x: -x[1]))
+            print(f"  {r['recall']:.2f} {r['frames']:>5} {r['file']} {r['motion']} "
+                  f"[{r['start']}, {r['end']}] -> {hist}")
     errs = [p["error_pct"] for p in periods if p["error_pct"] is not None]
     result["period"] = {
         "clips": periods,
@@ -248,10 +275,25 @@ def main(argv=None) -> int:
         if p["error_pct"] is not None:
             by_m[p["motion"]].append(p["error_pct"])
     result["period"]["median_error_pct_by_motion"] = {m: float(np.median(v)) for m, v in by_m.items()}
+    # coverage where Eq. 3 can work at all: the clip holds >= 3 cycles of the raw estimate and
+    # that estimate is inside the searched range (a window must hold two cycles)
+    lo, hi = cfg.min_period_s, cfg.max_period_s
+    meas = [p for p in periods if p["raw"] is not None and p["raw_cycles"] >= 3 and lo <= p["raw"] <= hi]
+    found = [p for p in meas if p["tau_m"] is not None]
+    result["period"]["measurable"] = {
+        "clips": len(meas), "with_tau_m": len(found),
+        "within_10pct": (float(np.mean([p["error_pct"] <= 10 for p in found])) if found else None),
+        "median_error_pct": (float(np.median([p["error_pct"] for p in found])) if found else None),
+    }  # fmt: skip
     print(f"\nperiod: {len(errs)} clips compared ({len(periods) - len(errs)} without an estimate), "
           f"median error {result['period']['median_error_pct']:.1f} %, "
           f"within 10 %: {100 * result['period']['within_10pct']:.0f} % of clips; by motion "
           + ", ".join(f"{m} {np.median(v):.1f} % (n={len(v)})" for m, v in by_m.items()))
+    ms = result["period"]["measurable"]
+    print(f"period, clips holding >= 3 raw cycles of a period in [{lo:g}, {hi:g}] s: {ms['clips']}, "
+          f"tau_m found on {ms['with_tau_m']}"
+          + (f", median error {ms['median_error_pct']:.1f} %, within 10 %: "
+             f"{100 * ms['within_10pct']:.0f} %" if found else ""))
     if errors:
         print("\nerrors:\n  " + "\n  ".join(errors))
 

@@ -1,6 +1,7 @@
 """`make demo`: the main job, end to end, on data the project makes itself (CPU is fine).
 
-1. The robot plays its five repertoire motions (MuJoCo C) and the stock walk in MJX.
+1. The robot plays every repertoire motion (MuJoCo C: the five motions, the waves also in their
+   second, sweeping style) and the stock walk in MJX.
 2. The procedural demonstrator performs stand -> wave right -> walk -> bow -> wave left -> stand
    (a person of human proportions with sensor-like noise, written in the native format); the
    recording is segmented and recognised, and compared with the demonstrator's ground truth.

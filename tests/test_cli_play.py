@@ -59,7 +59,7 @@ def test_play_bad_viapoint_file_is_one_error_line(tmp_path, content, message):
 def test_play_unknown_motion():
     proc = _run("play", "moonwalk", "--engine", "mujoco")
     assert proc.returncode == 2
-    assert "not a via-point file and not a repertoire motion (known: stand, walk, bow, wave_right, wave_left)" in proc.stderr
+    assert "not a via-point file and not a repertoire motion (known: stand, walk, bow, wave_right, wave_left, wave_left_sweep, wave_right_sweep)" in proc.stderr
 
 
 def test_play_bad_arguments():

@@ -31,7 +31,8 @@ def test_stock_walk_walks_in_mujoco_c(friction, gain):
     _walk_ok(playback.play("walk", steps=10, engine="mujoco", physics=phys))
 
 
-@pytest.mark.parametrize("motion,seconds", [("stand", 10.0), ("bow", None), ("wave_right", None), ("wave_left", None)])
+@pytest.mark.parametrize("motion,seconds", [("stand", 10.0), ("bow", None), ("wave_right", None), ("wave_left", None),
+                                            ("wave_right_sweep", None), ("wave_left_sweep", None)])
 def test_other_motions_do_not_fall_in_mujoco_c(motion, seconds):
     result = playback.play(motion, seconds=seconds, engine="mujoco")
     assert not result["fell"], result
@@ -41,9 +42,10 @@ def test_other_motions_do_not_fall_in_mujoco_c(motion, seconds):
         assert result["sim_seconds"] == pytest.approx(10.0)
 
 
-def test_waves_are_mirror_images():
-    r = playback.play("wave_right", engine="mujoco")
-    l = playback.play("wave_left", engine="mujoco")
+@pytest.mark.parametrize("style", ["", "_sweep"])
+def test_waves_are_mirror_images(style):
+    r = playback.play("wave_right" + style, engine="mujoco")
+    l = playback.play("wave_left" + style, engine="mujoco")
     assert r["heading_deg"] == pytest.approx(-l["heading_deg"], abs=1e-6)
     assert r["lateral_m"] == pytest.approx(-l["lateral_m"], abs=1e-9)
 

@@ -38,8 +38,13 @@ def default_demo():
 
 
 def test_repertoire_modules(rep):
-    assert rep.names == ("stand", "walk", "bow", "wave_right", "wave_left")
-    assert rep.periodic == (False, True, False, True, True)
+    assert rep.names == ("stand", "walk", "bow", "wave_right", "wave_left", "wave_left_sweep",
+                         "wave_right_sweep")
+    assert rep.periodic == (False, True, False, True, True, True, True)
+    # the sweeps are second styles of the waves (their via-point files' `motion` key)
+    assert rep.module_motions == ("stand", "walk", "bow", "wave_right", "wave_left", "wave_left",
+                                  "wave_right")
+    assert rep.motion_names == ("stand", "walk", "bow", "wave_right", "wave_left")
     assert rep.period_of("walk") == pytest.approx(1.0, abs=0.02)
     assert rep.period_of("bow") is None
     # recorded from the simulation: unit postures, the wave moves the right forearm most
@@ -47,6 +52,44 @@ def test_repertoire_modules(rep):
     assert np.allclose(np.linalg.norm(phi, axis=-1), 1.0, atol=1e-4)
     sig = np.asarray(rep.cyc_sigma)[rep.cyc_index.index(rep.names.index("wave_right"))]
     assert int(np.argmax(sig)) == 6  # ELBOW_RIGHT->WRIST_RIGHT
+    # ... with the forearm up (the "hello" wave), swinging side to side
+    fa = np.asarray(rep.cyc_phi)[rep.cyc_index.index(rep.names.index("wave_right")), :, 6]
+    assert fa[:, 2].mean() > 0.8 and np.ptp(fa[:, 0]) > 1.0
+
+
+def test_activity_mismatch_compares_the_pattern_up_to_a_scale():
+    floor = 0.05
+    robot = jnp.asarray([0.15, 0.05, 0.25])  # activity above the floor: 0.1, 0, 0.2
+    human = floor + 3.0 * (robot - floor)  # the same links moving three times as much
+    assert float(sg._activity_mismatch(human, robot, floor, (1.0, 2.0, 3.0))) == pytest.approx(0.0, abs=1e-6)
+    assert float(sg._activity_mismatch(human, robot, floor, (1.0,))) == pytest.approx((0.2 + 0.4) / 3)
+    # a different pattern stays apart at every scale
+    other = jnp.asarray([0.05, 0.45, 0.05])
+    assert float(sg._activity_mismatch(other, robot, floor, (1.0, 2.0, 3.0))) > 0.1
+
+
+def _held(rep, name, frac, n=90, seed=0):
+    """n frames holding one posture of a periodic module (robot cycle fraction frac), plus noise."""
+    j = rep.cyc_index.index(rep.names.index(name))
+    pose = np.asarray(rep.cyc_phi[j, int(frac * int(rep.cyc_len[j]))])
+    rng = np.random.default_rng(seed)
+    phi = pose[None] + 0.003 * rng.standard_normal((n, 11, 3))
+    return (phi / np.linalg.norm(phi, axis=-1, keepdims=True)).astype(np.float32)
+
+
+def test_still_frames_keep_a_pose_that_only_a_periodic_module_has(rep):
+    """A hand held up (waved only from the wrist: no link moves) is still a wave by its pose; a
+    person standing still is not walking (still_s with still_margin)."""
+    wave_up = _held(rep, "wave_right", 0.25)  # elbow 90 deg: forearm straight up
+    mask = np.ones(len(wave_up), bool)
+    names = np.asarray(rep.names)
+    out = sg.segment_arrays(wave_up, mask, rep)
+    assert np.all(names[np.asarray(out.label)] == "wave_right")
+    barred = sg.segment_arrays(wave_up, mask, rep, sg.SegmentationConfig(still_margin=None))
+    assert np.all(names[np.asarray(barred.label)] == "stand")
+    stand = _held(rep, "walk", 0.0)  # a walking pose, held still
+    out = sg.segment_arrays(stand, mask, rep)
+    assert not np.any(names[np.asarray(out.label)] == "walk")
 
 
 def test_default_script_accuracy_and_order(rep, default_demo):
@@ -128,10 +171,12 @@ def test_python_api_example_and_outer_jit_vmap(rep, tmp_path):
     print([(s.motion, s.start, s.end, s.period) for s in res.segments])
     phi, mask, _ = sg.human_link_postures(mocap.read(path))   # or call the jitted core directly
     out = jax.jit(sg.segment_arrays)(phi, mask, rep)          # usable under jit / vmap
+    motions = [rep.module_motions[i] if i >= 0 else None for i in out.label.tolist()]  # per frame
     # ---
     assert [s.motion for s in res.segments][:2] == ["stand", "wave_right"]
+    assert np.mean(np.asarray(motions, dtype=object) == res.label) > 0.9  # same frames (30 Hz)
     doc = res.to_json()
-    assert set(doc) == {"frames", "segments", "repertoire"}
+    assert set(doc) == {"frames", "segments", "repertoire", "motion_of"}
     assert out.label.shape == phi.shape[:1]
     labels = np.asarray(out.label)
     assert rep.names[labels[20]] == "stand"
@@ -159,10 +204,12 @@ def test_cli_json_shape_and_out_dir(rep, tmp_path, capsys):
     out = tmp_path / "out.json"
     assert cli.main(["segment", str(a), "--json", str(out), "--plot", str(tmp_path / "p.png")]) == 0
     doc = json.loads(out.read_text())
-    assert set(doc) == {"frames", "segments", "repertoire"}
+    assert set(doc) == {"frames", "segments", "repertoire", "motion_of"}
     assert set(doc["frames"][0]) == {"time", "label", "similarity"}
-    assert set(doc["segments"][0]) == {"motion", "start", "end", "similarity", "period", "phase"}
+    assert set(doc["segments"][0]) == {"motion", "start", "end", "similarity", "period", "phase",
+                                       "module", "period_source"}
     assert doc["repertoire"] == list(rep.names)
+    assert doc["motion_of"]["wave_right_sweep"] == "wave_right"
     assert doc["segments"][0]["motion"] == "stand" and doc["segments"][0]["period"] is None
     assert (tmp_path / "p.png").stat().st_size > 10_000
     capsys.readouterr()
@@ -176,6 +223,8 @@ def test_cli_json_shape_and_out_dir(rep, tmp_path, capsys):
     bdoc = json.loads((d / "b.json").read_text())
     assert {s["motion"] for s in bdoc["segments"]} == {"walk"}
     assert bdoc["segments"][0]["period"] == pytest.approx(1.1, rel=0.1)
+    assert bdoc["segments"][0]["period_source"] == "autocorrelation"
+    assert bdoc["segments"][0]["module"] == "walk"
 
 
 HEADER = "time," + ",".join(f"{j}_{a}" for j in __import__("mjx_imitation").skeleton.JOINT_NAMES
@@ -227,3 +276,38 @@ def test_real_utkinect_walk(rep):
     sel = (res.source_frame >= 252) & (res.source_frame <= 390)  # labels.csv: walk 252-390
     assert sel.sum() > 20
     assert np.mean(res.label[sel] == "walk") >= 0.8
+
+
+def _real(rel):
+    return pytest.mark.skipif(not (DATA / rel).exists(), reason="shared mocap data not present")
+
+
+@_real("msr_action3d/a02_s03_e01_skeleton3D.txt")
+def test_real_horizontal_arm_wave_is_a_wave_by_its_sweep_style(rep):
+    """MSR Action3D a02 "horizontal arm wave" (right arm swept side to side in front): labelled
+    wave_right through the wave_right_sweep module; mirrored, wave_left."""
+    rec = mocap.read(DATA / "msr_action3d" / "a02_s03_e01_skeleton3D.txt")
+    res = sg.segment_recording(rec, rep)
+    assert np.mean(res.label == "wave_right") >= 0.8
+    assert "wave_right_sweep" in set(res.module)
+    assert all(s.module in rep.names and rep.module_motions[rep.names.index(s.module)] == s.motion
+               for s in res.segments)
+    mir = sg.segment_recording(rec.mirrored(), rep)
+    assert np.mean(mir.label == "wave_left") >= 0.8
+
+
+@_real("bvh/dataset-2_wave-right-hand_feminine_001.bvh")
+def test_real_wave_from_the_wrist_is_a_wave(rep):
+    """Bandai Namco wave-right-hand (feminine): the forearm is held up and the hand waves from
+    the wrist, which no link sees (still_margin keeps the wave's pose)."""
+    res = sg.segment_recording(mocap.read(DATA / "bvh" / "dataset-2_wave-right-hand_feminine_001.bvh"), rep)
+    sel = (res.source_frame >= 10) & (res.source_frame <= 204)  # extra_labels.csv
+    assert np.mean(res.label[sel] == "wave_right") >= 0.8
+
+
+@_real("bvh/dataset-2_walk_active_001.bvh")
+def test_real_walk_with_big_arm_swing_is_a_walk(rep):
+    """A walk whose arms swing far more than the robot's (activity_scales): still a walk, not an
+    arm sweep."""
+    res = sg.segment_recording(mocap.read(DATA / "bvh" / "dataset-2_walk_active_001.bvh"), rep)
+    assert np.mean(res.label == "walk") >= 0.9

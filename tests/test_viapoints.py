@@ -415,6 +415,20 @@ def test_load_default_pose_and_defaults(tmp_path):
     )
 
 
+def test_motion_key_names_the_motion_a_style_performs(tmp_path):
+    _, s = load_text(tmp_path, walk_text(name="walk_long", motion="walk"))
+    assert s.name == "walk_long" and s.motion == "walk" and s.motion_label == "walk"
+    _, s = load_text(tmp_path, walk_text())  # no motion key: the name
+    assert s.motion is None and s.motion_label == "walk"
+    _, s = load_text(tmp_path, walk_text(motion="walk"))  # the same as the name: not kept
+    assert s.motion is None
+    _, s = load_text(tmp_path, walk_text(name="walk_long", motion="walk"))
+    out = tmp_path / "again.yaml"
+    vp.save(out, s, JOINTS)
+    assert "motion: walk\n" in out.read_text()
+    assert vp.load(out, JOINTS, RANGES).motion_label == "walk"
+
+
 def test_load_json(tmp_path):
     doc = {
         "loop": False,
@@ -541,6 +555,7 @@ BAD_YAML = {
         "steps_per_cycle: expected a positive integer, got 0",
     ),
     "name_not_string": (walk_text(name="[a]"), "name: expected a non-empty string, got a list"),
+    "motion_not_string": (walk_text(motion="3"), "motion: expected a non-empty string, got a number"),
     "top_level_list": ("- 1\n- 2\n", "expected a mapping at the top level, got a list"),
     "empty_file": ("", "empty file (expected a mapping with joints and viapoints)"),
 }
