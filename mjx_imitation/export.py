@@ -435,13 +435,13 @@ def load_checkpoint(source) -> Checkpoint:
     model = robot.load_model(cfg.physics)
     walk = playback.load_motion(cfg.motion, model)
     layout = sweep.ParameterLayout.of(
-        walk, model, train._listed_joints(cfg.motion), cfg.learning.joints, cfg.learning.viapoints
+        walk, model, playback.listed_joints(cfg.motion), cfg.learning.joints, cfg.learning.viapoints
     )
     runs = sweep.Runs.of(cfg)
     ckpt_root = run_dir / "checkpoints"
     if not ckpt_root.is_dir():
         raise ConfigError(f"{run_dir}: no checkpoint yet")
-    manager = train._Checkpointer(ckpt_root)
+    manager = train.Checkpointer(ckpt_root)
     try:
         steps = sorted(int(s) for s in manager.manager.all_steps())
         if not steps:
@@ -452,7 +452,7 @@ def load_checkpoint(source) -> Checkpoint:
             raise InputFileError(
                 source, f"no such checkpoint (the run's checkpoints: {', '.join(map(str, steps))})"
             )
-        tree = manager.restore(step, train._empty_state(cfg, runs, layout))
+        tree = manager.restore(step, train.empty_state(cfg, runs, layout))
     finally:
         manager.close()
     tree = jax.tree_util.tree_map(np.asarray, tree)

@@ -44,6 +44,15 @@ def repertoire_names() -> list[str]:
     return ordered + [n for n in names if n not in ordered]
 
 
+def listed_joints(motion: str | Path) -> list[str]:
+    """The joints a motion's via-point file lists (its ``joints`` key, in file order): the
+    joints the file sets, as opposed to those left at the default pose."""
+    import yaml
+
+    data = yaml.safe_load(motion_path(motion).read_text())
+    return list(data.get("joints", []))
+
+
 def load_motion(motion: str | Path, model=None) -> viapoints.ViaPointSet:
     """Load and validate a motion against the robot's joints and ranges (angles in radians)."""
     model = model if model is not None else robot.load_model()

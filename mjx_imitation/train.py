@@ -92,7 +92,7 @@ def prepare_demonstration(cfg, out: Path, walk, progress: Callable[[str], None])
     return demo
 
 
-class _Checkpointer:
+class Checkpointer:
     """orbax CheckpointManager over {theta, cumulative_falls, fit_theta, metrics arrays}."""
 
     def __init__(self, directory: Path):
@@ -154,7 +154,7 @@ def train(source=None, out_dir=None, *, overrides=(), resume: bool = False,
     walk = playback.load_motion(cfg.motion, model)
     if not (walk.loop and walk.steps_per_cycle):
         raise ConfigError(f"motion: {cfg.motion!r} is not a walking cycle (needs loop and steps_per_cycle)")
-    listed = _listed_joints(cfg.motion)
+    listed = playback.listed_joints(cfg.motion)
     layout = sweep.ParameterLayout.of(walk, model, listed, cfg.learning.joints, cfg.learning.viapoints)
     runs = sweep.Runs.of(cfg)
     spec = rollout.RolloutSpec.from_seconds(playback.default_seconds(walk, cfg.trial.walking_steps), physics)
@@ -162,15 +162,15 @@ def train(source=None, out_dir=None, *, overrides=(), resume: bool = False,
     target = demo_lib.target_sequence(demo.cycle, demo.robot_period_s, spec.num_control_steps, spec.control_dt)
     target = devices.broadcast_from_primary(target)  # every process computes with process 0's
 
-    update = _compiled_update(cfg, model, layout, spec, target, cfg.learning.num_policies, placement)
-    fit_update = _compiled_update(cfg, model, layout, spec, target, cfg.sweep.baseline_fit_policies, placement)
+    update = compiled_update(cfg, model, layout, spec, target, cfg.learning.num_policies, placement)
+    fit_update = compiled_update(cfg, model, layout, spec, target, cfg.sweep.baseline_fit_policies, placement)
 
     R = runs.count
     base_rows = np.flatnonzero(runs.baseline)
     F = cfg.sweep.baseline_fit_updates if base_rows.size else 0
     U = cfg.learning.num_updates
-    state_tree = _empty_state(cfg, runs, layout)
-    ckpt = _Checkpointer(out / "checkpoints")
+    state_tree = empty_state(cfg, runs, layout)
+    ckpt = Checkpointer(out / "checkpoints")
     step = 0
     if resuming and ckpt.latest() is not None:
         state_tree = jax.tree_util.tree_map(np.asarray, ckpt.restore(ckpt.latest(), state_tree))
@@ -262,7 +262,7 @@ def _apply_update(update_fn, tree: dict, prefix: str, u: int, w_s, penalty_on, k
 _UPDATES: dict = {}
 
 
-def _compiled_update(cfg, model, layout, spec, target, num_policies, placement=None):
+def compiled_update(cfg, model, layout, spec, target, num_policies, placement=None):
     """sweep.make_update, memoised on everything that defines the program, so launches in one
     process (a notebook, the tests, a resume) share compiled code instead of recompiling."""
     target_np = np.asarray(target)
@@ -274,13 +274,6 @@ def _compiled_update(cfg, model, layout, spec, target, num_policies, placement=N
         _UPDATES[key] = sweep.make_update(mx, statics, layout, spec, target, cfg, num_policies,
                                           placement=placement)
     return _UPDATES[key]
-
-
-def _listed_joints(motion: str) -> list[str]:
-    import yaml
-
-    data = yaml.safe_load(playback.motion_path(motion).read_text())
-    return list(data.get("joints", []))
 
 
 def _subset_runs(runs: sweep.Runs, rows) -> sweep.Runs:
@@ -376,20 +369,20 @@ def load_run(out_dir):
     cfg = config_lib.load(out / "config.yaml")
     model = robot.load_model(cfg.physics)
     walk = playback.load_motion(cfg.motion, model)
-    layout = sweep.ParameterLayout.of(walk, model, _listed_joints(cfg.motion), cfg.learning.joints,
+    layout = sweep.ParameterLayout.of(walk, model, playback.listed_joints(cfg.motion), cfg.learning.joints,
                                       cfg.learning.viapoints)
     runs = sweep.Runs.of(cfg)
-    ckpt = _Checkpointer(out / "checkpoints")
+    ckpt = Checkpointer(out / "checkpoints")
     step = ckpt.latest()
     if step is None:
         ckpt.close()
         raise ConfigError(f"{out}: no checkpoint yet")
-    tree = ckpt.restore(step, _empty_state(cfg, runs, layout))
+    tree = ckpt.restore(step, empty_state(cfg, runs, layout))
     ckpt.close()
     return cfg, layout, runs, jax.tree_util.tree_map(np.asarray, tree)
 
 
-def _empty_state(cfg, runs: sweep.Runs, layout) -> dict:
+def empty_state(cfg, runs: sweep.Runs, layout) -> dict:
     """The checkpointed state of a run at update 0. The baseline's fit entries exist only when
     there is a baseline (orbax cannot save zero-size arrays)."""
     R = runs.count

@@ -53,7 +53,7 @@ from mjx_imitation import demonstration as demo_lib  # noqa: E402
 def _setup(cfg):
     model = robot.load_model(cfg.physics)
     walk = playback.load_motion(cfg.motion, model)
-    layout = sweep.ParameterLayout.of(walk, model, train._listed_joints(cfg.motion), cfg.learning.joints,
+    layout = sweep.ParameterLayout.of(walk, model, playback.listed_joints(cfg.motion), cfg.learning.joints,
                                       cfg.learning.viapoints)
     runs = sweep.Runs.of(cfg)
     spec = rollout.RolloutSpec.from_seconds(playback.default_seconds(walk, cfg.trial.walking_steps), cfg.physics)
@@ -68,7 +68,7 @@ def _time_updates(cfg, n, updates, setup, compiled_before):
     model, layout, _, spec, target = setup
     runs = sweep.Runs.of(cfg)
     placement = devices.placement_for(n)
-    update = train._compiled_update(cfg, model, layout, spec, target, cfg.learning.num_policies, placement)
+    update = train.compiled_update(cfg, model, layout, spec, target, cfg.learning.num_policies, placement)
     R = runs.count
     theta = np.tile(layout.theta0().astype(np.float32), (R, 1))
     falls = np.zeros(R, np.int32)

@@ -72,7 +72,7 @@ def main() -> int:
     physics = cfg.physics
     model = robot.load_model(physics)
     walk = playback.load_motion(cfg.motion, model)
-    layout = sweep.ParameterLayout.of(walk, model, train._listed_joints(cfg.motion), cfg.learning.joints,
+    layout = sweep.ParameterLayout.of(walk, model, playback.listed_joints(cfg.motion), cfg.learning.joints,
                                       cfg.learning.viapoints)
     runs = sweep.Runs.of(cfg)
     spec = rollout.RolloutSpec.from_seconds(playback.default_seconds(walk, cfg.trial.walking_steps), physics)

@@ -1,7 +1,7 @@
 """mjx-imitation export: run selection, JSON/CSV layout, servo map, refusals, round trip to play.
 
 The run directory is built here with train.py's own pieces (config.yaml, orbax checkpoints through
-train._Checkpointer of train._empty_state trees, metrics.json in train's layout) and made-up
+train.Checkpointer of train.empty_state trees, metrics.json in train's layout) and made-up
 learned parameters, so
 no MJX update is compiled (that takes minutes on CPU). Set MJX_IMITATION_EXPORT_RUN=DIR to also
 run the round trip on a real `mjx-imitation train` run directory.
@@ -61,12 +61,12 @@ def run_dir(tmp_path_factory):
     (out / "config.yaml").write_text(config_lib.dump(cfg))
     model = robot.load_model(cfg.physics)
     walk = playback.load_motion(cfg.motion, model)
-    layout = sweep.ParameterLayout.of(walk, model, train._listed_joints(cfg.motion))
+    layout = sweep.ParameterLayout.of(walk, model, playback.listed_joints(cfg.motion))
     runs = sweep.Runs.of(cfg)
-    tree = train._empty_state(cfg, runs, layout)
+    tree = train.empty_state(cfg, runs, layout)
     rng = np.random.default_rng(0)
     F = cfg.sweep.baseline_fit_updates
-    ckpt = train._Checkpointer(out / "checkpoints")
+    ckpt = train.Checkpointer(out / "checkpoints")
     thetas = {}
     for step, e_m in ((2, STEP2_E_M), (3, FINAL_E_M)):
         noise = np.deg2rad(rng.uniform(-1.5, 1.5, size=tree["theta"].shape))

@@ -5,7 +5,7 @@ The sharded cases need several devices, and JAX reads
 files of this pytest process use one CPU device. So one SUBPROCESS (``_CHILD`` below) runs every
 sharded case with 4 fake CPU devices and writes what it saw to a JSON file that the tests here
 check. To keep compilation (40-120 s per distinct MJX program on 2 cores) small, the child compiles
-exactly three programs, one per device set, and reuses them (train._compiled_update memoises):
+exactly three programs, one per device set, and reuses them (train.compiled_update memoises):
 
 - devices=1: the reference (the unsharded path, plain jax.jit), 4 runs;
 - devices=4: 4 runs over 4 devices (even);

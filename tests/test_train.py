@@ -1,7 +1,7 @@
 """Training launches: config errors before compiling, a tiny sweep, determinism and resume.
 
 One tiny program (2 runs, M = 3, 1 walking step, no baseline) is compiled once and shared by every
-launch in this file (train._compiled_update memoises it).
+launch in this file (train.compiled_update memoises it).
 """
 
 import json

@@ -111,9 +111,9 @@ def run_dir(tmp_path_factory):
                            "sweep.baseline=true"])
     (out / "config.yaml").write_text(config_lib.dump(cfg))
     _, layout, runs, _ = _layout_runs(cfg)
-    state = train._empty_state(cfg, runs, layout)
+    state = train.empty_state(cfg, runs, layout)
     state["step"] = np.asarray(3 + cfg.sweep.baseline_fit_updates, np.int32)
-    ckpt = train._Checkpointer(out / "checkpoints")
+    ckpt = train.Checkpointer(out / "checkpoints")
     ckpt.save(int(state["step"]), state)
     ckpt.close()
     R, U = runs.count, 3
@@ -144,7 +144,7 @@ def _layout_runs(cfg):
 
     model = robot.load_model(cfg.physics)
     walk = playback.load_motion(cfg.motion, model)
-    layout = sweep.ParameterLayout.of(walk, model, train._listed_joints(cfg.motion),
+    layout = sweep.ParameterLayout.of(walk, model, playback.listed_joints(cfg.motion),
                                       cfg.learning.joints, cfg.learning.viapoints)
     return model, layout, sweep.Runs.of(cfg), walk
 
