@@ -58,15 +58,22 @@ def plot_segmentation(results: Sequence, path, titles: Sequence[str] | None = No
         a_s.set_xlim(t[0], t[-1])
         # 3-4. period and phase of periodic labels
         lab = an["label"]
+        has_tau = np.isfinite(an["tau"])
+        aligned = np.zeros(len(t), bool)
         for k, m in enumerate(names):
             sel = lab == k
             if not np.any(sel & np.isfinite(an["period"])):
                 continue
-            a_p.plot(t, np.where(sel, an["period"], np.nan), ".", ms=2, color=col[m], label=m)
+            a_p.plot(t, np.where(sel & has_tau, an["period"], np.nan), ".", ms=2, color=col[m],
+                     label=m)
+            aligned |= sel & ~has_tau & np.isfinite(an["period"])
             a_ph.plot(t, np.where(sel, an["phase"], np.nan), ".", ms=2, color=col[m], label=m)
+        if aligned.any():  # no tau_m there: the best Eq. 4 warp's period, a coarse estimate
+            a_p.plot(t, np.where(aligned, an["period"], np.nan), "x", ms=2.5, color="0.55",
+                     label="no tau_m: alignment estimate")
         a_p.plot(t, an["tau"], lw=0.6, color="k", alpha=0.4, label="tau_m (any label)")
-        a_p.set_ylabel("period tau_m (s)")
-        a_p.legend(loc="upper right", fontsize=8)
+        a_p.set_ylabel("period (s)")
+        a_p.legend(loc="upper right", fontsize=7, ncol=2)
         a_p.set_xlim(t[0], t[-1])
         a_ph.set_ylabel("phase alpha (cycle)")
         a_ph.set_ylim(0, 1)

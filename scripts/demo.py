@@ -44,11 +44,11 @@ def play_repertoire() -> list[dict]:
         results.append(r)
         steps = f", {r['steps']} steps" if r["steps"] is not None else ""
         fell = f"FELL at {r['fall_time_s']:.2f} s" if r["fell"] else "did not fall"
-        print(f"  {name:<11} {r['sim_seconds']:5.1f} s: moved {r['distance_m']:+.3f} m, heading "
+        print(f"  {name:<16} {r['sim_seconds']:5.1f} s: moved {r['distance_m']:+.3f} m, heading "
               f"{r['heading_deg']:+5.1f} deg{steps}, {fell}")
     r = playback.play("walk", steps=10, engine="mjx")
     results.append(r)
-    print(f"  walk (MJX)  {r['sim_seconds']:5.1f} s: walked {r['distance_m']:.3f} m in {r['steps']} steps, "
+    print(f"  {'walk (MJX)':<16} {r['sim_seconds']:5.1f} s: walked {r['distance_m']:.3f} m in {r['steps']} steps, "
           f"heading {r['heading_deg']:+.1f} deg, {'FELL' if r['fell'] else 'did not fall'}")
     (OUT / "play.json").write_text(json.dumps(results, indent=2) + "\n")
     return results
@@ -62,7 +62,9 @@ def segment_demonstration() -> Path:
     res = segmentation.segment_recording(rec, segmentation.build_repertoire())
     (OUT / "segmentation.json").write_text(json.dumps(res.to_json(), indent=2) + "\n")
     for s in res.segments:
-        extra = f", period {s.period:.2f} s" if s.period is not None else ""
+        extra = f", period {s.period:.2f} s ({s.period_source})" if s.period is not None else ""
+        if s.module and s.module != s.motion:
+            extra += f", style {s.module}"
         print(f"  {s.start:6.2f}-{s.end:6.2f} s  {s.motion:<11} S = {s.similarity:.3f}{extra}")
     truth = np.asarray(demo.label)[demo.valid] if hasattr(demo, "valid") else np.asarray(demo.label)
     n = min(len(truth), len(res.label))
