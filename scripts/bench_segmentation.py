@@ -1,6 +1,7 @@
 """Benchmark of motion segmentation on real people, period accuracy and speed.
 
     JAX_PLATFORMS=cpu .venv/bin/python scripts/bench_segmentation.py [--data DIR] [--json OUT]
+        [--rows] [--modules a,b,...] [--set KEY=VALUE ...] [--no-speed]
 
 1. Recognition: every file named in ``DIR/labels.csv`` and ``DIR/extra_labels.csv`` (DIR defaults
    to ``../shared/data/mocap`` next to the repository) is segmented once, whole, with the default
@@ -15,7 +16,9 @@
 2. Period: on every walk / wave row, the median period tau_m the segmentation reports over the
    row's frames against an independent estimate from the raw joint tracks: the spectral peak of
    the forward distance between the ankles (walk: one cycle per stride) or of the waving wrist's
-   sideways position in the hip frame (waves), searched over 0.25-3 s periods.
+   sideways position in the hip frame (waves), searched over 0.25-3 s periods. Coverage is also
+   reported over the clips where Eq. 3 can work at all: those holding >= 3 cycles of a raw period
+   inside the searched [min_period_s, max_period_s].
 3. Speed: segmentation of a 10-minute, 30 Hz demonstrator recording (segment_recording, after a
    warm-up call that compiles), as x real time, with the number of CPU cores.
 """
