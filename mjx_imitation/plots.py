@@ -35,7 +35,7 @@ def plot_segmentation(results: Sequence, path, titles: Sequence[str] | None = No
         an = res.analysis
         t = an["time"]
         names = res.repertoire
-        motion_of = dict(zip(names, res.motions or names))
+        motion_of = dict(zip(names, res.motions))
         # one colour per motion; a second style of a motion (e.g. wave_right_sweep) is drawn in
         # its motion's colour, dashed
         col = {m: _COLOURS[k % len(_COLOURS)] for k, m in enumerate(dict.fromkeys(motion_of.values()))}

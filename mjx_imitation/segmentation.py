@@ -879,6 +879,10 @@ class Segment:
     module: str = ""
     period_source: str | None = None
 
+    def __post_init__(self):
+        if not self.module:  # one style per motion: the module is the motion
+            object.__setattr__(self, "module", self.motion)
+
     def to_json(self) -> dict:
         return dataclasses.asdict(self)
 
@@ -915,8 +919,10 @@ class SegmentationResult:
     motions: tuple[str, ...] = ()
     module: np.ndarray | None = None
 
-    def __post_init__(self):
-        if self.module is None:  # one style per motion: the module is the label
+    def __post_init__(self):  # one style per motion unless told: modules are the motions
+        if not self.motions:
+            object.__setattr__(self, "motions", tuple(self.repertoire))
+        if self.module is None:
             object.__setattr__(self, "module", np.asarray(self.label, dtype=object).copy())
 
     def to_json(self) -> dict:
@@ -935,7 +941,7 @@ class SegmentationResult:
             "frames": frames,
             "segments": [s.to_json() for s in self.segments],
             "repertoire": list(self.repertoire),
-            "motion_of": dict(zip(self.repertoire, self.motions or self.repertoire)),
+            "motion_of": dict(zip(self.repertoire, self.motions)),
         }
 
 

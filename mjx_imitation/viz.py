@@ -532,7 +532,7 @@ def log_recording(path, rec=None, *, name: str | None = None, format: str = "aut
         raise ValueError(f"segmentation of {len(res.time)} frames for a recording of {len(t)}")
     seg_root = f"{root}/segmentation"
     _log_labels(rec, f"{seg_root}/label", res.time, res.label,
-                tuple(dict.fromkeys(res.motions or names)))
+                tuple(dict.fromkeys(res.motions)))
     for m, mod in enumerate(names):
         _log_series(rec, f"{seg_root}/similarity/{entity_part(mod)}", res.time, res.scores[:, m],
                     mod, _color(m))
@@ -543,14 +543,14 @@ def log_recording(path, rec=None, *, name: str | None = None, format: str = "aut
                 points=True)
     segs = list(res.segments)
     if segs:
-        text = [f"{s.motion}{f' ({s.module})' if s.module and s.module != s.motion else ''}: "
+        text = [f"{s.motion}{f' ({s.module})' if s.module != s.motion else ''}: "
                 f"{s.start:.2f}-{s.end:.2f} s, S = {s.similarity:.3f}"
                 + (f", period {s.period:.3f} s" if s.period is not None else "")
                 + (f", phase {s.phase:.2f}" if s.phase is not None else "") for s in segs]
         rec.send_columns(f"{seg_root}/segments",
                          indexes=[_duration_col(RECORDING_TIMELINE, [s.start for s in segs])],
                          columns=rr.TextLog.columns(text=text, level=["INFO"] * len(segs)))
-    summary["segments"] = [{"motion": s.motion, "module": s.module or s.motion, "start": s.start,
+    summary["segments"] = [{"motion": s.motion, "module": s.module, "start": s.start,
                             "end": s.end} for s in segs]
     if robot and segs:
         _log_recording_robot(rec, root, t, joints, segs, robot_scale, robot_offset_m, physics)
@@ -601,8 +601,7 @@ def _log_recording_robot(rec, root, t, joints, segs, scale, offset_m, physics) -
     # a shorter segment plays a prefix): one compilation per motion, not per segment
     longest: dict[str, float] = {}
     for s, e in zip(segs, ends):  # the robot plays the segment's module (its style of the motion)
-        mod = s.module or s.motion
-        longest[mod] = max(longest.get(mod, 0.0), e - s.start)
+        longest[s.module] = max(longest.get(s.module, 0.0), e - s.start)
     cmds = {}
     for motion, sec in longest.items():
         viaset = playback.load_motion(motion, model)
@@ -610,7 +609,7 @@ def _log_recording_robot(rec, root, t, joints, segs, scale, offset_m, physics) -
         cmds[motion] = (_commands(viaset, spec), spec)
     frames = []
     for s, e in zip(segs, ends):
-        (start, commands), spec = cmds[s.module or s.motion]
+        (start, commands), spec = cmds[s.module]
         n = max(1, int(math.floor((e - s.start) / dt + 1e-9)))  # poses at s.start + k dt < e
         sim = _simulate(model, start, commands[: n - 1], spec)
         _log_robot_poses(rec, robot_root, model, s.start + sim["time"], sim, RECORDING_TIMELINE)
@@ -618,7 +617,7 @@ def _log_recording_robot(rec, root, t, joints, segs, scale, offset_m, physics) -
         pelvis, forward, right = _human_frame(joints[k])
         anchor = np.array([*(pelvis + offset_m * right), floor_z])
         yaw = math.atan2(forward[1], forward[0])  # the robot faces its +x
-        frames.append((s.start, anchor, yaw, s.module or s.motion))
+        frames.append((s.start, anchor, yaw, s.module))
     rec.send_columns(
         robot_root, indexes=[_duration_col(RECORDING_TIMELINE, [f[0] for f in frames])],
         columns=rr.Transform3D.columns(

@@ -189,18 +189,15 @@ def main(argv=None) -> int:
                     "recall": (sum(n for p, n in hist.items() if correct(truth, p)) / max(sel.sum(), 1)),
                     "predicted": dict(hist),
                 })  # fmt: skip
-                for pred in res.label[sel]:
-                    pred = pred or "none"
-                    conf[truth][pred] += 1
+                for pred, n in hist.items():
+                    conf[truth][pred] += n
                     s = per_ds[ds][truth]
-                    s[0] += int(correct(truth, pred))
-                    s[1] += 1
+                    s[0] += n * int(correct(truth, pred))
+                    s[1] += n
                 if truth in ("walk", "wave_right", "wave_left", "wave_both") and sel.sum() >= 8:
-                    p_seg = res.period[sel]
                     tau = res.analysis["tau"]
                     t_res = res.analysis["time"]
                     tsel = (t_res >= res.time[sel][0]) & (t_res <= res.time[sel][-1])
-                    del p_seg
                     p_use = tau[tsel][np.isfinite(tau[tsel])]
                     est = np.nanmedian(p_use) if len(p_use) else float("nan")
                     clip = v.between_source_frames(a, b)

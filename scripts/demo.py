@@ -63,7 +63,7 @@ def segment_demonstration() -> Path:
     (OUT / "segmentation.json").write_text(json.dumps(res.to_json(), indent=2) + "\n")
     for s in res.segments:
         extra = f", period {s.period:.2f} s ({s.period_source})" if s.period is not None else ""
-        if s.module and s.module != s.motion:
+        if s.module != s.motion:
             extra += f", style {s.module}"
         print(f"  {s.start:6.2f}-{s.end:6.2f} s  {s.motion:<11} S = {s.similarity:.3f}{extra}")
     truth = np.asarray(demo.label)[demo.valid] if hasattr(demo, "valid") else np.asarray(demo.label)
