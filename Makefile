@@ -11,7 +11,14 @@ install: $(STAMP)
 $(STAMP): pyproject.toml
 	$(PY) -m venv $(VENV)
 	$(BIN)/python -m pip install -q --upgrade pip
-	$(BIN)/python -m pip install -q -e '.[test,viz]'
+	$(BIN)/python -m pip install -q -e '.[test,viz,render]'
+	@# headless OpenGL for `mjx-imitation render` (EGL from Mesa or a GPU driver, or OSMesa)
+	@if ldconfig -p 2>/dev/null | grep -q -e libOSMesa -e libEGL_mesa -e libEGL_nvidia; then :; \
+	elif [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null; then \
+	  echo 'installing libosmesa6 (headless OpenGL for mjx-imitation render)'; \
+	  apt-get install -y -qq libosmesa6 >/dev/null 2>&1 || { apt-get update -qq >/dev/null && \
+	  apt-get install -y -qq libosmesa6 >/dev/null; } || echo 'could not install libosmesa6'; \
+	else echo 'note: no headless OpenGL library; mjx-imitation render needs one: apt-get install -y libosmesa6 (as root)'; fi
 	touch $(STAMP)
 
 demo: install

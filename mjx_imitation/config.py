@@ -11,13 +11,14 @@ compilation starts.
 from __future__ import annotations
 
 import dataclasses
+import math
 import typing
 from pathlib import Path
 from typing import Any
 
 import yaml
 
-from mjx_imitation import robot
+from mjx_imitation import robot, step_rules
 from mjx_imitation.errors import ConfigError
 
 
@@ -39,10 +40,13 @@ class LearningConfig:
     num_updates: updates per learning run (paper: 100).
     epsilon_deg: perturbation size epsilon for every learned parameter (degrees).
     eta_deg: step size eta (degrees).
-    step_rule: "paper" (Eq. 10: each parameter moves +-eta toward the better side when that side's
-      average beats both others) or "normalised" (Kohl & Stone's original: the adjustment vector
-      A+ - A- (0 where A0 is best) scaled to length eta, times sqrt(number of parameters) so one
-      step moves as far as "paper" would if every parameter moved).
+    step_rule: how the averages A+, A0, A- become a step (mjx_imitation.step_rules):
+      "paper" (Eq. 10: each parameter moves +-eta toward the side whose average beats both
+      others), "kohl_stone" (Kohl & Stone 2004: the adjustment vector A+ - A-, 0 where A0 is
+      best, scaled to the fixed total length eta) or "significant" (Eq. 10's +-eta, only where
+      |A+ - A-| exceeds significance_z standard errors). The former "normalised" (length
+      eta * sqrt(P)) is gone: asking for it is an error that names "kohl_stone".
+    significance_z: z of "significant": a parameter moves only where |A+ - A-| > z SE(A+ - A-).
     joints: names of the learned joints; empty = every joint the motion file lists.
     viapoints: indices of the learned via-points; empty = all.
     """
@@ -52,6 +56,7 @@ class LearningConfig:
     epsilon_deg: float = 2.0
     eta_deg: float = 1.0
     step_rule: str = "paper"
+    significance_z: float = 2.0
     joints: tuple = ()
     viapoints: tuple = ()
 
@@ -67,11 +72,18 @@ class EvaluationConfig:
     distance_scale_m: D's unit in E_L (m).
     fall_penalty: P_L, subtracted from E_L when the trial falls.
     fall_penalty_m: P_M, subtracted from E_M (metres) when the trial falls.
+    similarity: the S_m that enters E_L: "posture" (Eq. 2) or "motion" (beyond the paper: the
+      oscillating part of the postures, each sequence centred on its mean; evaluation.py).
+    similarity_frames: "before_fall" (S_m over the control steps before a fall, so a fall is
+      priced once, by P_L) or "all" (the paper-literal mean over the whole trial, where the
+      frames of a lying robot count too).
     """
 
     distance_scale_m: float = 0.16
     fall_penalty: float = 1.0
     fall_penalty_m: float = 0.16
+    similarity: str = "posture"
+    similarity_frames: str = "before_fall"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -86,6 +98,12 @@ class SweepConfig:
       same policy gradient with E = S_m (w_S = 1, no fall penalty): updates x policies trials.
       The paper gives only the total (10,000 trials); 10 updates of 1,000 policies keep that total
       and run as large batches on a GPU (100 x 100 would be the same search with smaller steps).
+    baseline_fit_penalty: subtract P_L from the fit's E = S_m when a trial falls (with S_m over
+      the steps before a fall, a fit without it would prefer postures that fall early).
+    baseline_fit_eta_deg: the fit's step eta (degrees); 0 = learning.eta_deg.
+    controls: w_S values (each > 0) to give runs_per_weight fall-penalty control runs ("control
+      w_S=0.6") that keep that w_S's weights and fall penalty but replace S_m by what it carries
+      of falls alone (sweep.control_similarity): is the bias more than a fall penalty? [] = none.
     """
 
     w_s: tuple = (0.0, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0)
@@ -93,6 +111,9 @@ class SweepConfig:
     baseline: bool = True
     baseline_fit_updates: int = 10
     baseline_fit_policies: int = 1000
+    baseline_fit_penalty: bool = False
+    baseline_fit_eta_deg: float = 0.0
+    controls: tuple = ()
 
 
 @dataclasses.dataclass(frozen=True)
@@ -128,7 +149,8 @@ class TrainConfig:
 
     @property
     def num_runs(self) -> int:
-        return self.sweep.runs_per_weight * (len(self.sweep.w_s) + int(self.sweep.baseline))
+        controls = len(self.sweep.controls)
+        return self.sweep.runs_per_weight * (len(self.sweep.w_s) + int(self.sweep.baseline) + controls)
 
 
 def _to_plain(obj):
@@ -162,6 +184,9 @@ def _coerce(value, hint, key: str):
             raise ConfigError(f"{key}: expected a string, got {value!r}")
         return value
     if hint is tuple:
+        if isinstance(value, str) and "," in value:  # YAML reads 0.5,0.6 as one string
+            raise ConfigError(f"{key}: expected a list, got {value!r}; a list is written in brackets, "
+                              f"e.g. {key}=[{value}]")
         if isinstance(value, (int, float, str)) and not isinstance(value, bool):
             value = [value]
         if not isinstance(value, (list, tuple)):
@@ -193,8 +218,14 @@ def validate(cfg: TrainConfig) -> TrainConfig:
         (L.num_updates >= 1, f"learning.num_updates: must be >= 1, got {L.num_updates}"),
         (L.epsilon_deg > 0, f"learning.epsilon_deg: epsilon must be > 0, got {L.epsilon_deg}"),
         (L.eta_deg > 0, f"learning.eta_deg: eta must be > 0, got {L.eta_deg}"),
-        (L.step_rule in ("paper", "normalised"),
-         f"learning.step_rule: expected 'paper' or 'normalised', got {L.step_rule!r}"),
+        (L.step_rule != "normalised",
+         "learning.step_rule: 'normalised' was removed (it scaled the step to eta * sqrt(P)); "
+         "use 'kohl_stone' (Kohl & Stone's step of fixed length eta)"),
+        (L.step_rule in step_rules.NAMES,
+         f"learning.step_rule: expected one of {', '.join(map(repr, step_rules.NAMES))}, "
+         f"got {L.step_rule!r}"),
+        (math.isfinite(L.significance_z) and L.significance_z >= 0,
+         f"learning.significance_z: must be a finite number >= 0, got {L.significance_z}"),
         (len(S.w_s) >= 1 or S.baseline, "sweep.w_s: give at least one weight (or baseline: true)"),
         (S.runs_per_weight >= 1, f"sweep.runs_per_weight: must be >= 1, got {S.runs_per_weight}"),
         (S.baseline_fit_updates >= 1, f"sweep.baseline_fit_updates: must be >= 1, got {S.baseline_fit_updates}"),
@@ -209,6 +240,7 @@ def validate(cfg: TrainConfig) -> TrainConfig:
     for ok, message in checks:
         if not ok:
             raise ConfigError(message)
+    _validate_evaluation(cfg)
     for i, w in enumerate(S.w_s):
         if isinstance(w, bool) or not isinstance(w, (int, float)) or not 0.0 <= w <= 1.0:
             raise ConfigError(f"sweep.w_s[{i}]: w_S must be a number in [0, 1], got {w!r}")
@@ -222,6 +254,27 @@ def validate(cfg: TrainConfig) -> TrainConfig:
     if not (d == "all" or (isinstance(d, int) and not isinstance(d, bool) and d >= 1)):
         raise ConfigError(f"devices: expected a number >= 1 or 'all', got {d!r}")
     return cfg
+
+
+def _validate_evaluation(cfg: TrainConfig) -> None:
+    """The S_m choices and the sweep's additions (issue 10)."""
+    from mjx_imitation import evaluation
+
+    E, S = cfg.evaluation, cfg.sweep
+    if E.similarity not in evaluation.SIMILARITY_KINDS:
+        raise ConfigError(f"evaluation.similarity: expected one of {', '.join(evaluation.SIMILARITY_KINDS)}, "
+                          f"got {E.similarity!r}")
+    if E.similarity_frames not in evaluation.SIMILARITY_FRAMES:
+        raise ConfigError(f"evaluation.similarity_frames: expected one of "
+                          f"{', '.join(evaluation.SIMILARITY_FRAMES)}, got {E.similarity_frames!r}")
+    for i, w in enumerate(S.controls):
+        if isinstance(w, bool) or not isinstance(w, (int, float)) or not 0.0 < w <= 1.0:
+            raise ConfigError(f"sweep.controls[{i}]: a control's w_S must be a number in (0, 1], got {w!r}")
+    if len(set(S.controls)) != len(S.controls):
+        raise ConfigError(f"sweep.controls: a w_S is listed twice: {list(S.controls)}")
+    if not (S.baseline_fit_eta_deg >= 0 and S.baseline_fit_eta_deg < float("inf")):
+        raise ConfigError(f"sweep.baseline_fit_eta_deg: must be >= 0 (0 = learning.eta_deg), "
+                          f"got {S.baseline_fit_eta_deg}")
 
 
 def parse_override(text: str) -> tuple[list[str], Any]:

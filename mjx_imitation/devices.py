@@ -5,23 +5,25 @@ axis sharded across it with JAX's own SPMD (``jax.sharding.Mesh`` + ``NamedShard
 Design (docs/perf.md, "Multi-device"):
 
 - What is sharded is the RUN axis R of the sweep (w_S x seed, plus the baseline's runs). Every
-  run's M + 1 trials stay on one device, so nothing is reduced across devices: per device, the
-  program is the one-device program over its R / n runs (``shard_map`` of the same ``vmap``),
-  with no collective in the update. The per-run means over the M trials, the fall counts and the
-  policy-gradient averages are all computed within one device. What may still differ from the
-  one-device run, in the last bits of float32, is what XLA makes of a smaller batch: the
-  per-device program is compiled for R / n runs instead of R, and batched kernels (matrix
-  products, fused reductions) may round differently for another batch size, exactly as a
-  one-device sweep of 4 runs and one of 1 run already do (measured on CPU: <= 1e-6 after an
-  update; the falls and the rest equal; tests/test_sharding.py).
-- When R is not a multiple of the device count n, the run axis is padded to the next multiple with
-  copies of the last run (its state, w_S, penalty switch and PRNG key); the copies are computed and
-  dropped. The padding costs at most n - 1 runs' worth of rollouts per update (the baseline's fit
-  of 5 runs on 4 devices: 8 run slots, 2 per device).
+  run's M + 1 trials stay on one device, so nothing is reduced across devices: the per-run means
+  over the M trials, the fall counts and the policy-gradient averages are all computed within one
+  device, with no collective in the update.
+- The same answer on any number of devices (issue 13): the runs are processed in CHUNKS of a fixed
+  size C = :func:`chunk_size` (R) = ceil(R / CHUNKS), a function of R alone, never of the device
+  count. Every chunk goes through the same compiled program, a vmap over C runs, on one device:
+  with one device the chunks are calls of ``jax.jit(fn)`` one after the other; with n devices each
+  call (a "round") is ``shard_map`` of the same fn over n chunks, one per device. Same program, same
+  shapes, so every run sees the same kernels, whatever n, and the results are bitwise those of one
+  device (measured on fake CPU devices, tests/test_sharding.py). Without chunking each device's
+  program was compiled for R / n runs, XLA picked other kernels for that batch, the last bits
+  differed, Eq. 10's comparisons flipped on them and the runs diverged (docs/perf.md). The price is
+  a smaller batch per call on one device (C runs instead of R): measured in docs/perf.md.
+- Padding: R is padded to the next multiple of C x n (whole rounds) with copies of the last run
+  (its state, run parameters and PRNG key); the copies are computed and dropped.
 - PRNG keys are made by ``sweep.run_keys`` for all R runs on the host, as before, and only then
-  split over devices: what a run draws depends only on (seed, run, phase, update).
-- ``devices: 1`` (the default) is not routed through any of this: :func:`placement_for` returns
-  None and ``sweep.make_update`` keeps its plain ``jax.jit``.
+  cut into chunks: what a run draws depends only on (seed, run, phase, update).
+- ``devices: 1`` (the default): :func:`placement_for` returns None, and the chunks run with plain
+  ``jax.jit`` on the default device (no mesh).
 
 Several hosts: set ``MJX_IMITATION_DISTRIBUTED=1`` (jax.distributed.initialize() with JAX's
 cluster auto-detection: SLURM, Open MPI, ...), or set all of ``JAX_COORDINATOR_ADDRESS``,
@@ -51,6 +53,12 @@ RUN_AXIS = "runs"
 DISTRIBUTED_ENV = "MJX_IMITATION_DISTRIBUTED"
 _JAX_ENV = ("JAX_COORDINATOR_ADDRESS", "JAX_NUM_PROCESSES", "JAX_PROCESS_ID")
 _OFF = ("0", "false", "no", "off")
+
+# The run axis is cut into this many chunks (the device count the chunks are laid out for: up to 8
+# devices, every device gets work; more devices only add rounds of padding). Changing it changes the
+# chunk size, hence the kernels, hence the last bits of every sweep's results: it is part of what a
+# run computes, like the config, and is not derived from the devices present.
+CHUNKS = 8
 
 
 def distributed_requested(env=None) -> bool:
@@ -147,16 +155,15 @@ class Placement:
         """The leading (run) axis split over the mesh, every other axis whole."""
         return NamedSharding(self.mesh, PartitionSpec(RUN_AXIS))
 
-    def padded(self, runs: int) -> int:
-        """Runs rounded up to a multiple of the device count."""
-        return max(1, math.ceil(runs / self.size)) * self.size
+    def padded(self, runs: int, chunk: int = 1) -> int:
+        """Runs rounded up to whole rounds: a multiple of chunk x the device count."""
+        width = chunk * self.size
+        return max(1, math.ceil(runs / width)) * width
 
     def put(self, x, runs_padded: int) -> jax.Array:
         """A host array [R, ...] padded with copies of its last row to [runs_padded, ...] and put on
         the mesh, run axis sharded. Every process passes the same x; each puts only its own shards."""
-        host = np.asarray(x)
-        if host.shape[0] < runs_padded:
-            host = np.concatenate([host, np.repeat(host[-1:], runs_padded - host.shape[0], axis=0)])
+        host = _pad_runs(np.asarray(x), runs_padded)
         return jax.make_array_from_callback(host.shape, self.sharding, lambda index: host[index])
 
     def gather(self, x: jax.Array, runs: int) -> np.ndarray:
@@ -169,32 +176,75 @@ class Placement:
             host = np.asarray(multihost_utils.process_allgather(x, tiled=True))
         return host[:runs]
 
-    def shard_runs(self, fn: Callable) -> Callable:
-        """``fn(*arrays) -> pytree``, every input and output batched over a leading run axis and each
-        run independent of the others (a vmap over runs), run on the mesh: each device runs fn on
-        its slice of the runs (``shard_map``: no communication, no cross-device reduction).
-
-        The returned callable takes host or device arrays with R runs (any R >= 1), pads R to a
-        multiple of the device count, and returns numpy arrays with R runs, gathered to every process.
-        """
+    def shard(self, fn: Callable) -> Callable:
+        """``fn`` (batched over a leading run axis, each run independent) on the mesh: jitted
+        ``shard_map``, each device running fn on its slice of the run axis, no communication."""
         spec = PartitionSpec(RUN_AXIS)
         # check_vma=False: there are no collectives to type-check, and MJX's loops carry
         # per-device-constant initial values that the check would reject.
-        mapped = jax.jit(jax.shard_map(fn, mesh=self.mesh, in_specs=spec, out_specs=spec, check_vma=False))
+        return jax.jit(jax.shard_map(fn, mesh=self.mesh, in_specs=spec, out_specs=spec, check_vma=False))
 
-        def call(*args):
-            leaves = jax.tree_util.tree_leaves(args)
-            runs = {int(np.shape(leaf)[0]) for leaf in leaves}
-            if len(runs) != 1:
-                raise ValueError(f"shard_runs: the inputs disagree on the number of runs: {sorted(runs)}")
-            (r,) = runs
-            rp = self.padded(r)
-            out = mapped(*jax.tree_util.tree_map(lambda a: self.put(a, rp), args))
-            return jax.tree_util.tree_map(lambda a: self.gather(a, r), out)
 
-        call.mapped = mapped
-        call.placement = self
-        return call
+def chunk_size(runs: int, chunks: int | None = None) -> int:
+    """C, the runs of one chunk: ceil(runs / chunks) (>= 1; chunks default CHUNKS). A function of the
+    run count only."""
+    return max(1, math.ceil(int(runs) / (CHUNKS if chunks is None else chunks)))
+
+
+def _pad_runs(host: np.ndarray, runs_padded: int) -> np.ndarray:
+    """host [R, ...] with copies of its last row appended up to [runs_padded, ...]."""
+    if host.shape[0] >= runs_padded:
+        return host
+    return np.concatenate([host, np.repeat(host[-1:], runs_padded - host.shape[0], axis=0)])
+
+
+def _num_runs(args) -> int:
+    runs = {int(np.shape(leaf)[0]) for leaf in jax.tree_util.tree_leaves(args)}
+    if len(runs) != 1:
+        raise ValueError(f"chunked_runs: the inputs disagree on the number of runs: {sorted(runs)}")
+    (r,) = runs
+    if r < 1:
+        raise ValueError("chunked_runs: no runs")
+    return r
+
+
+def chunked_runs(fn: Callable, placement: Placement | None = None, chunks: int | None = None) -> Callable:
+    """``fn(*arrays) -> pytree``, every input and output batched over a leading run axis and each run
+    independent of the others (a vmap over runs), run chunk by chunk: C = chunk_size(R, chunks) runs
+    per call of one compiled program, on one device (placement None) or n devices at a time
+    (chunks: default CHUNKS, read at each call; 1 = the whole run axis in one call, as before issue 13).
+
+    The returned callable takes host or device arrays with R runs (any R >= 1; PRNG keys as raw
+    uint32 arrays) and returns numpy arrays with R runs (gathered to every process). R is padded to
+    whole rounds of C x n runs with copies of the last run. Which device computes a run, and how
+    many devices there are, changes nothing in the arithmetic of that run: every run goes through
+    the same vmap-of-C program with the same shapes (the module doc). The rounds are dispatched
+    one after another without waiting (JAX's asynchronous dispatch), then gathered.
+    """
+    n = count(placement)
+    program = jax.jit(fn) if placement is None else placement.shard(fn)
+
+    def call(*args):
+        r = _num_runs(args)
+        c = chunk_size(r, chunks)
+        width = c * n
+        padded = math.ceil(r / width) * width
+        host = jax.tree_util.tree_map(lambda a: _pad_runs(np.asarray(a), padded), args)
+        outs = []
+        for start in range(0, padded, width):
+            part = jax.tree_util.tree_map(lambda a: a[start:start + width], host)
+            if placement is not None:
+                part = jax.tree_util.tree_map(lambda a: placement.put(a, width), part)
+            outs.append(program(*part))
+        if placement is None:
+            outs = [jax.tree_util.tree_map(np.asarray, o) for o in outs]
+        else:
+            outs = [jax.tree_util.tree_map(lambda a: placement.gather(a, width), o) for o in outs]
+        return jax.tree_util.tree_map(lambda *xs: np.concatenate(xs)[:r], *outs)
+
+    call.program = program
+    call.placement = placement
+    return call
 
 
 def model_device():

@@ -39,3 +39,21 @@ class ConfigError(MjxImitationError, ValueError):
 
 class RecordingTooShortError(MjxImitationError, ValueError):
     """A recording is shorter than what an analysis needs (for example one motion cycle)."""
+
+
+class UsageError(MjxImitationError, ValueError):
+    """Command-line arguments that argparse accepts but that do not go together or are out of range."""
+
+
+class RenderUnavailableError(MjxImitationError, RuntimeError):
+    """Rendering cannot run here: no OpenGL backend or video encoder; the message says what to install."""
+
+
+class OutputError(MjxImitationError):
+    """An output file or directory cannot be written (a missing or unwritable parent, a directory
+    where a file is expected, a full disk); the message names the path and the reason."""
+
+
+class InputWarning(UserWarning):
+    """Input that is used, but looks wrong (a clock that jumps back, an implausible skeleton, a
+    corrupt checkpoint skipped for an older one); the command line prints it as one line."""

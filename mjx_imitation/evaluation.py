@@ -3,6 +3,28 @@
 A trial plays a via-point set for the configured walking steps from the stock pose (one MJX
 rollout) and reduces its per-step trajectory to a :class:`TrialResult`. Pure functions on one
 example; the trainer vmaps them.
+
+S_m, two choices the paper leaves open (``config.EvaluationConfig``):
+
+* **Which frames** (``similarity_frames``). The paper averages Eq. 2 over the trial. Taken over
+  every control step (``"all"``, the paper-literal reading), the frames after a fall, where a lying
+  robot scores about 0.01, dominate S_m's spread between trials: S_m then counts the fall a second
+  time, beside P_L, and w_S mostly rescales the fall penalty. ``"before_fall"`` (the default)
+  averages over the steps before the fall only, so a fall is priced once, by P_L.
+* **What is compared** (``similarity``). ``"posture"`` is Eq. 2: the mean of h_i . r_i. It is
+  dominated by the mean posture (the stock walk's 0.949 is 0.939 mean-posture term), so it hardly
+  sees the motion. ``"motion"`` (beyond the paper) compares the oscillating part: with
+  h~_i(t) = h_i(t) - mean_t h_i and r~_i(t) = r_i(t) - mean_t r_i over the counted frames,
+
+      S_motion = 1 - sum_t sum_i |h~_i(t) - r~_i(t)|^2 / sum_t sum_i |h~_i(t)|^2,
+
+  the fraction of the demonstrated motion's variance the robot reproduces at the same phase (the
+  target is already time-warped by Eq. 4, ``demonstration.target_sequence``). It is 1 for the
+  demonstrated motion, 0 for a robot holding any fixed posture, and below 0 for a motion that
+  moves the wrong way; both amplitude and phase count.
+
+Both kinds are always measured (``posture_similarity``, ``motion_similarity``); ``similarity`` is
+the configured one, the S_m that enters E_L.
 """
 
 from __future__ import annotations
@@ -12,7 +34,10 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from mjx_imitation import rollout, similarity
+from mjx_imitation import rollout
+
+SIMILARITY_KINDS = ("posture", "motion")
+SIMILARITY_FRAMES = ("before_fall", "all")
 
 
 class TrialResult(NamedTuple):
@@ -22,14 +47,19 @@ class TrialResult(NamedTuple):
       the moment of the fall (sliding after a fall does not count).
     fell: whether the robot fell (robot.fallen, latched).
     fall_time: seconds from the start to the fall; the trial length when it did not fall.
-    similarity: S_m, Eq. 2 between the robot's link postures at every control step and the
-      demonstrated cycle read at the robot's phase (demonstration.target_sequence).
+    similarity: S_m of the configured kind over the configured frames (what E_L uses).
+    posture_similarity: Eq. 2 over the configured frames (dimensionless, <= 1).
+    motion_similarity: the centred variant above over the configured frames (<= 1).
+    upright_fraction: fall_time over the trial's length (1 when it did not fall).
     """
 
     distance: jax.Array
     fell: jax.Array
     fall_time: jax.Array
     similarity: jax.Array
+    posture_similarity: jax.Array
+    motion_similarity: jax.Array
+    upright_fraction: jax.Array
 
 
 class EvaluationParams(NamedTuple):
@@ -40,27 +70,76 @@ class EvaluationParams(NamedTuple):
     fall_penalty_m: jax.Array
 
 
-def summarize_trial(traj: rollout.Trajectory, target_phi, control_dt: float) -> TrialResult:
-    """Reduce a trajectory ([T] leading axis) to a TrialResult, with target_phi [T, 11, 3]."""
+def posture_similarity(robot_phi, target_phi, weights):
+    """Eq. 2 with frame weights [T] (0/1): mean over counted frames of (1/N) sum_i h_i . r_i.
+
+    robot_phi, target_phi: [T, N, 3] unit link postures. 0 when no frame is counted.
+    """
+    per_frame = jnp.sum(robot_phi * target_phi, axis=(1, 2)) / robot_phi.shape[1]
+    count = jnp.sum(weights)
+    return jnp.where(count > 0, jnp.sum(per_frame * weights) / jnp.maximum(count, 1.0), 0.0)
+
+
+def motion_similarity(robot_phi, target_phi, weights):
+    """1 - |h~ - r~|^2 / |h~|^2 over counted frames, each sequence centred on its own mean there.
+
+    robot_phi, target_phi: [T, N, 3]; weights [T] (0/1). 0 when fewer than 2 frames are counted.
+    """
+    count = jnp.sum(weights)
+    w = weights[:, None, None]
+
+    def centred(phi):
+        mean = jnp.sum(phi * w, axis=0) / jnp.maximum(count, 1.0)
+        return (phi - mean) * w
+
+    h, r = centred(target_phi), centred(robot_phi)
+    human_var = jnp.sum(h * h)
+    error = jnp.sum((h - r) ** 2)
+    return jnp.where((count >= 2) & (human_var > 0), 1.0 - error / jnp.maximum(human_var, 1e-12), 0.0)
+
+
+def summarize_trial(traj: rollout.Trajectory, target_phi, control_dt: float,
+                    kind: str = "posture", frames: str = "before_fall") -> TrialResult:
+    """Reduce a trajectory ([T] leading axis) to a TrialResult, with target_phi [T, 11, 3].
+
+    kind, frames: static choices of S_m (module docstring).
+    """
+    if kind not in SIMILARITY_KINDS:
+        raise ValueError(f"kind must be one of {SIMILARITY_KINDS}, got {kind!r}")
+    if frames not in SIMILARITY_FRAMES:
+        raise ValueError(f"frames must be one of {SIMILARITY_FRAMES}, got {frames!r}")
     num_steps = traj.fell.shape[0]
     fell = traj.fell[-1]
     first_fall = jnp.argmax(traj.fell)  # 0 when it never fell; guarded by `fell`
     end = jnp.where(fell, first_fall, num_steps - 1)
     distance = traj.distance[end]
     fall_time = jnp.where(fell, (first_fall + 1) * control_dt, num_steps * control_dt)
-    s_m = similarity.similarity(traj.link_postures, target_phi)
-    return TrialResult(distance, fell, fall_time, s_m)
+    dtype = traj.link_postures.dtype
+    if frames == "all":
+        weights = jnp.ones((num_steps,), dtype)
+    else:  # the steps before the first fallen one (the latch is monotone)
+        weights = jnp.logical_not(traj.fell).astype(dtype)
+    s_posture = posture_similarity(traj.link_postures, target_phi, weights)
+    s_motion = motion_similarity(traj.link_postures, target_phi, weights)
+    s_m = s_posture if kind == "posture" else s_motion
+    upright = fall_time / (num_steps * control_dt)
+    return TrialResult(distance, fell, fall_time, s_m, s_posture, s_motion, upright)
 
 
-def trial(mx, statics, viaset, spec: rollout.RolloutSpec, target_phi) -> TrialResult:
+def trial(mx, statics, viaset, spec: rollout.RolloutSpec, target_phi,
+          kind: str = "posture", frames: str = "before_fall") -> TrialResult:
     """Play one via-point set (MJX) and evaluate it. Pure; vmap over via-point sets."""
     traj = rollout.rollout(mx, statics, viaset, spec)
-    return summarize_trial(traj, target_phi, spec.control_dt)
+    return summarize_trial(traj, target_phi, spec.control_dt, kind, frames)
 
 
-def learning_evaluation(result: TrialResult, w_s, params: EvaluationParams):
-    """E_L = w_S S_m + w_D D / distance_scale - P_L (Eq. 11), with w_D = 1 - w_S."""
-    w_d = 1.0 - w_s
+def learning_evaluation(result: TrialResult, w_s, params: EvaluationParams, w_d=None):
+    """E_L = w_S S_m + w_D D / distance_scale - P_L (Eq. 11); w_D = 1 - w_S unless given.
+
+    w_d is given apart only for the fall-penalty controls of the sweep (``sweep.Runs``), which
+    drop the similarity term but keep the distance weight of their w_S.
+    """
+    w_d = 1.0 - w_s if w_d is None else w_d
     penalty = jnp.where(result.fell, params.fall_penalty, 0.0)
     return w_s * result.similarity + w_d * result.distance / params.distance_scale_m - penalty
 

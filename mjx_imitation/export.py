@@ -123,7 +123,6 @@ value, the limit) and how many samples break it between which times, e.g.::
 
 from __future__ import annotations
 
-import argparse
 import csv
 import dataclasses
 import datetime
@@ -138,7 +137,7 @@ from typing import Any
 import jax
 import numpy as np
 
-from mjx_imitation import __version__, robot, viapoints
+from mjx_imitation import __version__, package_data, robot, viapoints
 from mjx_imitation.errors import ConfigError, InputFileError, MjxImitationError
 
 __all__ = [
@@ -158,12 +157,10 @@ __all__ = [
     "refusal_message",
     "export",
     "read_csv",
-    "add_parser",
-    "cmd_export",
 ]
 
 FORMAT = "mjx_imitation.export/1"
-DEFAULT_SERVO_MAP = Path(__file__).resolve().parent.parent / "configs" / "servo_map.yaml"
+DEFAULT_SERVO_MAP = package_data.servo_map()  # mjx_imitation/configs/servo_map.yaml
 
 ANGLE_DECIMALS = 6  # exported degrees are rounded to 1e-6 deg
 CLAMP_TOLERANCE_DEG = 1e-5  # float32 rounding of a parameter clipped at its bound
@@ -426,87 +423,81 @@ def _resolve_source(path: Path) -> tuple[Path, int | None]:
 
 def load_checkpoint(source) -> Checkpoint:
     """Restore a run directory's latest checkpoint, or the checkpoint ``DIR/checkpoints/<step>``."""
-    from mjx_imitation import config as config_lib
-    from mjx_imitation import playback, sweep, train
+    from mjx_imitation import rundir
 
     source = Path(source)
     run_dir, step = _resolve_source(source)
-    cfg = config_lib.load(run_dir / "config.yaml")
-    model = robot.load_model(cfg.physics)
-    walk = playback.load_motion(cfg.motion, model)
-    layout = sweep.ParameterLayout.of(
-        walk, model, playback.listed_joints(cfg.motion), cfg.learning.joints, cfg.learning.viapoints
-    )
-    runs = sweep.Runs.of(cfg)
-    ckpt_root = run_dir / "checkpoints"
-    if not ckpt_root.is_dir():
+    rd = rundir.RunDir(run_dir)
+    if not rd.checkpoint_dir.is_dir():
         raise ConfigError(f"{run_dir}: no checkpoint yet")
-    manager = train.Checkpointer(ckpt_root)
-    try:
-        steps = sorted(int(s) for s in manager.manager.all_steps())
-        if not steps:
-            raise ConfigError(f"{run_dir}: no checkpoint yet")
-        if step is None:
-            step = steps[-1]
-        elif step not in steps:
-            raise InputFileError(
-                source, f"no such checkpoint (the run's checkpoints: {', '.join(map(str, steps))})"
-            )
-        tree = manager.restore(step, train.empty_state(cfg, runs, layout))
-    finally:
-        manager.close()
-    tree = jax.tree_util.tree_map(np.asarray, tree)
-    F = cfg.sweep.baseline_fit_updates if np.any(runs.baseline) else 0
-    fit_done, learn_done = min(step, F), max(0, step - F)
-    metrics, msource = _final_metrics(run_dir, tree, runs, learn_done)
+    with rd.checkpointer() as manager:
+        steps = manager.all_steps()
+    if step is not None and step not in steps:
+        raise InputFileError(
+            source, f"no such checkpoint (the run's checkpoints: {', '.join(map(str, steps)) or 'none'})"
+        )
+    run = rundir.restore(run_dir, step)
+    setup, tree = run.setup, run.state
+    F = setup.fit_updates
+    fit_done, learn_done = min(run.step, F), max(0, run.step - F)
+    metrics, msource = checkpoint_metrics(rd, setup, tree, run.step)
     return Checkpoint(
         run_dir=run_dir,
-        checkpoint_dir=ckpt_root / str(step),
-        step=step,
-        cfg=cfg,
-        layout=layout,
-        runs=runs,
+        checkpoint_dir=rd.checkpoint_dir / str(run.step),
+        step=run.step,
+        cfg=setup.cfg,
+        layout=setup.layout,
+        runs=setup.runs,
         state=tree,
         fit_updates=fit_done,
         learn_updates=learn_done,
         metrics=metrics,
         metrics_source=msource,
-        joint_ranges_deg=robot.joint_ranges_deg(model),
+        joint_ranges_deg=robot.joint_ranges_deg(setup.model),
     )
 
 
-def _final_metrics(run_dir: Path, tree, runs, learn_done: int):
-    """Per-run metrics of learning update ``learn_done`` (1-based), metrics.json first."""
-    from mjx_imitation import train
+def checkpoint_metrics(rd, setup, tree, step: int):
+    """The trial of the via-points this checkpoint holds: ({trial field: [R]}, source) or
+    (None, None) when they have not been played yet.
 
-    if learn_done < 1:
+    Learning update u's via-points (checkpoint F + u) are measured by update u + 1 (metrics.json
+    ``per_run[f][r][u]``), and the last ones by the final trial (``final``); see rundir.py.
+    """
+    from mjx_imitation import rundir
+
+    u = setup.learning_update(step)
+    U = setup.cfg.learning.num_updates
+    if u < 0:
+        return None, None  # inside the baseline's fit
+    fields = rundir.trial_fields()
+    doc = rd.read_metrics() if rd.metrics_path.is_file() else None
+    if u == U:
+        if doc is not None and doc["final"] is not None:
+            return {f: _nan_array(doc["final"]["per_run"][f]) for f in fields}, "metrics.json final"
+        if int(tree["final_done"]):
+            return {f: np.asarray(tree["final"][f], np.float64) for f in fields}, "checkpoint final"
         return None, None
-    u = learn_done - 1
-    path = run_dir / "metrics.json"
-    if path.is_file():
-        try:
-            per_run = json.loads(path.read_text())["per_run"]
-            out = {}
-            for f in train.METRIC_FIELDS:
-                rows = per_run[f]
-                if len(rows) != runs.count or any(len(r) <= u for r in rows):
-                    raise KeyError(f)
-                out[f] = np.array([np.nan if r[u] is None else float(r[u]) for r in rows])
-            return out, "metrics.json"
-        except (KeyError, TypeError, ValueError, IndexError):
-            pass  # an older or foreign metrics.json: the checkpoint holds the same numbers
-    return {f: np.asarray(tree["metrics"][f][u], np.float64) for f in train.METRIC_FIELDS}, "checkpoint"
+    if doc is not None and doc["completed_updates"] > u:
+        return {f: _nan_array([row[u] for row in doc["per_run"][f]]) for f in fields}, "metrics.json"
+    return None, None
+
+
+def _nan_array(values) -> np.ndarray:
+    return np.array([np.nan if v is None else float(v) for v in values], np.float64)
 
 
 def run_label(runs, i: int) -> str:
-    """``w_S=0.6,seed=0`` / ``baseline,seed=1``: how --run names run ``i``."""
+    """``w_S=0.6,seed=0`` / ``baseline,seed=1`` / ``control,w_S=0.6,seed=0``: how --run names run ``i``."""
+    if runs.control[i]:
+        return f"control,{runs.labels[i].split(' ', 1)[1]},seed={int(runs.seed[i])}"
     return f"{runs.labels[i]},seed={int(runs.seed[i])}"
 
 
 def _selector_error(text: str, item: str) -> ConfigError:
     return ConfigError(
-        f"--run {text}: cannot read {item!r} (expected w_S=<weight> or baseline, and seed=<n>, "
-        "e.g. w_S=0.6,seed=0 or baseline,seed=1; or index=<i>)"
+        f"--run {text}: cannot read {item!r} (expected w_S=<weight> or baseline, optionally control, "
+        "and seed=<n>, e.g. w_S=0.6,seed=0, baseline,seed=1 or control,w_S=0.6,seed=0; or index=<i>)"
     )
 
 
@@ -519,7 +510,9 @@ def _parse_selector(text: str) -> dict:
         key, _, value = item.partition("=")
         key = key.strip().lower()
         value = value.strip()
-        if item.lower() == "baseline":
+        if item.lower() == "control":
+            sel["control"] = True
+        elif item.lower() == "baseline":
             if "w_s" in sel:
                 raise ConfigError(f"--run {text}: give w_S=<weight> or baseline, not both")
             sel["baseline"] = True
@@ -552,7 +545,10 @@ def select_run(ckpt: Checkpoint, selector: str | None = None) -> tuple[int, str]
                 continue
             if sel.get("baseline") and not runs.baseline[i]:
                 continue
-            if "w_s" in sel and (runs.baseline[i] or abs(float(runs.w_s[i]) - sel["w_s"]) > 1e-6):
+            if bool(sel.get("control")) != bool(runs.control[i]) and "index" not in sel:
+                continue
+            weight = runs.control_w_s[i] if runs.control[i] else runs.w_s[i]
+            if "w_s" in sel and (runs.baseline[i] or abs(float(weight) - sel["w_s"]) > 1e-6):
                 continue
             if "seed" in sel and int(runs.seed[i]) != sel["seed"]:
                 continue
@@ -565,8 +561,9 @@ def select_run(ckpt: Checkpoint, selector: str | None = None) -> tuple[int, str]
         return candidates[0], ("the only run" if selector is None else f"--run {selector}")
     if ckpt.metrics is None:
         raise ConfigError(
-            f"{ckpt.checkpoint_dir}: no learning update done yet, so no final E_M to choose a run "
-            f"by; name one with --run (e.g. --run {run_label(runs, candidates[0])})"
+            f"{ckpt.checkpoint_dir}: the via-points of this checkpoint have not been played yet, so "
+            f"there is no E_M to choose a run by; name one with --run "
+            f"(e.g. --run {run_label(runs, candidates[0])})"
         )
     e_m = np.asarray(ckpt.metrics["e_m"], np.float64)[candidates]
     e_m = np.where(np.isfinite(e_m), e_m, -np.inf)
@@ -874,6 +871,7 @@ def _csv_text(viaset, deg, times_ms, period_ms, units, servo_info, metadata) -> 
         "servo": servo_info,
         "checks": metadata["checks"],
         "provenance": metadata["provenance"],
+        "robustness": metadata["robustness"],
     }
     for k, v in header.items():
         lines.append(f"# {k}: {json.dumps(_jsonable(v), ensure_ascii=False, allow_nan=False)}")
@@ -979,6 +977,10 @@ def export(
     if violations:
         raise ExportRefusedError(refusal_message(str(source), label, violations, step_ms), violations)
 
+    from mjx_imitation import playback, robustness
+
+    seconds = playback.default_seconds(ckpt.layout.base, ckpt.cfg.trial.walking_steps)
+    grid = robustness.viaset_grid_falls(ckpt.cfg.physics, viaset, seconds)
     units = smap.to_units(deg)
     servo_info = smap.describe()
     metadata = {
@@ -988,6 +990,7 @@ def export(
         "servo": {**servo_info, "viapoints": [[_plain_number(u) for u in row] for row in units]},
         "checks": checks,
         "provenance": _provenance(ckpt, index, how),
+        "robustness": {"seconds": seconds, **grid.to_json()},
     }
     if fmt == "json":
         text = _json_text(viaset, deg, times_ms, period_ms, metadata)
@@ -1011,6 +1014,11 @@ def export(
         "max_speed_joint": fastest,
         "speed_limit_deg_s": checks["servo_speed_limit_deg_s"],
         "e_m": e_m,
+        "distance_m": None if ckpt.metrics is None else _jsonable(float(ckpt.metrics["distance"][index])),
+        "fell": None if ckpt.metrics is None else bool(ckpt.metrics["fell"][index] > 0.5),
+        "metrics_source": ckpt.metrics_source,
+        "robustness_fall_fraction": grid.fall_fraction,
+        "robustness_points": int(grid.fell.size),
     }
 
 
@@ -1021,8 +1029,8 @@ def _provenance(ckpt: Checkpoint, run: int, how: str) -> dict:
         metrics = {
             "source": ckpt.metrics_source,
             "update": ckpt.learn_updates,
-            "note": "recorded by learning update `update` for the via-points it started from "
-            "(it then stepped them); the exported via-points are those after that step",
+            "note": "the trial of exactly the exported via-points (learning update `update`; "
+            "the final trial when update = num_updates)",
             **{f: _jsonable(round(float(v[run]), 6)) for f, v in ckpt.metrics.items()},
         }
     return {
@@ -1039,8 +1047,10 @@ def _provenance(ckpt: Checkpoint, run: int, how: str) -> dict:
             "index": run,
             "group": runs.labels[run],
             "w_s": round(float(runs.w_s[run]), 6),  # float32 in Runs
+            "w_d": round(float(runs.w_d[run]), 6),
             "seed": int(runs.seed[run]),
             "baseline": bool(runs.baseline[run]),
+            "control": bool(runs.control[run]),
         },
         "selected_by": how,
         "training_seed": ckpt.cfg.seed,
@@ -1050,67 +1060,3 @@ def _provenance(ckpt: Checkpoint, run: int, how: str) -> dict:
         "config_file": str((ckpt.run_dir / "config.yaml").resolve()),
         "config": ckpt.cfg.to_dict(),
     }
-
-
-# --------------------------------------------------------------------------------------------
-# Command line
-# --------------------------------------------------------------------------------------------
-
-
-def add_parser(subparsers) -> argparse.ArgumentParser:
-    """Register ``mjx-imitation export`` on an argparse subparsers object."""
-    p = subparsers.add_parser(
-        "export",
-        help="write a learned walk's via-points for a robot (JSON or CSV; ms, degrees, servo units)",
-        description="Write the learned via-points of one run of a training checkpoint: every "
-        "joint's angle in degrees at each via-point time in milliseconds, the velocity rule, "
-        "loop and period, the angles in the robot's servo units (a servo map) and provenance "
-        "(config, update, seed, w_S, metrics, source, version, date). JSON is a via-point file "
-        "that `mjx-imitation play FILE` plays; CSV is a '#' comment header with the same "
-        "information, then time_ms, one column per joint (deg) and servo<id> columns (units). "
-        "The motion is refused (exit code 2, nothing written) when its trajectory, checked every "
-        "1 ms over a cycle including the loop seam, leaves a joint range or a servo's min/max or "
-        "moves faster than the servo speed limit (60 deg per 0.14 s); the error says which joint, "
-        "when (ms), the value and the limit.",
-    )
-    p.add_argument("source", metavar="DIR|CHECKPOINT",
-                   help="a train run directory (its latest checkpoint) or DIR/checkpoints/<step>")
-    p.add_argument("--run", action="append", metavar="SELECTOR",
-                   help="the run: w_S=<weight> or baseline, and seed=<n>, e.g. w_S=0.6,seed=0 or "
-                   "baseline,seed=1 (or index=<i>); without seed the best final E_M of the group; "
-                   "default: the run with the best final E_M")
-    p.add_argument("--format", choices=("json", "csv"),
-                   help="json (a via-point file) or csv; default: from --out's suffix")
-    p.add_argument("--out", required=True, metavar="FILE", help="the file to write (.json for JSON)")
-    p.add_argument("--servo-map", metavar="YAML",
-                   help="servo map (per joint: id, direction, zero offset, units/deg, centre, "
-                   "min/max); default configs/servo_map.yaml, the project's robot model")
-    p.add_argument("--check-step-ms", type=float, default=DEFAULT_CHECK_STEP_MS, metavar="MS",
-                   help="sampling step of the joint-range, speed and servo-range checks "
-                   f"(default {DEFAULT_CHECK_STEP_MS:g} ms)")
-    p.set_defaults(func=cmd_export)
-    return p
-
-
-def cmd_export(args) -> int:
-    """``mjx-imitation export``: writes the file and prints one summary line."""
-    runs = args.run or []
-    if len(runs) > 1:
-        raise ConfigError(f"--run: an export holds one run; got {len(runs)} ({', '.join(runs)})")
-    summary = export(
-        args.source,
-        args.out,
-        fmt=args.format,
-        run=runs[0] if runs else None,
-        servo_map=args.servo_map,
-        check_step_ms=args.check_step_ms,
-    )
-    period = f", cycle {_fmt_ms(summary['period_ms'])} ms" if summary["period_ms"] is not None else ""
-    print(
-        f"wrote {summary['out']} ({summary['format']}): run {summary['run']} "
-        f"({summary['selected_by']}), checkpoint step {summary['step']} (learning update "
-        f"{summary['update']}); {summary['viapoints']} via-points x {summary['joints']} joints{period}; "
-        f"fastest joint {summary['max_speed_joint']} {summary['max_speed_deg_s']:.0f} deg/s "
-        f"(servo limit {summary['speed_limit_deg_s']:.0f} deg/s)"
-    )
-    return 0

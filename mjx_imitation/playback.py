@@ -1,6 +1,6 @@
 """The repertoire and playing one motion: what ``mjx-imitation play`` does.
 
-The repertoire is the set of via-point files in ``assets/motions/`` (stand, walk, bow, wave_right,
+The repertoire is the set of via-point files in ``mjx_imitation/assets/motions/`` (package data) (stand, walk, bow, wave_right,
 wave_left, and the waves' second style wave_right_sweep, wave_left_sweep); a motion is named by its
 file stem or given as a path to any via-point file.
 """

@@ -1,55 +1,86 @@
-"""The learning report of a training run: the paper's Figs. 11-14 and report.md with verdicts.
+"""The learning report of a training run: report.md with verdicts on the paper's Sec. 5.2 claims.
 
-``write_report(run_dir)`` reads ``DIR/metrics.json`` (written by :mod:`mjx_imitation.train`), draws
+``write_report(run_dir)`` reads the run only through :mod:`mjx_imitation.rundir`
+(:func:`~mjx_imitation.rundir.read_metrics`, and :func:`~mjx_imitation.rundir.restore` for the
+robustness of the learned walks) and writes into the run directory
 
-- ``fig11_distance.png``   walking distance D during learning (paper Fig. 11),
-- ``fig12_falls.png``      cumulative falls during learning, (a) with and (b) without the
-  conventional baseline (paper Fig. 12),
-- ``fig13_em.png``         E_M = D - P_M during learning (paper Fig. 13),
-- ``fig14_similarity.png`` similarity S_m during learning (paper Fig. 14),
+- ``fig11_distance.png``, ``fig12_falls.png``, ``fig13_em.png``, ``fig14_similarity.png``: the
+  paper's Figs. 11-14 as small multiples, one panel per w_S (its fall-penalty control drawn in
+  the same panel) and one for the conventional baseline;
+- ``fig_summary.png``: the end-of-learning distance, falls per trial and S_m against w_S, 95 %
+  t-intervals over runs, the baseline beside and the controls as a second series;
+- ``fig_learning.png``: the learning signal per update (parameters moved by the step, standard
+  error of A+ - A-, fall fraction of the perturbed trials, S of the non-fallen ones);
+- ``report.md``: for each claim of the paper's Sec. 5.2 the verdict of *this* run, the numbers and
+  the mechanism; the learning signal; the fall-penalty controls; the baseline's fit; the
+  robustness of each group's best learned walk; the demonstration, config and timing.
 
-each the mean over the runs of a group (one curve per w_S, coloured along a colour map, and the
-baseline in black, dashed), with a light band of +-1 standard deviation over the runs, and writes
-``DIR/report.md``: for each claim of the paper's section 5.2 whether *this* run supports it, with
-the numbers, a table per group, the demonstration, the config, the baseline's fit and the timing.
+Update numbering (:mod:`mjx_imitation.rundir`): learning update u = 0 .. U names the via-points
+after u updates. ``per_run[f][r][u]`` (u < U) is the trial of update u's via-points and
+``final.per_run[f][r]`` the trial of update U's, the learned result that is checkpointed and
+exported. Curves run over u = 0 .. U with the final trial at u = U. Every "end of learning"
+number is the final trial's, never the last ``per_run`` entry. Falls are those of the M perturbed
+trials of each update, given per trial (falls / trials).
 
-What is plotted and compared: distance, E_M and S are those of the *current* via-points at each
-update (their own, unperturbed trial), not the means over the M perturbed trials; falls are the
-running total of the M perturbed trials that fell during learning (``cumulative_falls``), which is
-what the paper's Fig. 12 counts. "End of learning" values are means over the last ~10 % of the
-completed updates (at least one update) of each run; cumulative falls are the final totals.
-
-No JAX here: the report can be drawn from a copied run directory on any machine with numpy and
-matplotlib (imported inside the drawing functions, Agg canvas, no pyplot state).
+Group values are mean ± sample standard deviation over the runs; curve bands are ±1 standard
+deviation over runs, clipped to the quantity's valid range (S <= 1, falls per trial in [0, 1]);
+the summary figure's intervals are 95 % Student-t intervals. The statistics are scipy.stats
+(Spearman's rho, Welch's t-test, t quantiles). Matplotlib is imported inside the drawing
+functions (Agg canvas, no pyplot state).
 """
 
 from __future__ import annotations
 
-import itertools
-import json
 import math
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Callable, NamedTuple
 
 import numpy as np
 
-from mjx_imitation.errors import ConfigError
+from mjx_imitation import rundir
 
-__all__ = ["Claim", "Group", "Analysis", "FIGURES", "load_metrics", "analyse", "draw_figures",
-           "render_markdown", "write_report", "spearman"]
+__all__ = ["Curve", "CURVES", "FIGURES", "Claim", "Group", "Analysis", "curve", "band",
+           "t_interval", "welch", "best_runs", "analyse", "robustness_of", "draw_figures",
+           "render_markdown", "write_report"]
 
-FIGURES = {
-    "distance": "fig11_distance.png",
-    "falls": "fig12_falls.png",
-    "e_m": "fig13_em.png",
-    "similarity": "fig14_similarity.png",
-}
-REQUIRED_FIELDS = ("distance", "similarity", "e_m", "cumulative_falls")
-TAIL_FRACTION = 0.1          # "end of learning" = the last 10 % of the completed updates
+
+class Curve(NamedTuple):
+    """One learning curve of the paper's Figs. 11-14.
+
+    key: the quantity (:func:`curve`); figure: its PNG; lower/upper: the valid range its band is
+    clipped to (None: unbounded).
+    """
+
+    key: str
+    figure: str
+    title: str
+    ylabel: str
+    lower: float | None
+    upper: float | None
+
+
+CURVES = (
+    Curve("distance", "fig11_distance.png", "Walking distance D of the current via-points "
+          "(cf. paper Fig. 11)", "D (m)", None, None),
+    Curve("falls_per_trial", "fig12_falls.png", "Falls of the perturbed trials, per trial, over the "
+          "updates so far (cf. paper Fig. 12)", "falls per perturbed trial", 0.0, 1.0),
+    Curve("e_m", "fig13_em.png", "E_M = D - P_M of the current via-points (cf. paper Fig. 13)",
+          "E_M (m)", None, None),
+    Curve("similarity", "fig14_similarity.png", "Similarity S_m of the current via-points "
+          "(cf. paper Fig. 14)", "S_m (dimensionless)", None, 1.0),
+)
+SUMMARY_FIGURE = "fig_summary.png"
+LEARNING_FIGURE = "fig_learning.png"
+FIGURES = {c.key: c.figure for c in CURVES} | {"summary": SUMMARY_FIGURE, "learning": LEARNING_FIGURE}
+REPORT_FILE = "report.md"
+
 SPEARMAN_SUPPORT = -0.7      # claim 2 is supported at a rank correlation this negative or more
-FAR_MORE_RATIO = 2.0         # claim 3: "far more often" = at least twice as many falls
-_TOL = 1e-9
+FAR_MORE_RATIO = 2.0         # claim 3: "far more often" = at least twice the falls per trial
+ALPHA = 0.05                 # "differ": Welch's two-sided p below this
+CLIMB_WINDOW = 10            # "learning climbs": the last 10 updates against update 0
+_TOL = 1e-6                  # w_S are stored as float32
 
 SUPPORTED, NOT_SUPPORTED = "supported", "not supported"
 
@@ -59,127 +90,12 @@ def _inconclusive(why: str) -> str:
 
 
 # ---------------------------------------------------------------------------------------------
-# reading metrics.json
+# statistics (scipy.stats)
 
 
-def _metrics_path(run_dir) -> Path:
-    p = Path(run_dir)
-    return p if p.name == "metrics.json" and not p.is_dir() else p / "metrics.json"
-
-
-def load_metrics(run_dir) -> dict:
-    """The parsed and checked ``metrics.json`` of a run directory (or the file's own path).
-
-    Raises:
-      ConfigError: the file is missing, not JSON, or lacks what the report needs; the message
-        starts with the file's path.
-    """
-    path = _metrics_path(run_dir)
-    if not path.exists():
-        where = path.parent
-        if not where.exists():
-            raise ConfigError(f"{path}: no such file (the run directory {where} does not exist)")
-        raise ConfigError(f"{path}: no such file (not a training run directory, or the run has "
-                          "not written its metrics yet: `mjx-imitation train CONFIG --out DIR`)")
-    try:
-        raw = json.loads(path.read_text())
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
-        raise ConfigError(f"{path}: not readable as JSON ({e})") from None
-    if not isinstance(raw, dict):
-        raise ConfigError(f"{path}: expected a JSON object, got {type(raw).__name__}")
-    for key in ("runs", "per_run", "completed_updates", "num_updates"):
-        if key not in raw:
-            raise ConfigError(f"{path}: missing key {key!r}")
-    runs = raw["runs"]
-    if not isinstance(runs, list) or not all(isinstance(r, dict) and "group" in r for r in runs):
-        raise ConfigError(f"{path}: 'runs' must be a list of objects with a 'group'")
-    for key in ("completed_updates", "num_updates"):
-        if not isinstance(raw[key], int) or isinstance(raw[key], bool) or raw[key] < 0:
-            raise ConfigError(f"{path}: {key!r} must be a non-negative integer, got {raw[key]!r}")
-    per_run = raw["per_run"]
-    if not isinstance(per_run, dict):
-        raise ConfigError(f"{path}: 'per_run' must be an object of fields")
-    for f in REQUIRED_FIELDS:
-        if f not in per_run:
-            raise ConfigError(f"{path}: per_run lacks the field {f!r}")
-    for f, rows in per_run.items():
-        _check_rows(path, f"per_run.{f}", rows, len(runs))
-    fit = raw.get("baseline_fit")
-    if fit is not None:
-        if not isinstance(fit, dict):
-            raise ConfigError(f"{path}: 'baseline_fit' must be an object")
-        fit_rows = fit.get("runs", [])
-        if not isinstance(fit_rows, list) or not all(isinstance(i, int) and 0 <= i < len(runs)
-                                                     for i in fit_rows):
-            raise ConfigError(f"{path}: baseline_fit.runs must list run indices")
-        for f, rows in (fit.get("per_run") or {}).items():
-            _check_rows(path, f"baseline_fit.per_run.{f}", rows, len(fit_rows))
-    return raw
-
-
-def _check_rows(path, name, rows, n_runs) -> None:
-    if not isinstance(rows, list) or len(rows) != n_runs:
-        got = len(rows) if isinstance(rows, list) else type(rows).__name__
-        raise ConfigError(f"{path}: {name} must hold one list per run ({n_runs}), got {got}")
-    for i, row in enumerate(rows):
-        if not isinstance(row, list) or not all(_is_number_or_null(v) for v in row):
-            raise ConfigError(f"{path}: {name}[{i}] must be a list of numbers or null")
-
-
-def _is_number_or_null(v) -> bool:
-    return v is None or (isinstance(v, (int, float)) and not isinstance(v, bool))
-
-
-def _array(rows, length: int) -> np.ndarray:
-    """[runs, length] float array; null -> NaN, short rows padded with NaN, long ones cut."""
-    out = np.full((len(rows), length), np.nan)
-    for i, row in enumerate(rows):
-        vals = np.array([np.nan if v is None else float(v) for v in row[:length]], float)
-        out[i, : len(vals)] = vals
-    return out
-
-
-# ---------------------------------------------------------------------------------------------
-# statistics (numpy only)
-
-
-def _rankdata(x) -> np.ndarray:
-    """Ranks 1..n, ties sharing their mean rank."""
-    x = np.asarray(x, float)
-    order = np.argsort(x, kind="mergesort")
-    ranks = np.empty(len(x))
-    ranks[order] = np.arange(1, len(x) + 1)
-    _, inv = np.unique(x, return_inverse=True)
-    return (np.bincount(inv, ranks) / np.bincount(inv))[inv]
-
-
-def spearman(x, y) -> float:
-    """Spearman's rank correlation of two equal-length samples (NaN when either is constant)."""
-    x, y = np.asarray(x, float), np.asarray(y, float)
-    if len(x) != len(y) or len(x) < 2:
-        return math.nan
-    rx, ry = _rankdata(x), _rankdata(y)
-    if np.ptp(rx) == 0 or np.ptp(ry) == 0:
-        return math.nan
-    return float(np.corrcoef(rx, ry)[0, 1])
-
-
-def _spearman_p_lower(x, y, rho: float, n_random: int = 20000) -> float:
-    """One-sided permutation p-value P(rho' <= rho) under random pairing (exact for n <= 8)."""
-    if not math.isfinite(rho):
-        return math.nan
-    rx, ry = _rankdata(x), _rankdata(y)
-    n = len(rx)
-    if n <= 8:
-        perms = np.array(list(itertools.permutations(range(n))))
-    else:
-        perms = np.argsort(np.random.default_rng(0).random((n_random, n)), axis=1)
-    a = rx - rx.mean()
-    b = ry[perms] - ry.mean()
-    r = (b @ a) / (np.sqrt((a * a).sum()) * np.sqrt((b * b).sum(axis=1)))
-    hits = int(np.sum(r <= rho + 1e-12))
-    # exact: the identity pairing is among the permutations; random: the usual (k + 1) / (N + 1)
-    return hits / len(perms) if n <= 8 else (hits + 1) / (len(perms) + 1)
+def _finite(values) -> np.ndarray:
+    v = np.asarray(values, float).ravel()
+    return v[np.isfinite(v)]
 
 
 def _nanmean(a, axis=None):
@@ -190,21 +106,126 @@ def _nanmean(a, axis=None):
 
 def _mean_std(values) -> tuple[float, float, int]:
     """(mean, sample std (ddof 1; NaN for one value), count) over the finite values."""
-    v = np.asarray(values, float)
-    v = v[np.isfinite(v)]
+    v = _finite(values)
     if v.size == 0:
         return math.nan, math.nan, 0
     return float(v.mean()), float(v.std(ddof=1)) if v.size > 1 else math.nan, int(v.size)
 
 
-def _last_finite(row: np.ndarray) -> float:
-    fin = np.flatnonzero(np.isfinite(row))
-    return float(row[fin[-1]]) if fin.size else math.nan
+def t_interval(values, confidence: float = 0.95) -> tuple[float, float, int]:
+    """(mean, half-width of the Student-t confidence interval of the mean, count) over the finite
+    values; the half-width is NaN with fewer than 2 values."""
+    from scipy import stats
+
+    m, s, n = _mean_std(values)
+    if n < 2:
+        return m, math.nan, n
+    return m, float(stats.t.ppf(0.5 + confidence / 2, n - 1) * s / math.sqrt(n)), n
 
 
-def _first_finite(row: np.ndarray) -> float:
-    fin = np.flatnonzero(np.isfinite(row))
-    return float(row[fin[0]]) if fin.size else math.nan
+def welch(a, b) -> float:
+    """Welch's two-sided t-test p-value of two samples' means (NaN: fewer than 2 finite values in
+    either, or both constant)."""
+    from scipy import stats
+
+    a, b = _finite(a), _finite(b)
+    if a.size < 2 or b.size < 2 or (np.ptp(a) == 0 and np.ptp(b) == 0):
+        return math.nan
+    return float(stats.ttest_ind(a, b, equal_var=False).pvalue)
+
+
+def _spearman_lower(x, y) -> tuple[float, float]:
+    """Spearman's rho and its one-sided p-value for rho < 0 (NaN when either is constant)."""
+    from scipy import stats
+
+    x, y = np.asarray(x, float), np.asarray(y, float)
+    if len(x) < 3 or np.ptp(x) == 0 or np.ptp(y) == 0:
+        return math.nan, math.nan
+    res = stats.spearmanr(x, y, alternative="less")
+    return float(res.statistic), float(res.pvalue)
+
+
+def band(values, lower: float | None = None, upper: float | None = None):
+    """(mean, lo, hi), each [n], of values [runs, n]: the mean over runs ± one sample standard
+    deviation, clipped to [lower, upper] (None: open). NaNs are left out; one run: lo = hi = mean."""
+    v = np.asarray(values, float)
+    m = _nanmean(v, axis=0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        s = np.nanstd(v, axis=0, ddof=1) if v.shape[0] > 1 else np.zeros_like(m)
+    s = np.where(np.isfinite(s), s, 0.0)
+    lo, hi = m - s, m + s
+    if lower is not None:
+        lo, hi, m = np.maximum(lo, lower), np.maximum(hi, lower), np.maximum(m, lower)
+    if upper is not None:
+        lo, hi, m = np.minimum(lo, upper), np.minimum(hi, upper), np.minimum(m, upper)
+    return m, lo, hi
+
+
+# ---------------------------------------------------------------------------------------------
+# a metrics.json document as arrays
+
+
+def _rows(doc: dict, name: str, fit: bool = False) -> np.ndarray:
+    """per_run[name] (or baseline_fit.per_run[name]) as a float array [runs, updates], null -> NaN."""
+    rows = (doc.get("baseline_fit") or {}).get("per_run", {}).get(name, []) if fit else doc["per_run"][name]
+    n = max((len(r) for r in rows), default=0)
+    out = np.full((len(rows), n), np.nan)
+    for i, row in enumerate(rows):
+        out[i, : len(row)] = [np.nan if v is None else float(v) for v in row]
+    return out
+
+
+def _final(doc: dict, name: str) -> np.ndarray:
+    """final.per_run[name] as [R] floats (NaN everywhere while the run has no final trial)."""
+    R = len(doc["runs"])
+    if doc.get("final") is None:
+        return np.full(R, np.nan)
+    return np.array([np.nan if v is None else float(v) for v in doc["final"]["per_run"][name]])
+
+
+def _num_policies(doc: dict) -> int:
+    return int(doc["config"]["learning"]["num_policies"])
+
+
+def curve(doc: dict, key: str) -> tuple[np.ndarray, np.ndarray]:
+    """One learning curve of every run: (x [n], learning updates u; values [R, n]).
+
+    ``distance``, ``e_m``, ``similarity`` (and any other trial field): the trial of update u's
+    via-points for u < completed_updates, then the final trial at u = U once the run has one.
+    ``falls_per_trial``: the perturbed trials of updates 0 .. u that fell, per trial
+    (cumulative_falls / ((u + 1) M)), at u = 0 .. completed_updates - 1.
+    """
+    if key == "falls_per_trial":
+        cum = _rows(doc, "cumulative_falls")
+        x = np.arange(cum.shape[1])
+        return x, cum / ((x + 1) * _num_policies(doc))
+    if key not in rundir.trial_fields():
+        raise KeyError(f"no learning curve {key!r}")
+    values = _rows(doc, key)
+    x = np.arange(values.shape[1])
+    if doc.get("final") is not None:
+        values = np.concatenate([values, _final(doc, key)[:, None]], axis=1)
+        x = np.append(x, int(doc["final"]["update"]))
+    return x, values
+
+
+def best_runs(doc: dict) -> dict[str, int]:
+    """The best run of each group: the highest final E_M, as ``export`` chooses (NaN counts as
+    worst, ties go to the first run). While the run has no final trial: the highest E_M of the
+    last measured update (the group's first run before any update)."""
+    if doc.get("final") is not None:
+        e_m = _final(doc, "e_m")
+    else:
+        rows = _rows(doc, "e_m")
+        e_m = rows[:, -1] if rows.shape[1] else np.zeros(len(doc["runs"]))
+    e_m = np.where(np.isfinite(e_m), e_m, -np.inf)
+    out = {}
+    for g in doc["groups"]:
+        idx = [i for i, r in enumerate(doc["runs"]) if r["group"] == g]
+        if idx:
+            out[g] = idx[int(np.argmax(e_m[idx]))]
+    return out
 
 
 # ---------------------------------------------------------------------------------------------
@@ -213,22 +234,45 @@ def _first_finite(row: np.ndarray) -> float:
 
 @dataclass
 class Group:
-    """One curve of the figures: a w_S of the proposed method, or the conventional baseline."""
+    """The runs of one group: a w_S of the proposed method, its fall-penalty control, or the
+    conventional baseline.
+
+    w_s: the similarity weight of E_L; for a control, the w_S it stands in for.
+    kind: "proposed", "control" or "baseline".
+    final / start: trial field -> [runs] of the final via-points (NaN without a final trial) and of
+      learning update 0's via-points (NaN before any update).
+    falls: [runs] perturbed trials fallen during learning; trials: perturbed trials per run so far.
+    """
 
     label: str
     w_s: float
-    baseline: bool
+    kind: str
     rows: list[int]
-    # per run: end-of-learning values (mean over the tail window) and final cumulative falls
-    distance: np.ndarray = field(default_factory=lambda: np.zeros(0))
-    e_m: np.ndarray = field(default_factory=lambda: np.zeros(0))
-    similarity: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    final: dict = field(default_factory=dict)
+    start: dict = field(default_factory=dict)
     falls: np.ndarray = field(default_factory=lambda: np.zeros(0))
-    first_distance: np.ndarray = field(default_factory=lambda: np.zeros(0))
-    first_similarity: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    trials: int = 0
+
+    @property
+    def baseline(self) -> bool:
+        return self.kind == "baseline"
+
+    @property
+    def control(self) -> bool:
+        return self.kind == "control"
+
+    def values(self, name: str) -> np.ndarray:
+        """[runs]: a final trial field, ``start_<field>``, ``falls`` or ``falls_per_trial``."""
+        if name == "falls":
+            return self.falls
+        if name == "falls_per_trial":
+            return self.falls / self.trials if self.trials else np.full(len(self.rows), np.nan)
+        if name.startswith("start_"):
+            return self.start[name[len("start_"):]]
+        return self.final[name]
 
     def stat(self, name: str) -> tuple[float, float, int]:
-        return _mean_std(getattr(self, name))
+        return _mean_std(self.values(name))
 
     def mean(self, name: str) -> float:
         return self.stat(name)[0]
@@ -241,24 +285,51 @@ class Claim:
     number: int
     statement: str
     verdict: str            # "supported", "not supported" or "inconclusive (why)"
-    evidence: list[str]     # lines of markdown with the numbers
+    evidence: list[str]     # lines of markdown with the numbers and the mechanism
 
 
 @dataclass
 class Analysis:
+    """What report.md says: the groups, the verdicts, notes on missing data, and (filled by
+    :func:`robustness_of`) the robustness of each group's best walk."""
+
     path: Path
-    raw: dict
-    updates: int            # learning updates analysed (= completed)
-    num_updates: int
-    tail: int               # updates in the end-of-learning window
+    doc: dict
+    completed: int          # learning updates completed
+    num_updates: int        # U
     groups: list[Group]
-    series: dict            # field -> [runs, updates] array
-    claims: list[Claim]
-    notes: list[str]        # partial run, missing groups, NaNs ...
+    claims: list[Claim] = field(default_factory=list)
+    notes: list[str] = field(default_factory=list)
+    robustness: dict | None = None
+
+    @property
+    def finished(self) -> bool:
+        """Whether the final via-points have their trial (``final`` in metrics.json)."""
+        return self.doc.get("final") is not None
+
+    @property
+    def num_policies(self) -> int:
+        return _num_policies(self.doc)
+
+    @property
+    def num_parameters(self) -> int:
+        return len(self.doc.get("parameters") or [])
+
+    @property
+    def evaluation(self) -> dict:
+        return self.doc["config"].get("evaluation") or {}
+
+    @property
+    def similarity_kind(self) -> str:
+        return str(self.evaluation.get("similarity", "posture"))
 
     @property
     def proposed(self) -> list[Group]:
-        return [g for g in self.groups if not g.baseline]
+        return [g for g in self.groups if g.kind == "proposed"]
+
+    @property
+    def controls(self) -> list[Group]:
+        return [g for g in self.groups if g.kind == "control"]
 
     @property
     def baseline(self) -> Group | None:
@@ -267,102 +338,185 @@ class Analysis:
     def group(self, label: str) -> Group | None:
         return next((g for g in self.groups if g.label == label), None)
 
+    def weight(self, w_s: float, kind: str = "proposed") -> Group | None:
+        return next((g for g in self.groups if g.kind == kind and abs(g.w_s - w_s) < _TOL), None)
 
-def _groups_of(raw: dict) -> list[Group]:
+    def curve(self, key: str):
+        return curve(self.doc, key)
+
+    def rows(self, name: str) -> np.ndarray:
+        return _rows(self.doc, name)
+
+
+def _load(source) -> tuple[dict, Path]:
+    if isinstance(source, dict):
+        return rundir.validate_metrics(source), Path(rundir.METRICS_FILE)
+    path = Path(source)
+    if path.is_dir() or not path.name.endswith(".json"):
+        path = path / rundir.METRICS_FILE
+    return rundir.read_metrics(path), path
+
+
+def _groups_of(doc: dict) -> list[Group]:
     rows: dict[str, list[int]] = {}
-    meta: dict[str, tuple[float, bool]] = {}
-    for i, r in enumerate(raw["runs"]):
-        lab = str(r["group"])
-        idx = r.get("index", i)
-        ok = isinstance(idx, int) and not isinstance(idx, bool) and 0 <= idx < len(raw["runs"])
-        rows.setdefault(lab, []).append(idx if ok else i)
-        w = r.get("w_s")
-        meta.setdefault(lab, (math.nan if w is None else float(w), bool(r.get("baseline", False))))
-    order = [g for g in (raw.get("groups") or []) if g in rows]
-    order += [g for g in rows if g not in order]
-    return [Group(lab, meta[lab][0], meta[lab][1], rows[lab]) for lab in order]
+    first: dict[str, dict] = {}
+    for i, r in enumerate(doc["runs"]):
+        rows.setdefault(str(r["group"]), []).append(i)
+        first.setdefault(str(r["group"]), r)
+    order = [g for g in doc["groups"] if g in rows] + [g for g in rows if g not in doc["groups"]]
+    out = []
+    for lab in order:
+        r = first[lab]
+        kind = "baseline" if r.get("baseline") else "control" if r.get("control") else "proposed"
+        w = r.get("control_w_s") if kind == "control" else r.get("w_s")
+        out.append(Group(lab, math.nan if w is None else float(w), kind, rows[lab]))
+    return out
 
 
-def analyse(run_dir_or_metrics) -> Analysis:
-    """Group statistics and the verdicts on the paper's claims (no drawing).
+def analyse(source) -> Analysis:
+    """Group statistics and the verdicts on the paper's claims (no drawing, no simulation).
 
     Args:
-      run_dir_or_metrics: a run directory, a metrics.json path, or an already loaded dict.
+      source: a run directory, a metrics.json path, or a metrics.json document (dict).
+    Raises:
+      rundir.RunDirError: metrics.json is missing or malformed (the message names the file).
     """
-    if isinstance(run_dir_or_metrics, dict):
-        raw, path = run_dir_or_metrics, Path("metrics.json")
-    else:
-        path = _metrics_path(run_dir_or_metrics)
-        raw = load_metrics(path)
-    done, total = int(raw["completed_updates"]), int(raw["num_updates"])
-    lengths = [len(row) for rows in raw["per_run"].values() for row in rows] or [0]
-    U = min(done, max(lengths))
+    doc, path = _load(source)
+    done, total = int(doc["completed_updates"]), int(doc["num_updates"])
     notes: list[str] = []
-    if done < total:
-        notes.append(f"**Partial run:** {done} of {total} learning updates completed; every number "
-                     "and verdict below is on the updates completed so far.")
-    fit = raw.get("baseline_fit") or {}
+    if doc.get("final") is None:
+        notes.append(f"**Partial run:** {done} of {total} learning updates completed and no trial "
+                     "of the final via-points yet: the end-of-learning numbers are n/a and the "
+                     "claims about them inconclusive; falls are over the updates completed so far.")
+    fit = doc.get("baseline_fit") or {}
     if fit and fit.get("completed_updates", 0) < fit.get("num_updates", 0):
         notes.append(f"**Baseline fit incomplete:** {fit.get('completed_updates')} of "
                      f"{fit.get('num_updates')} fit updates completed.")
-    if U < done:
-        notes.append(f"metrics.json holds only {U} of the {done} completed updates per run; "
-                     f"the report uses those {U}.")
-    series = {f: _array(rows, U) for f, rows in raw["per_run"].items()}
-    tail = max(1, math.ceil(TAIL_FRACTION * U)) if U else 0
-    groups = _groups_of(raw)
+    M = _num_policies(doc)
+    groups = _groups_of(doc)
+    cum = _rows(doc, "cumulative_falls")
+    trial_rows = {f: _rows(doc, f) for f in rundir.trial_fields()}
     for g in groups:
         idx = np.asarray(g.rows, int)
-        if U:
-            win = slice(U - tail, U)
-            g.distance = _nanmean(series["distance"][idx, win], axis=1)
-            g.e_m = _nanmean(series["e_m"][idx, win], axis=1)
-            g.similarity = _nanmean(series["similarity"][idx, win], axis=1)
-            g.falls = np.array([_last_finite(r) for r in series["cumulative_falls"][idx]])
-            g.first_distance = np.array([_first_finite(r) for r in series["distance"][idx]])
-            g.first_similarity = np.array([_first_finite(r) for r in series["similarity"][idx]])
-        else:
-            for name in ("distance", "e_m", "similarity", "falls", "first_distance",
-                         "first_similarity"):
-                setattr(g, name, np.full(len(idx), np.nan))
-    for f in REQUIRED_FIELDS:
-        n_nan = int(np.sum(~np.isfinite(series[f])))
+        g.final = {f: _final(doc, f)[idx] for f in rundir.trial_fields()}
+        g.start = {f: (trial_rows[f][idx, 0] if done else np.full(len(idx), np.nan))
+                   for f in rundir.trial_fields()}
+        g.falls = cum[idx, done - 1] if done else np.full(len(idx), np.nan)
+        g.trials = done * M
+    for f in ("distance", "similarity", "e_m"):
+        n_nan = int(np.sum(~np.isfinite(trial_rows[f])))
+        if doc.get("final") is not None:
+            n_nan += int(np.sum(~np.isfinite(_final(doc, f))))
         if n_nan:
             notes.append(f"`{f}` has {n_nan} missing or non-finite value(s) (null in "
                          "metrics.json); they are left out of the means.")
     if not any(g.baseline for g in groups):
         notes.append("No conventional baseline in this run (`sweep.baseline: false`).")
-    a = Analysis(path, raw, U, total, tail, groups, series, [], notes)
+    a = Analysis(path, doc, done, total, groups, notes=notes)
     a.claims = [_claim_distance(a), _claim_falls_trend(a), _claim_baseline_falls(a),
                 _claim_similarity(a), _claim_baseline_distance(a), _claim_full_imitation(a)]
     return a
 
 
+# ---------------------------------------------------------------------------------------------
+# text helpers
+
+
 def _ws_label(g: Group) -> str:
-    return "baseline" if g.baseline else f"w_S = {g.w_s:g}"
+    if g.baseline:
+        return "baseline"
+    return f"control of w_S = {g.w_s:g}" if g.control else f"w_S = {g.w_s:g}"
 
 
-def _f(x: float, digits: int = 3) -> str:
+def _f(x, digits: int = 3) -> str:
     return "n/a" if x is None or not math.isfinite(x) else f"{x:.{digits}f}"
 
 
-def _window_text(a: Analysis) -> str:
-    if a.tail == 0:
-        return "no completed update"
-    if a.tail == 1:
-        return f"the last completed update (update {a.updates - 1})"
-    return f"the mean over the last {a.tail} updates ({a.updates - a.tail}-{a.updates - 1})"
+def _p(p: float) -> str:
+    return "n/a" if not math.isfinite(p) else f"{p:.2g}"
+
+
+def _pm(stat: tuple[float, float, int], digits: int = 3) -> str:
+    m, s, n = stat
+    if n == 0:
+        return "n/a"
+    if n == 1 or not math.isfinite(s):
+        return f"{m:.{digits}f}"
+    return f"{m:.{digits}f} ± {s:.{digits}f}"
+
+
+def _final_text(a: Analysis) -> str:
+    return f"the final via-points' trial (learning update {a.num_updates})"
+
+
+def _not_finished(a: Analysis) -> str:
+    return f"learning not finished: {a.completed} of {a.num_updates} updates, no final trial yet"
+
+
+def _kind_label(kind: str) -> str:
+    return {"posture": "posture, Eq. 2", "motion": "motion, centred postures"}.get(kind, kind)
+
+
+def _gains(a: Analysis, groups, name: str) -> list[str]:
+    return [f"{_ws_label(g)} {np.nanmean(g.values(name) - g.values('start_' + name)):+.3f}"
+            if np.any(np.isfinite(g.values(name) - g.values("start_" + name))) else f"{_ws_label(g)} n/a"
+            for g in groups]
+
+
+def _fallen_text(g: Group) -> str:
+    fell = _finite(g.values("fell"))
+    return f"{int(np.sum(fell > 0))}/{fell.size}" if fell.size else "n/a"
+
+
+def _moved_fraction(a: Analysis, g: Group) -> float:
+    """Mean over updates and runs of the fraction of the parameters the step moved."""
+    P = a.num_parameters
+    if not P or not a.completed:
+        return math.nan
+    idx = np.asarray(g.rows, int)
+    moved = a.rows("moved_up")[idx] + a.rows("moved_down")[idx]
+    return float(_nanmean(moved) / P)
+
+
+def _fallen_similarity_loss(a: Analysis, g: Group) -> float:
+    """How much S_m (the configured kind) a fallen perturbed trial loses against a non-fallen one,
+    from the per-update means: S_all = (1 - f) S_upright + f S_fallen, f the fall fraction.
+    Averaged over updates and runs weighted by the falls; NaN if no update had 0 < f < 1."""
+    idx = np.asarray(g.rows, int)
+    f = a.rows("trials_fall_fraction")[idx]
+    s_all = a.rows("trials_similarity")[idx]
+    s_up = a.rows(f"trials_{a.similarity_kind}_upright")[idx]
+    ok = np.isfinite(f) & np.isfinite(s_all) & np.isfinite(s_up) & (f > 0) & (f < 1)
+    if not np.any(ok):
+        return math.nan
+    s_fallen = (s_all[ok] - (1 - f[ok]) * s_up[ok]) / f[ok]
+    return float(np.sum(f[ok] * (s_up[ok] - s_fallen)) / np.sum(f[ok]))
+
+
+def _effective_penalty(a: Analysis, g: Group) -> tuple[float, float]:
+    """(the fall's price in E_L divided by the distance weight w_D, in units of
+    D / distance_scale: (P_L + w_S dS_fall) / (1 - w_S); dS_fall) for a proposed group."""
+    P_L = float(a.evaluation.get("fall_penalty", 1.0))
+    ds = _fallen_similarity_loss(a, g)
+    if g.w_s >= 1 - _TOL:
+        return math.inf, ds
+    return (P_L + g.w_s * (ds if math.isfinite(ds) else 0.0)) / (1 - g.w_s), ds
+
+
+# ---------------------------------------------------------------------------------------------
+# the claims of Sec. 5.2
 
 
 def _claim_distance(a: Analysis) -> Claim:
     st = "Learning with 0 < w_S < 1 walks farther than with w_S = 0 or w_S = 1 (Fig. 11)."
     prop = [g for g in a.proposed if math.isfinite(g.mean("distance"))]
-    ev = [f"Distance D of the current via-points, {_window_text(a)}, mean over runs:"]
-    ev += [f"- {_ws_label(g)}: {_f(g.mean('distance'))} m" for g in prop]
-    if a.updates < 2:
-        return Claim(1, st, _inconclusive(f"only {a.updates} learning update(s) completed"), ev)
-    lo = next((g for g in prop if abs(g.w_s) < _TOL), None)
-    hi = next((g for g in prop if abs(g.w_s - 1) < _TOL), None)
+    ev = [f"Distance D of {_final_text(a)}, mean ± std over runs:"]
+    ev += [f"- {_ws_label(g)}: {_pm(g.stat('distance'))} m" for g in prop]
+    if not a.finished:
+        return Claim(1, st, _inconclusive(_not_finished(a)), ev)
+    lo, hi = a.weight(0.0), a.weight(1.0)
+    lo = lo if lo in prop else None
+    hi = hi if hi in prop else None
     inner = [g for g in prop if _TOL < g.w_s < 1 - _TOL]
     missing = [name for name, g in (("w_S = 0", lo), ("w_S = 1", hi)) if g is None]
     if missing or not inner:
@@ -373,14 +527,21 @@ def _claim_distance(a: Analysis) -> Claim:
     best = inner[int(np.argmax(d_in))]
     d_best, d_mean = float(d_in.max()), float(d_in.mean())
     beat = [g for g, d in zip(inner, d_in) if d > max(d_lo, d_hi)]
+    end = lo if d_lo >= d_hi else hi
     ev += [f"Interior weights: mean {_f(d_mean)} m, best {_f(d_best)} m ({_ws_label(best)}); "
            f"endpoints: w_S = 0 {_f(d_lo)} m, w_S = 1 {_f(d_hi)} m. "
-           f"{len(beat)} of {len(inner)} interior weights walk farther than both endpoints."]
+           f"{len(beat)} of {len(inner)} interior weights walk farther than both endpoints; "
+           f"best interior vs the better endpoint ({_ws_label(end)}): Welch p = "
+           f"{_p(welch(best.values('distance'), end.values('distance')))}."]
     spread = [s for g in (lo, hi, *inner) if math.isfinite(s := g.stat("distance")[1])]
     margin = d_mean - max(d_lo, d_hi)
-    if spread and margin > 0 and margin < float(np.mean(spread)):
+    if spread and 0 < margin < float(np.mean(spread)):
         ev.append(f"Caution: the margin ({_f(margin)} m) is smaller than the typical run-to-run "
                   f"standard deviation ({_f(float(np.mean(spread)))} m).")
+    ev.append("Mechanism: D enters E_L with the weight w_D = 1 - w_S (not at all at w_S = 1), and "
+              "a trial's distance stops at its fall. Distance gained over learning (final - "
+              "update 0) and the final trials that fell:")
+    ev += [f"- {gain} m, {_fallen_text(g)} fell" for g, gain in zip(prop, _gains(a, prop, "distance"))]
     if d_mean > d_lo and d_mean > d_hi:
         verdict = SUPPORTED
     elif d_best <= max(d_lo, d_hi):
@@ -393,28 +554,29 @@ def _claim_distance(a: Analysis) -> Claim:
 
 def _claim_falls_trend(a: Analysis) -> Claim:
     st = "Falls during learning decrease as w_S grows (Fig. 12(b))."
-    prop = [g for g in a.proposed if math.isfinite(g.mean("falls"))]
-    ev = ["Cumulative falls at the end of learning (final totals), mean over runs:"]
-    ev += [f"- {_ws_label(g)}: {_f(g.mean('falls'), 1)}" for g in prop]
-    if a.updates < 1:
+    prop = [g for g in a.proposed if math.isfinite(g.mean("falls_per_trial"))]
+    ev = [f"Falls per perturbed trial over the {a.completed} learning updates "
+          f"({a.completed * a.num_policies} trials per run), mean ± std over runs:"]
+    ev += [f"- {_ws_label(g)}: {_pm(g.stat('falls_per_trial'), 4)}" for g in prop]
+    if a.completed < 1:
         return Claim(2, st, _inconclusive("no learning update completed"), ev)
     if len(prop) < 3:
         return Claim(2, st, _inconclusive(f"only {len(prop)} w_S group(s) with finite falls; a "
                                           "trend needs at least 3"), ev)
     w = np.array([g.w_s for g in prop])
-    falls = np.array([g.mean("falls") for g in prop])
-    rho = spearman(w, falls)
-    run_w = np.concatenate([np.full(len(g.falls), g.w_s) for g in prop])
-    run_f = np.concatenate([g.falls for g in prop])
-    fin = np.isfinite(run_f)
-    rho_runs = spearman(run_w[fin], run_f[fin])
+    rates = np.array([g.mean("falls_per_trial") for g in prop])
+    rho, p = _spearman_lower(w, rates)
     if not math.isfinite(rho):
-        why = "no learning run fell" if np.all(falls == 0) else "equal falls for every w_S"
+        why = "no learning run fell" if np.all(rates == 0) else "equal falls for every w_S"
         return Claim(2, st, _inconclusive(why + ": the rank correlation is undefined"), ev)
-    p = _spearman_p_lower(w, falls, rho)
-    ev.append(f"Spearman rank correlation between w_S and the mean final cumulative falls: "
-              f"rho = {rho:+.3f} over {len(prop)} weights (one-sided permutation p = {p:.2g}); "
-              f"over the {int(fin.sum())} single runs: rho = {_f(rho_runs)}.")
+    run_w = np.concatenate([np.full(len(g.rows), g.w_s) for g in prop])
+    run_f = np.concatenate([g.values("falls_per_trial") for g in prop])
+    fin = np.isfinite(run_f)
+    rho_runs, _ = _spearman_lower(run_w[fin], run_f[fin])
+    ev.append(f"Spearman rank correlation between w_S and the mean falls per trial: "
+              f"rho = {rho:+.3f} over {len(prop)} weights (one-sided p = {_p(p)}); over the "
+              f"{int(fin.sum())} single runs: rho = {_f(rho_runs)}.")
+    ev += _falls_mechanism(a, prop)
     if rho <= SPEARMAN_SUPPORT:
         verdict = SUPPORTED
     elif rho >= 0:
@@ -425,29 +587,68 @@ def _claim_falls_trend(a: Analysis) -> Claim:
     return Claim(2, st, verdict, ev)
 
 
+def _falls_mechanism(a: Analysis, prop: list[Group]) -> list[str]:
+    frames = a.evaluation.get("similarity_frames", "all")
+    lines = ["Mechanism: the price of a fall in E_L relative to the distance term, "
+             "(P_L + w_S dS) / (1 - w_S) in units of D / distance_scale, dS being the S_m a fallen "
+             "perturbed trial lost against a standing one in this run (S_m over "
+             + ("all frames, so a fall also lowers S_m" if frames == "all" else "the frames before the fall")
+             + "):"]
+    for g in prop:
+        pen, ds = _effective_penalty(a, g)
+        price = "inf (only S_m and P_L rank the trials)" if math.isinf(pen) else _f(pen, 2)
+        lines.append(f"- {_ws_label(g)}: {price}"
+                     + (f", dS = {_f(ds, 3)}" if math.isfinite(ds) and g.w_s > _TOL else ""))
+    pairs = [(g, a.weight(g.w_s, "control")) for g in prop]
+    pairs = [(g, c) for g, c in pairs if c is not None]
+    if not pairs:
+        return lines + ["No fall-penalty controls in this run (`sweep.controls`) to tell the bias "
+                        "from the penalty."]
+    lines.append("Against the fall-penalty controls (the same weights, S_m replaced by what it "
+                 "carries of falls), falls per trial:")
+    lines += [f"- {_ws_label(g)}: {_f(g.mean('falls_per_trial'), 4)} vs control "
+              f"{_f(c.mean('falls_per_trial'), 4)} (Welch p = "
+              f"{_p(welch(g.values('falls_per_trial'), c.values('falls_per_trial')))})" for g, c in pairs]
+    return lines
+
+
 def _claim_baseline_falls(a: Analysis) -> Claim:
     st = ("The conventional baseline (fitted to the demonstration, then learned with w_S = 0) "
           "falls far more often during learning than the proposed method (Fig. 12(a)).")
-    prop = [g for g in a.proposed if math.isfinite(g.mean("falls"))]
+    prop = [g for g in a.proposed if math.isfinite(g.mean("falls_per_trial"))]
     base = a.baseline
-    ev = []
-    if base is None or not math.isfinite(base.mean("falls")):
+    ev: list[str] = []
+    if base is None or not math.isfinite(base.mean("falls_per_trial")):
         return Claim(3, st, _inconclusive("no baseline group in this run" if base is None
                                           else "the baseline has no finite falls"), ev)
     if not prop:
         return Claim(3, st, _inconclusive("no proposed-method group with finite falls"), ev)
-    if a.updates < 1:
-        return Claim(3, st, _inconclusive("no learning update completed"), ev)
-    fb = base.mean("falls")
-    fp = float(np.mean([g.mean("falls") for g in prop]))
+    fb = base.mean("falls_per_trial")
+    fp = float(np.mean([g.mean("falls_per_trial") for g in prop]))
     ratio = fb / fp if fp > 0 else (math.inf if fb > 0 else math.nan)
-    ev.append(f"Final cumulative falls: baseline {_f(fb, 1)} (mean over {base.stat('falls')[2]} "
-              f"runs), proposed method {_f(fp, 1)} (mean over the {len(prop)} w_S groups); "
-              f"ratio baseline / proposed = {_f(ratio, 2) if math.isfinite(ratio) else ratio}.")
-    zero = next((g for g in prop if abs(g.w_s) < _TOL), None)
-    if zero is not None and zero.mean("falls") > 0:
+    ev.append(f"Falls per perturbed trial during learning: baseline {_f(fb, 4)} (mean over "
+              f"{base.stat('falls')[2]} runs, {_f(base.mean('falls'), 1)} of "
+              f"{base.trials} trials), proposed method {_f(fp, 4)} (mean over the {len(prop)} "
+              f"w_S groups); ratio baseline / proposed = "
+              f"{_f(ratio, 2) if math.isfinite(ratio) else ratio}.")
+    zero = a.weight(0.0)
+    if zero is not None and zero.mean("falls_per_trial") > 0:
         ev.append(f"Against w_S = 0 alone (the same objective from the stock via-points): "
-                  f"{_f(zero.mean('falls'), 1)} falls, ratio {_f(fb / zero.mean('falls'), 2)}.")
+                  f"{_f(zero.mean('falls_per_trial'), 4)} falls per trial, ratio "
+                  f"{_f(fb / zero.mean('falls_per_trial'), 2)} (Welch p = "
+                  f"{_p(welch(base.values('falls_per_trial'), zero.values('falls_per_trial')))}).")
+    f0 = a.rows("trials_fall_fraction")
+    start_b = _nanmean(f0[np.asarray(base.rows), 0]) if a.completed else math.nan
+    start_z = _nanmean(f0[np.asarray(zero.rows), 0]) if a.completed and zero is not None else math.nan
+    ev.append("Mechanism: the baseline learns with w_S = 0 (E_L = D / distance_scale - P_L, the "
+              "lowest price of a fall among the weights) from its fitted via-points; the fall "
+              f"fraction of the perturbed trials at learning update 0 is {_f(start_b)} for the "
+              f"baseline and {_f(start_z)} for w_S = 0 (the stock via-points), so the fit "
+              + ("moved the start closer to a fall." if start_b > start_z else
+                 "did not move the start closer to a fall." if math.isfinite(start_b - start_z)
+                 else "cannot be compared with the stock start.") + " (Section 'Baseline fit'.)")
+    if a.completed < 1:
+        return Claim(3, st, _inconclusive("no learning update completed"), ev)
     if math.isnan(ratio):
         return Claim(3, st, _inconclusive("no run fell during learning"), ev)
     if ratio >= FAR_MORE_RATIO:
@@ -462,27 +663,38 @@ def _claim_baseline_falls(a: Analysis) -> Claim:
 
 def _claim_similarity(a: Analysis) -> Claim:
     st = "The similarity S decreases during learning for every curve except w_S = 1 (Fig. 14)."
-    groups = [g for g in a.groups
-              if math.isfinite(g.mean("first_similarity")) and math.isfinite(g.mean("similarity"))]
-    ev = [f"S of the current via-points at the first learning update vs {_window_text(a)}, mean "
-          "over runs:"]
+    groups = [g for g in a.proposed + ([a.baseline] if a.baseline else [])
+              if math.isfinite(g.mean("start_similarity")) and math.isfinite(g.mean("similarity"))]
+    ev = [f"S_m ({_kind_label(a.similarity_kind)}) of the current via-points at learning update 0 "
+          f"vs {_final_text(a)}, mean over runs:"]
     for g in groups:
-        s0, s1 = g.mean("first_similarity"), g.mean("similarity")
-        ev.append(f"- {_ws_label(g)}: {_f(s0)} -> {_f(s1)} (change {s1 - s0:+.4f})")
-    if a.updates < 2:
-        return Claim(4, st, _inconclusive(f"only {a.updates} learning update(s) completed"), ev)
+        s0, s1 = g.mean("start_similarity"), g.mean("similarity")
+        ev.append(f"- {_ws_label(g)}: {_f(s0, 4)} -> {_f(s1, 4)} (change {s1 - s0:+.4f})")
+    if not a.finished:
+        return Claim(4, st, _inconclusive(_not_finished(a)), ev)
+    kind = a.similarity_kind
+    up = a.rows(f"trials_{kind}_upright")
+    ev.append("Mechanism: S_m is in E_L with the weight w_S only, and a parameter moves wherever "
+              "A+ or A- wins, even when the difference is within its noise. Fraction of the "
+              "parameters the step moved per update, and S of the non-fallen perturbed trials at "
+              f"the first and last update (0 -> {a.completed - 1}):")
+    for g in groups:
+        idx = np.asarray(g.rows, int)
+        first, last = _nanmean(up[idx, 0]), _nanmean(up[idx, -1])
+        ev.append(f"- {_ws_label(g)}: moved {_f(_moved_fraction(a, g), 2)}; S {_f(first, 4)} -> "
+                  f"{_f(last, 4)}")
     one = next((g for g in groups if not g.baseline and abs(g.w_s - 1) < _TOL), None)
     others = [g for g in groups if g is not one]
     if not others:
         return Claim(4, st, _inconclusive("no group other than w_S = 1"), ev)
-    dec = [g for g in others if g.mean("similarity") < g.mean("first_similarity")]
+    dec = [g for g in others if g.mean("similarity") < g.mean("start_similarity")]
     not_dec = [g for g in others if g not in dec]
     exceptions = f" (not for: {', '.join(_ws_label(g) for g in not_dec)})" if not_dec else ""
     ev.append(f"S decreased for {len(dec)} of the {len(others)} curves other than w_S = 1"
               f"{exceptions}.")
     if one is None:
         return Claim(4, st, _inconclusive("no w_S = 1 group to test the exception"), ev)
-    one_dec = one.mean("similarity") < one.mean("first_similarity")
+    one_dec = one.mean("similarity") < one.mean("start_similarity")
     ev.append(f"w_S = 1: S {'decreased' if one_dec else 'did not decrease'}.")
     if one_dec or len(dec) * 2 <= len(others):
         verdict = NOT_SUPPORTED
@@ -498,14 +710,25 @@ def _claim_baseline_distance(a: Analysis) -> Claim:
     st = "The conventional baseline walks farther than the proposed method (Fig. 11)."
     base = a.baseline
     prop = [g for g in a.proposed if math.isfinite(g.mean("distance"))]
+    if not a.finished:
+        return Claim(5, st, _inconclusive(_not_finished(a)), [])
     if base is None or not math.isfinite(base.mean("distance")):
         return Claim(5, st, _inconclusive("no baseline group with finite distances"), [])
-    if not prop or a.updates < 1:
+    if not prop:
         return Claim(5, st, _inconclusive("no proposed-method group with finite distances"), [])
     best = max(prop, key=lambda g: g.mean("distance"))
     db, dp = base.mean("distance"), best.mean("distance")
-    ev = [f"Distance, {_window_text(a)}: baseline {_f(db)} m; best proposed {_f(dp)} m "
-          f"({_ws_label(best)})."]
+    ev = [f"Distance of {_final_text(a)}: baseline {_pm(base.stat('distance'))} m; best proposed "
+          f"{_pm(best.stat('distance'))} m ({_ws_label(best)}); Welch p = "
+          f"{_p(welch(base.values('distance'), best.values('distance')))}."]
+    zero = a.weight(0.0)
+    stock = (f"; the stock via-points (w_S = 0 at update 0): D {_f(zero.mean('start_distance'))} m, "
+             f"S_m {_f(zero.mean('start_similarity'), 4)}") if zero is not None else ""
+    ev.append(f"Mechanism: the baseline optimises the same E_L as w_S = 0, from the via-points its "
+              f"fit to the demonstration left: at learning update 0 D "
+              f"{_f(base.mean('start_distance'))} m, S_m {_f(base.mean('start_similarity'), 4)}"
+              f"{stock}. Distance gained over learning: " + ", ".join(
+                  _gains(a, [base] + ([zero] if zero is not None else []), "distance")) + " m.")
     return Claim(5, st, SUPPORTED if db > dp else NOT_SUPPORTED, ev)
 
 
@@ -514,17 +737,22 @@ def _claim_full_imitation(a: Analysis) -> Claim:
           "learning (Fig. 11).")
     prop = [g for g in a.proposed if math.isfinite(g.mean("distance"))]
     one = next((g for g in prop if abs(g.w_s - 1) < _TOL), None)
+    if not a.finished:
+        return Claim(6, st, _inconclusive(_not_finished(a)), [])
     if one is None:
         return Claim(6, st, _inconclusive("no w_S = 1 group with finite distances"), [])
-    if a.updates < 2:
-        return Claim(6, st, _inconclusive(f"only {a.updates} learning update(s) completed"), [])
     rest = [g for g in prop if g is not one]
-    d1, d0 = one.mean("distance"), one.mean("first_distance")
-    ev = [f"w_S = 1: {_f(d0)} m at the first update, {_f(d1)} m at the end ({_window_text(a)})."]
+    d1, d0 = one.mean("distance"), one.mean("start_distance")
+    ev = [f"w_S = 1: {_f(d0)} m at learning update 0, {_f(d1)} m in {_final_text(a)} "
+          f"(Welch p = {_p(welch(one.values('distance'), one.values('start_distance')))})."]
+    ev.append(f"Mechanism: at w_S = 1 the distance weight w_D is 0, so D is not in E_L; it "
+              f"changes only as a side effect of S_m and of the fall penalty (falls per perturbed "
+              f"trial {_f(one.mean('falls_per_trial'), 4)}, S_m {_f(one.mean('start_similarity'), 4)}"
+              f" -> {_f(one.mean('similarity'), 4)}).")
     if not rest:
         return Claim(6, st, _inconclusive("no other w_S group to compare with"), ev)
     d_min_other = min(g.mean("distance") for g in rest)
-    ev.append(f"Shortest distance among the other weights: {_f(d_min_other)} m.")
+    ev.insert(1, f"Shortest final distance among the other weights: {_f(d_min_other)} m.")
     shorter, gained = d1 < d_min_other, d1 > d0
     if shorter and gained:
         verdict = SUPPORTED
@@ -538,108 +766,426 @@ def _claim_full_imitation(a: Analysis) -> Claim:
 
 
 # ---------------------------------------------------------------------------------------------
+# report sections beyond the claims
+
+
+def _md_table(head: list[str], rows: list[list[str]]) -> list[str]:
+    return (["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+            + ["| " + " | ".join(r) + " |" for r in rows])
+
+
+def _end_table(a: Analysis) -> list[str]:
+    kind = a.similarity_kind
+    head = ["group", "runs", "D (m)", "final trials fell", "falls per trial (learning)", "E_M (m)",
+            f"S_m ({kind}, used)", "S posture" if kind != "posture" else "S motion"]
+    other = "motion_similarity" if kind == "posture" else "posture_similarity"
+    return _md_table(head, [[g.label, str(len(g.rows)), _pm(g.stat("distance")), _fallen_text(g),
+                             _pm(g.stat("falls_per_trial"), 4), _pm(g.stat("e_m")),
+                             _pm(g.stat("similarity"), 4), _pm(g.stat(other), 4)] for g in a.groups])
+
+
+def _learning_lines(a: Analysis) -> list[str]:
+    if not a.completed:
+        return ["No learning update completed yet."]
+    kind = a.similarity_kind
+    P, M = a.num_parameters, a.num_policies
+    mark = {k: " (used)" if k == kind else "" for k in ("posture", "motion")}
+    lines = [f"Per update of the {P} learned parameters (M = {M} perturbed trials), mean over the "
+             f"updates and the runs of each group; first -> last learning update "
+             f"(0 -> {a.completed - 1}) for the perturbed trials. The SE is that of A+ - A- in E_L "
+             f"units (mean over the parameters); S is over the non-fallen perturbed trials. "
+             f"![learning signal]({LEARNING_FIGURE})", ""]
+    head = ["group", "moved up", "moved down", "stayed", "SE(A+ - A-)", "fall fraction",
+            f"S posture{mark['posture']}", f"S motion{mark['motion']}"]
+    rows = []
+    arrays = {f: a.rows(f) for f in ("moved_up", "moved_down", "stayed", "diff_se",
+                                     "trials_fall_fraction", "trials_posture_upright",
+                                     "trials_motion_upright")}
+
+    def first_last(name, idx, digits):
+        v = arrays[name][idx]
+        return f"{_f(_nanmean(v[:, 0]), digits)} -> {_f(_nanmean(v[:, -1]), digits)}"
+
+    for g in a.groups:
+        idx = np.asarray(g.rows, int)
+        rows.append([g.label] + [_f(_nanmean(arrays[f][idx]), 1)
+                                 for f in ("moved_up", "moved_down", "stayed")]
+                    + [_f(_nanmean(arrays["diff_se"][idx]), 4), first_last("trials_fall_fraction", idx, 3),
+                       first_last("trials_posture_upright", idx, 4),
+                       first_last("trials_motion_upright", idx, 4)])
+    lines += _md_table(head, rows)
+    w = min(CLIMB_WINDOW, a.completed)
+    lines += ["", f"Does learning climb? Per run: the mean over the last {w} updates "
+                  f"({a.completed - w}-{a.completed - 1}) minus update 0, of the mean E_L of the "
+                  f"perturbed trials and of S ({kind}, used) of the non-fallen ones; mean ± "
+                  f"standard error over the runs, and whether the rise exceeds 2 SE.", ""]
+    climb_rows = []
+    for g in a.groups:
+        cells = [g.label]
+        for name in ("trials_e_l", f"trials_{kind}_upright"):
+            m, se = _climb(a, g, name, w)
+            cells += [f"{m:+.4f} ± {_f(se, 4)}" if math.isfinite(m) else "n/a",
+                      "n/a" if not math.isfinite(se) else ("yes" if m > 2 * se else "no")]
+        climb_rows.append(cells)
+    return lines + _md_table(["group", "E_L rise", "> 2 SE", f"S ({kind}) rise", "> 2 SE"], climb_rows)
+
+
+def _climb(a: Analysis, g: Group, name: str, window: int) -> tuple[float, float]:
+    """(mean over runs, standard error) of [mean of the last `window` updates - update 0]."""
+    v = a.rows(name)[np.asarray(g.rows, int)]
+    if not v.shape[1]:
+        return math.nan, math.nan
+    rise = _nanmean(v[:, v.shape[1] - window:], axis=1) - v[:, 0]
+    m, s, n = _mean_std(rise)
+    return m, (s / math.sqrt(n) if n > 1 else math.nan)
+
+
+def _control_lines(a: Analysis) -> list[str]:
+    lines = [f"Each control keeps the E_L weights and fall penalty of its w_S but replaces S_m by "
+             f"what it carries of falls alone. Final trial (learning update {a.num_updates}) and "
+             f"falls per perturbed trial during learning, mean ± std over runs; Welch's t-test, "
+             f"two-sided, 'differ' at p < {ALPHA:g}.", ""]
+    head = ["w_S", "quantity", "w_S group", "control", "difference", "Welch p", "differ"]
+    rows, verdicts = [], []
+    quantities = (("distance", "final D (m)", 3), ("falls_per_trial", "falls per trial", 4),
+                  ("similarity", f"final S_m ({a.similarity_kind})", 4))
+    for c in a.controls:
+        g = a.weight(c.w_s)
+        if g is None:
+            lines.append(f"- {c.label}: no w_S = {c.w_s:g} group to compare with.")
+            continue
+        differ = []
+        for name, text, digits in quantities:
+            p = welch(g.values(name), c.values(name))
+            d = g.mean(name) - c.mean(name)
+            says = "n/a (fewer than 2 runs)" if not math.isfinite(p) else ("yes" if p < ALPHA else "no")
+            if math.isfinite(p) and p < ALPHA:
+                differ.append(text)
+            rows.append([f"{g.w_s:g}", text, _pm(g.stat(name), digits), _pm(c.stat(name), digits),
+                         f"{d:+.{digits}f}" if math.isfinite(d) else "n/a", _p(p), says])
+        tested = any(math.isfinite(welch(g.values(n), c.values(n))) for n, _, _ in quantities)
+        if differ:
+            says = ("the similarity term changes what is learned beyond its fall penalty in "
+                    + ", ".join(differ) + ".")
+        elif tested:
+            says = (f"no difference from its fall-penalty control at p < {ALPHA:g}: here the bias "
+                    "acts as the fall penalty it implies.")
+        else:
+            says = "not testable (a Welch test needs at least 2 runs in each group)."
+        verdicts.append(f"- w_S = {g.w_s:g}: {says}")
+    return lines + _md_table(head, rows) + [""] + verdicts
+
+
+def _fit_lines(a: Analysis) -> list[str]:
+    fit = a.doc.get("baseline_fit") or {}
+    base = a.baseline
+    if base is None:
+        return ["No baseline in this run."]
+    n = int(fit.get("completed_updates") or 0)
+    if n == 0:
+        return ["The baseline's fit has no recorded updates."]
+    kind = a.similarity_kind
+    lines = [f"The baseline's via-points were fitted to the demonstration (E = S_m, "
+             f"{_kind_label(kind)}) over {n} of {fit.get('num_updates')} updates, "
+             f"{len(fit.get('runs') or [])} runs. Before: S_m of the stock via-points (fit update 0). "
+             f"After: S_m of the fitted via-points, their trial at learning update 0. Gain: after - "
+             f"before per run, mean ± standard error over the runs.", ""]
+    head = ["S", "before (stock)", "after (fitted)", "gain", "SE", "gain > 2 SE"]
+    rows = []
+    for name in ("similarity", "posture_similarity", "motion_similarity"):
+        if name == f"{kind}_similarity":
+            continue  # the same numbers as "similarity"
+        fitted = _rows(a.doc, name, fit=True)
+        before = fitted[:, 0] if fitted.size else np.full(len(base.rows), np.nan)
+        after = base.values("start_" + name)
+        gain = after - before if before.shape == after.shape else np.full(len(base.rows), np.nan)
+        m, s, k = _mean_std(gain)
+        se = s / math.sqrt(k) if k > 1 else math.nan
+        label = {"similarity": f"S_m ({kind}, fitted)", "posture_similarity": "S posture",
+                 "motion_similarity": "S motion"}[name]
+        rows.append([label, _pm(_mean_std(before), 4), _pm(_mean_std(after), 4),
+                     f"{m:+.4f}" if math.isfinite(m) else "n/a", _f(se, 4),
+                     "n/a" if not math.isfinite(se) else ("yes" if m > 2 * se else "no")])
+    lines += _md_table(head, rows)
+    falls = _rows(a.doc, "cumulative_falls", fit=True)
+    if falls.size:
+        lines += ["", f"Perturbed trials fallen during the fit: {_pm(_mean_std(falls[:, -1]), 1)} per run "
+                      "(not counted in the learning-phase falls)."]
+    return lines
+
+
+def robustness_of(run_dir, a: Analysis, grid_falls: Callable | None = None) -> dict:
+    """The robustness of each group's best final walk: {"rows": [{group, run, seed, distance_m,
+    fall_fraction}], "stock": fraction} or {"message": why it was not computed}.
+
+    grid_falls(setup, theta [P] rad) -> the fraction of falls over the +-20 % friction x servo-gain
+    grid (default: :func:`mjx_imitation.robustness.grid_falls`); theta is the final checkpoint's
+    (the exported via-points), the best run the one ``export`` picks (:func:`best_runs`).
+    """
+    if not a.finished:
+        return {"message": "not computed: the run has no final trial yet"}
+    if grid_falls is None:
+        try:
+            from mjx_imitation.robustness import grid_falls
+        except ImportError as err:
+            return {"message": f"not computed: mjx_imitation.robustness.grid_falls(setup, theta) is "
+                               f"not available in this installation ({err})"}
+    try:
+        run = rundir.restore(run_dir)
+    except rundir.RunDirError as err:
+        return {"message": f"not computed: {err}"}
+    if run.learning_update != a.num_updates:
+        return {"message": f"not computed: the latest checkpoint is learning update "
+                           f"{run.learning_update}, not the final {a.num_updates}"}
+    def fraction(theta) -> tuple[float, int | None]:
+        res = grid_falls(run.setup, np.asarray(theta))
+        if hasattr(res, "fall_fraction"):  # robustness.GridResult
+            return float(res.fall_fraction), len(res.fell)
+        return float(res), None
+
+    theta = np.asarray(run.state["theta"])
+    best = best_runs(a.doc)
+    stock, points = fraction(run.setup.layout.theta0())
+    out = {"stock": stock, "points": points, "rows": []}
+    for g in a.groups:
+        r = best[g.label]
+        out["rows"].append({"group": g.label, "run": r, "seed": int(a.doc["runs"][r]["seed"]),
+                            "distance_m": float(_final(a.doc, "distance")[r]),
+                            "e_m": float(_final(a.doc, "e_m")[r]),
+                            "fall_fraction": fraction(theta[r])[0]})
+    return out
+
+
+def _robustness_lines(a: Analysis) -> list[str]:
+    r = a.robustness
+    if r is None:
+        return ["Not computed (`write_report(..., robustness=False)`)."]
+    if "message" in r:
+        return [r["message"].capitalize() + "."]
+    points = f" ({r['points']} points)" if r.get("points") else ""
+    lines = [f"For the best final walk of each group (the run with the highest final E_M, the one "
+             f"`export` picks), played in MuJoCo C for one trial: the fraction of falls over the "
+             f"±20 % floor friction x servo gain grid{points}. The stock walk: "
+             f"{_f(r['stock'], 3)}.", ""]
+    return lines + _md_table(["group", "run (seed)", "final D (m)", "final E_M (m)", "grid falls"],
+                             [[x["group"], f"{x['run']} ({x['seed']})", _f(x["distance_m"]),
+                               _f(x["e_m"]), _f(x["fall_fraction"], 3)] for x in r["rows"]])
+
+
+# ---------------------------------------------------------------------------------------------
 # figures
 
 
-def _colour(g: Group, proposed_ws):
-    from matplotlib import colormaps
-
-    if g.baseline:
-        return "black"
-    lo, hi = min(proposed_ws), max(proposed_ws)
-    t = 0.5 if hi - lo < _TOL else (g.w_s - lo) / (hi - lo)
-    return colormaps["viridis"](0.05 + 0.85 * t)
+_ROLE_COLOUR = {"proposed": "tab:blue", "control": "tab:orange", "baseline": "black"}
 
 
-def _draw_curves(ax, a: Analysis, fld: str, groups: list[Group], ylabel: str,
-                 floor: float | None = None) -> None:
+def _panels(a: Analysis) -> list[tuple[Group, Group | None]]:
+    """One panel per w_S with its control, then the controls without a w_S group, the baseline."""
+    panels = [(g, a.weight(g.w_s, "control")) for g in a.proposed]
+    shown = {id(c) for _, c in panels if c is not None}
+    panels += [(c, None) for c in a.controls if id(c) not in shown]
+    if a.baseline is not None:
+        panels.append((a.baseline, None))
+    return panels
+
+
+def _grid(fig, n: int, sharey: bool = True):
+    ncols = min(4, max(n, 1))
+    nrows = math.ceil(max(n, 1) / ncols)
+    axes = fig.subplots(nrows, ncols, sharex=True, sharey=sharey, squeeze=False)
+    flat = list(axes.flat)
+    for k, ax in enumerate(flat[n:], start=n):
+        ax.set_visible(False)
+        if k - ncols >= 0:  # the panel above keeps its x tick labels
+            flat[k - ncols].xaxis.set_tick_params(labelbottom=True)
+    return flat[:max(n, 1)]
+
+
+def _draw_group(ax, a: Analysis, c: Curve, g: Group, x, values) -> None:
     from matplotlib.ticker import MaxNLocator
 
-    x = np.arange(a.updates)
-    ws = [g.w_s for g in a.proposed if math.isfinite(g.w_s)] or [0.0]
-    if a.updates == 0:
-        ax.text(0.5, 0.5, "no learning update completed yet", ha="center", va="center",
-                transform=ax.transAxes)
-    for g in groups:
-        y = a.series[fld][np.asarray(g.rows, int)]
-        m = _nanmean(y, axis=0)
-        col = _colour(g, ws)
-        style = (dict(color=col, lw=2.2, ls="--", zorder=5) if g.baseline
-                 else dict(color=col, lw=1.5))
-        ax.plot(x, m, label=g.label, marker="o" if a.updates <= 3 else None, ms=3, **style)
-        if len(g.rows) > 1:
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore", RuntimeWarning)
-                s = np.nanstd(y, axis=0, ddof=1)
-            lo = m - s if floor is None else np.maximum(m - s, floor)
-            ax.fill_between(x, lo, m + s, color=col, alpha=0.10, lw=0)
+    idx = np.asarray(g.rows, int)
+    m, lo, hi = band(values[idx], c.lower, c.upper)
+    colour = _ROLE_COLOUR[g.kind]
+    ls = "--" if g.control else "-"
+    ax.plot(x, m, color=colour, ls=ls, lw=1.6, marker="o" if len(x) <= 4 else None, ms=3)
+    if len(idx) > 1:
+        ax.fill_between(x, lo, hi, color=colour, alpha=0.18, lw=0)
+    if c.key != "falls_per_trial" and a.finished and len(x):
+        ax.plot(x[-1:], m[-1:], color=colour, marker="D", ms=5, ls="none")
     ax.xaxis.set_major_locator(MaxNLocator(integer=True))
-    ax.set_xlabel("update")
-    ax.set_ylabel(ylabel)
-    if a.updates:
-        ax.set_xlim(0, max(a.updates - 1, 1))
-    ax.grid(alpha=0.3)
-    if groups:
-        ax.legend(fontsize=7, ncol=2 if len(groups) > 6 else 1, loc="best", framealpha=0.8)
+
+
+def curve_figure(a: Analysis, c: Curve):
+    """One of Figs. 11-14 as small multiples: a panel per w_S (with its control), the baseline."""
+    from matplotlib.figure import Figure
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
+
+    panels = _panels(a)
+    ncols = min(4, max(len(panels), 1))
+    nrows = math.ceil(max(len(panels), 1) / ncols)
+    fig = Figure(figsize=(max(3.1 * ncols + 0.6, 7.0), 2.3 * nrows + 1.5), layout="constrained")
+    axes = _grid(fig, len(panels))
+    x, values = a.curve(c.key)
+    ylabel = c.ylabel if c.key != "similarity" else f"S_m ({_kind_label(a.similarity_kind)}; dimensionless)"
+    for ax, (g, ctl) in zip(axes, panels):
+        if not len(x):
+            ax.text(0.5, 0.5, "no learning update completed yet", ha="center", va="center",
+                    transform=ax.transAxes, fontsize=8)
+        else:
+            _draw_group(ax, a, c, g, x, values)
+            if ctl is not None:
+                _draw_group(ax, a, c, ctl, x, values)
+        ax.set_title(g.label + ("  vs  its control" if ctl is not None else ""), fontsize=9)
+        ax.grid(alpha=0.3)
+        ax.tick_params(labelsize=8)
+    if c.key == "falls_per_trial":
+        axes[0].set_ylim(bottom=0.0)
+    xlabel = "learning update u" + ("" if c.key == "falls_per_trial" or not a.finished else
+                                    f"\n(u = {a.num_updates}: the final via-points)")
+    for col in range(ncols):  # under the lowest panel of each column
+        axes[max(k for k in range(len(axes)) if k % ncols == col)].set_xlabel(xlabel, fontsize=8)
+    fig.supylabel(ylabel, fontsize=9)
+    handles = [Line2D([], [], color=_ROLE_COLOUR["proposed"], label="w_S group, mean over runs"),
+               Patch(color=_ROLE_COLOUR["proposed"], alpha=0.18, label="±1 std over runs (clipped)")]
+    if a.controls:
+        handles.append(Line2D([], [], color=_ROLE_COLOUR["control"], ls="--",
+                              label="fall-penalty control"))
+    if a.baseline is not None:
+        handles.append(Line2D([], [], color=_ROLE_COLOUR["baseline"], label="baseline"))
+    if c.key != "falls_per_trial" and a.finished:
+        handles.append(Line2D([], [], color="grey", marker="D", ls="none", label="final trial"))
+    fig.suptitle(c.title, fontsize=10)
+    fig.legend(handles=handles, loc="outside lower center", ncol=min(len(handles), 3 if ncols < 3 else 5),
+               fontsize=8, frameon=False)
+    if len(x):
+        axes[0].set_xlim(-0.02 * max(x[-1], 1), x[-1] + 0.02 * max(x[-1], 1))
+    return fig
+
+
+_SUMMARY = (("distance", "final distance D (m)", None, None),
+            ("falls_per_trial", "falls per perturbed trial\nduring learning", 0.0, 1.0),
+            ("similarity", "final S_m", None, 1.0))
+
+
+def summary_figure(a: Analysis):
+    """End-of-learning distance, falls per trial and S_m against w_S (95 % t-intervals over runs)."""
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(12, 3.9), layout="constrained")
+    axes = fig.subplots(1, 3)
+    ws = [g.w_s for g in a.proposed + a.controls if math.isfinite(g.w_s)] or [0.0, 1.0]
+    span = max(max(ws) - min(ws), 0.5)
+    x_base = max(ws) + 0.18 * span
+    offset = 0.012 * span
+
+    def series(ax, groups, xs, name, lo, hi, **style):
+        pts = [(x, *t_interval(g.values(name))) for g, x in zip(groups, xs)]
+        pts = [p for p in pts if math.isfinite(p[1])]
+        if not pts:
+            return
+        x = np.array([p[0] for p in pts])
+        m = np.array([p[1] for p in pts])
+        h = np.nan_to_num(np.array([p[2] for p in pts]), nan=0.0)
+        top = np.minimum(m + h, hi) if hi is not None else m + h
+        bot = np.maximum(m - h, lo) if lo is not None else m - h
+        ax.errorbar(x, m, yerr=[m - bot, top - m], capsize=3, lw=1.3, ms=5, **style)
+
+    for ax, (name, ylabel, lo, hi) in zip(axes, _SUMMARY):
+        series(ax, a.proposed, [g.w_s for g in a.proposed], name, lo, hi,
+               color=_ROLE_COLOUR["proposed"], marker="o", label="proposed (w_S)")
+        if a.controls:
+            series(ax, a.controls, [g.w_s + offset for g in a.controls], name, lo, hi,
+                   color=_ROLE_COLOUR["control"], marker="s", ls="--",
+                   label="fall-penalty control of w_S")
+        if a.baseline is not None:
+            series(ax, [a.baseline], [x_base], name, lo, hi, color=_ROLE_COLOUR["baseline"],
+                   marker="^", ls="none", label="conventional baseline")
+        ticks = sorted({round(g.w_s, 6) for g in a.proposed})
+        step = max(1, math.ceil(len(ticks) / 6))
+        shown = ticks[::step] + ([ticks[-1]] if ticks and ticks[-1] not in ticks[::step] else [])
+        ax.set_xticks(shown + ([x_base] if a.baseline is not None else []),
+                      [f"{t:g}" for t in shown] + (["baseline"] if a.baseline is not None else []))
+        ax.set_xlabel("w_S (similarity weight, dimensionless)", fontsize=9)
+        ax.set_ylabel(ylabel if name != "similarity"
+                      else f"final S_m ({_kind_label(a.similarity_kind)}; dimensionless)", fontsize=9)
+        ax.grid(alpha=0.3)
+        ax.tick_params(labelsize=8)
+        if name == "falls_per_trial":
+            ax.set_ylim(bottom=0.0)
+        ax.set_xlim(min(ws) - 0.06 * span, (x_base if a.baseline is not None else max(ws)) + 0.06 * span)
+    if axes[0].get_legend_handles_labels()[0]:
+        axes[0].legend(fontsize=8, loc="best")
+    fig.suptitle(f"End of learning: the final via-points' trial (learning update {a.num_updates}) "
+                 "and the falls during learning; mean over runs, 95 % t-interval (clipped to the "
+                 "valid range)", fontsize=10)
+    return fig
+
+
+def learning_figure(a: Analysis):
+    """The learning signal per update and group, as heatmaps (rows: groups, columns: updates)."""
+    from matplotlib import colormaps
+    from matplotlib.figure import Figure
+    from matplotlib.ticker import MaxNLocator
+
+    kind = a.similarity_kind
+    P = max(a.num_parameters, 1)
+    quantities = (
+        ("parameters moved by the step\n(fraction of P)",
+         lambda: (a.rows("moved_up") + a.rows("moved_down")) / P, None, None, "viridis"),
+        ("SE of A+ - A-\n(E_L units, mean over parameters)", lambda: a.rows("diff_se"), None, None, "magma"),
+        ("fall fraction of the\nperturbed trials", lambda: a.rows("trials_fall_fraction"), 0.0, None, "Reds"),
+        (f"S of the non-fallen perturbed trials\n({_kind_label(kind)}, used; dimensionless)",
+         lambda: a.rows(f"trials_{kind}_upright"), None, None, "cividis"),
+    )
+    groups = a.groups
+    fig = Figure(figsize=(12, 1.5 + 0.28 * len(groups) * 2 + 1.2), layout="constrained")
+    axes = fig.subplots(2, 2, sharex=True, sharey=True)
+    for ax, (title, get, vmin, vmax, cmap_name) in zip(axes.flat, quantities):
+        values = get()
+        k = values.shape[1]
+        img = np.full((len(groups), max(k, 1)), np.nan)
+        for i, g in enumerate(groups):
+            if k:
+                img[i] = _nanmean(values[np.asarray(g.rows, int)], axis=0)
+        cmap = colormaps[cmap_name].with_extremes(bad="lightgrey")
+        finite = img[np.isfinite(img)]
+        lo = vmin if vmin is not None else (float(finite.min()) if finite.size else 0.0)
+        hi = vmax if vmax is not None else (float(finite.max()) if finite.size else 1.0)
+        if hi <= lo:  # a constant: any small range shows it
+            hi = lo + max(0.01, 0.01 * abs(lo))
+        im = ax.imshow(np.ma.masked_invalid(img), aspect="auto", interpolation="nearest", cmap=cmap,
+                       vmin=lo, vmax=hi, extent=(-0.5, max(k, 1) - 0.5, len(groups) - 0.5, -0.5))
+        cb = fig.colorbar(im, ax=ax, shrink=0.9)
+        cb.ax.tick_params(labelsize=7)
+        ax.set_title(title, fontsize=9)
+        ax.set_yticks(range(len(groups)), [g.label for g in groups], fontsize=7)
+        ax.tick_params(axis="x", labelsize=8)
+        ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+    for ax in axes[1]:
+        ax.set_xlabel("learning update u (its perturbed trials and step)", fontsize=9)
+    fig.suptitle("Learning you can see: what each update's step did (mean over the runs of a "
+                 "group; grey: no value)", fontsize=10)
+    return fig
 
 
 def _save(fig, path: Path) -> Path:
-    fig.tight_layout()
     fig.savefig(path, dpi=110)
     return path
 
 
-def _figure(a: Analysis, fld: str, title: str, ylabel: str, path: Path) -> Path:
-    from matplotlib.figure import Figure
-
-    fig = Figure(figsize=(7.5, 4.8))
-    ax = fig.subplots()
-    _draw_curves(ax, a, fld, a.groups, ylabel)
-    ax.set_title(title + "\ncurrent via-points, mean over runs (band: ±1 std over runs)",
-                 fontsize=10)
-    return _save(fig, path)
-
-
-def _falls_figure(a: Analysis, path: Path) -> Path:
-    from matplotlib.figure import Figure
-
-    fig = Figure(figsize=(12, 4.8))
-    ax_a, ax_b = fig.subplots(1, 2)
-    ylabel = "cumulative falls (perturbed trials)"
-    _draw_curves(ax_a, a, "cumulative_falls", a.groups, ylabel, floor=0.0)
-    ax_a.set_title("(a) with the conventional baseline", fontsize=10)
-    _draw_curves(ax_b, a, "cumulative_falls", a.proposed, ylabel, floor=0.0)
-    ax_b.set_title("(b) proposed method only", fontsize=10)
-    fig.suptitle("Cumulative falls of the M perturbed trials during learning (cf. paper Fig. 12), "
-                 "mean over runs (band: ±1 std)", fontsize=11)
-    return _save(fig, path)
-
-
 def draw_figures(a: Analysis, out_dir) -> dict[str, Path]:
-    """Write the four PNGs into out_dir; returns {figure key: path}."""
+    """Write every PNG of the report into out_dir; returns {figure key: path}."""
     out = Path(out_dir)
-    return {
-        "distance": _figure(a, "distance", "Walking distance during learning (cf. paper Fig. 11)",
-                            "distance D (m)", out / FIGURES["distance"]),
-        "falls": _falls_figure(a, out / FIGURES["falls"]),
-        "e_m": _figure(a, "e_m", "E_M = D - P_M during learning (cf. paper Fig. 13)", "E_M",
-                       out / FIGURES["e_m"]),
-        "similarity": _figure(a, "similarity", "Similarity S_m during learning (cf. paper Fig. 14)",
-                              "similarity S_m", out / FIGURES["similarity"]),
-    }
+    paths = {c.key: _save(curve_figure(a, c), out / c.figure) for c in CURVES}
+    paths["summary"] = _save(summary_figure(a), out / SUMMARY_FIGURE)
+    paths["learning"] = _save(learning_figure(a), out / LEARNING_FIGURE)
+    return paths
 
 
 # ---------------------------------------------------------------------------------------------
 # report.md
-
-
-def _pm(stat: tuple[float, float, int], digits: int = 3) -> str:
-    m, s, n = stat
-    if n == 0:
-        return "n/a"
-    if n == 1 or not math.isfinite(s):
-        return f"{m:.{digits}f}"
-    return f"{m:.{digits}f} ± {s:.{digits}f}"
 
 
 def _get(d, *keys, default=None):
@@ -651,120 +1197,71 @@ def _get(d, *keys, default=None):
 
 
 def _config_lines(a: Analysis) -> list[str]:
-    raw, cfg = a.raw, a.raw.get("config") or {}
-    trial = raw.get("trial") or {}
-    M = _get(cfg, "learning", "num_policies")
+    doc, cfg = a.doc, a.doc.get("config") or {}
+    trial = doc.get("trial") or {}
     lines = [
-        f"- M (perturbed via-point sets per update): {M if M is not None else 'n/a'}",
-        f"- learning updates: {a.updates} completed of {a.num_updates}",
-        f"- runs: {len(raw['runs'])} in {len(a.groups)} groups; runs per group: "
+        f"- M (perturbed via-point sets per update): {a.num_policies}",
+        f"- learning updates: {a.completed} completed of {a.num_updates}",
+        f"- runs: {len(doc['runs'])} in {len(a.groups)} groups; runs per group: "
         + ", ".join(f"{g.label} {len(g.rows)}" for g in a.groups),
-        f"- w_S values: {', '.join(f'{g.w_s:g}' for g in a.proposed) or 'none'}; baseline: "
+        f"- w_S values: {', '.join(f'{g.w_s:g}' for g in a.proposed) or 'none'}; controls: "
+        f"{', '.join(f'{g.w_s:g}' for g in a.controls) or 'none'}; baseline: "
         + ("yes" if a.baseline else "no"),
         f"- trial: {_get(cfg, 'trial', 'walking_steps', default='n/a')} walking steps, "
-        f"{_f(trial.get('seconds'), 2) if trial.get('seconds') is not None else 'n/a'} s, "
-        f"{trial.get('control_steps', 'n/a')} control steps, {trial.get('physics_steps', 'n/a')} "
-        "physics steps",
+        f"{_f(trial.get('seconds'), 2)} s, {trial.get('control_steps', 'n/a')} control steps, "
+        f"{trial.get('physics_steps', 'n/a')} physics steps",
     ]
     eps, eta = _get(cfg, "learning", "epsilon_deg"), _get(cfg, "learning", "eta_deg")
     if eps is not None:
         lines.append(f"- perturbation epsilon {eps} deg, step eta {eta} deg, step rule "
                      f"{_get(cfg, 'learning', 'step_rule', default='n/a')}; "
-                     f"{len(raw.get('parameters') or [])} learned parameters")
-    ev = cfg.get("evaluation") if isinstance(cfg, dict) else None
-    if ev:
-        lines.append("- evaluation: " + ", ".join(f"{k} = {v}" for k, v in ev.items()))
+                     f"{a.num_parameters} learned parameters")
+    if a.evaluation:
+        lines.append("- evaluation: " + ", ".join(f"{k} = {v}" for k, v in a.evaluation.items()))
     if "seed" in cfg:
         lines.append(f"- seed: {cfg['seed']}")
-    fit = raw.get("baseline_fit") or {}
-    if fit:
+    fit = doc.get("baseline_fit") or {}
+    if fit.get("num_updates"):
         lines.append(f"- baseline fit: {fit.get('completed_updates')} of {fit.get('num_updates')} "
                      "updates")
     return lines
 
 
-def _fit_lines(a: Analysis) -> list[str]:
-    fit = a.raw.get("baseline_fit") or {}
-    base = a.baseline
-    if base is None:
-        return ["No baseline in this run."]
-    rows = (fit.get("per_run") or {}).get("similarity")
-    n = int(fit.get("completed_updates") or 0)
-    if not rows or n == 0:
-        return ["The baseline's fit has no recorded updates."]
-    s = _array(rows, n)
-    before = _mean_std([_first_finite(r) for r in s])
-    last = _mean_std([_last_finite(r) for r in s])
-    lines = [f"The baseline's via-points were fitted to the demonstration (E = S_m, no fall "
-             f"penalty) over {n} of {fit.get('num_updates')} updates of M trials each, "
-             f"{len(fit.get('runs') or [])} runs.",
-             f"- S_m of the stock via-points (fit update 0): {_pm(before, 4)}",
-             f"- S_m at the last fit update ({n - 1}): {_pm(last, 4)}"]
-    if a.updates:
-        after = base.stat("first_similarity")
-        lines.append(f"- S_m of the fitted via-points (= learning update 0 of the baseline): "
-                     f"{_pm(after, 4)}")
-        if math.isfinite(before[0]) and math.isfinite(after[0]):
-            d = after[0] - before[0]
-            lines.append(f"- change of S_m by the fit: {d:+.4f} ("
-                         + ("the fit raised the similarity" if d > 0 else
-                            "the fit did not raise the similarity") + ")")
-    falls = (fit.get("per_run") or {}).get("cumulative_falls")
-    if falls:
-        lines.append(f"- perturbed trials fallen during the fit: "
-                     f"{_pm(_mean_std([_last_finite(r) for r in _array(falls, n)]), 1)} "
-                     "(not counted in the learning-phase falls)")
-    return lines
-
-
-def _demo_lines(raw: dict) -> list[str]:
-    d = raw.get("demonstration")
+def _demo_lines(doc: dict) -> list[str]:
+    d = doc.get("demonstration")
     if not isinstance(d, dict) or not d:
         return ["No demonstration summary in metrics.json."]
     names = {"source": "source", "start_s": "walking segment start (s)",
              "end_s": "walking segment end (s)", "period_s": "period tau_m (s)",
              "phase_frac": "phase alpha_m (fraction of the robot cycle)",
              "robot_period_s": "robot walking period (s)"}
-    out = []
-    for k, v in d.items():
-        val = _f(v) if isinstance(v, float) else (str(v) if v is not None else "n/a")
-        out.append(f"- {names.get(k, k)}: {val}")
-    return out
+    return [f"- {names.get(k, k)}: " + (_f(v) if isinstance(v, float) else
+                                       (str(v) if v is not None else "n/a")) for k, v in d.items()]
 
 
 def _timing_lines(a: Analysis) -> list[str]:
-    t = a.raw.get("timing") or {}
+    t = a.doc.get("timing") or {}
     if not t:
         return ["No timing in metrics.json."]
     firsts = t.get("first_update_of_phase_s") or {}
     mean = t.get("mean_update_s")
-    lines = [f"- device: {t.get('device', 'n/a')}"]
+    lines = [f"- device: {t.get('device', 'n/a')}" + (f" ({t['devices']})" if t.get("devices") else "")]
     for phase, seconds in firsts.items():
         lines.append(f"- first {phase} update (includes compiling): {_f(seconds, 2)} s")
-    lines.append(f"- mean later update: {_f(mean, 3)} s")
-    fit = a.raw.get("baseline_fit") or {}
-    steps = a.updates + int(fit.get("completed_updates") or 0)
+    lines.append(f"- mean later update: {_f(mean, 3)}" + (" s" if mean is not None else ""))
+    fit = a.doc.get("baseline_fit") or {}
+    steps = a.completed + int(fit.get("completed_updates") or 0)
     if firsts and mean is not None and steps >= len(firsts):
         total = sum(firsts.values()) + mean * (steps - len(firsts))
         lines.append(f"- about {total:.1f} s for the {steps} updates done (fit and learning)")
     return lines
 
 
-def _table(a: Analysis) -> list[str]:
-    head = ["| group | runs | distance D (m) | cumulative falls | E_M | S_m |",
-            "|---|---|---|---|---|---|"]
-    return head + [
-        f"| {g.label} | {len(g.rows)} | {_pm(g.stat('distance'))} | {_pm(g.stat('falls'), 1)} | "
-        f"{_pm(g.stat('e_m'))} | {_pm(g.stat('similarity'))} |" for g in a.groups]
-
-
 def _blocks(lines: list[str]) -> list[str]:
     """Evidence lines, blank lines between paragraphs and lists (so markdown keeps them apart)."""
     out: list[str] = []
     for line in lines:
-        if out and line.startswith("- ") != out[-1].startswith("- "):
-            out.append("")
-        elif out and not line.startswith("- "):
+        if out and (line.startswith("- ") != out[-1].startswith("- ") or not line.startswith("- ")):
             out.append("")
         out.append(line)
     return out + ([""] if out else [])
@@ -772,61 +1269,70 @@ def _blocks(lines: list[str]) -> list[str]:
 
 def render_markdown(a: Analysis) -> str:
     """report.md's text for an analysis (figures are linked by their file names)."""
-    cfg_name = _get(a.raw, "config", "motion", default=None)
-    L = [f"# Imitation-learning report: {a.path.parent.name or a.path.parent}", ""]
-    L += [f"Run directory `{a.path.parent}`" + (f", motion `{cfg_name}`" if cfg_name else "")
-          + f"; {a.updates} of {a.num_updates} learning updates.", ""]
+    where = a.path.parent
+    motion = _get(a.doc, "config", "motion")
+    L = [f"# Imitation-learning report: {where.name or where}", ""]
+    L += [f"Run directory `{where}`" + (f", motion `{motion}`" if motion else "")
+          + f"; {a.completed} of {a.num_updates} learning updates"
+          + (", final via-points measured." if a.finished else ", no final trial yet."), ""]
     if a.notes:
         L += [f"> {n}" for n in a.notes] + [""]
-    L += ["What is measured: distance D, E_M and S_m are those of the **current via-points** at "
-          "each update (their own unperturbed trial), not the means over the M perturbed trials. "
-          "Falls are the running total of perturbed trials that fell during learning "
-          "(`cumulative_falls`, the paper's 'incremental times of falling'). "
-          + (f"End-of-learning values are {_window_text(a)} of each run; falls are the final "
-             "totals. " if a.updates else "")
-          + "Group values are mean ± sample standard deviation over the runs (no ± with one "
-          "run).",
+    frames = "all frames" if a.evaluation.get("similarity_frames") == "all" else "the frames before a fall"
+    L += ["What is measured. Learning update u = 0 .. U names the via-points after u updates; u = "
+          "0 is where learning starts (the stock walk, or the baseline's fitted one). Distance D, "
+          "E_M and S_m at u < U are the trial of update u's via-points (their own unperturbed "
+          "trial, before update u + 1's step); **every end-of-learning number is the trial of the "
+          f"final via-points (u = U = {a.num_updates})**, the set that is checkpointed and "
+          "exported. Falls are those of the M perturbed trials of each update, per trial. Group "
+          "values are mean ± sample standard deviation over the runs (no ± with one run). S_m "
+          f"is the configured kind ({_kind_label(a.similarity_kind)}) over {frames}.",
           ""]
     L += ["## Claims of the paper's section 5.2", "",
-          "Verdicts are what this simulation shows, not what the paper reports.", "",
+          "Verdicts are what this simulation shows, not what the paper reports; each claim "
+          "gives the numbers and the mechanism behind them.", "",
           "| # | claim | verdict |", "|---|---|---|"]
-    L += [f"| {c.number} | {c.statement} | {c.verdict} |" for c in a.claims]
-    L += [""]
+    L += [f"| {c.number} | {c.statement} | {c.verdict} |" for c in a.claims] + [""]
     for c in a.claims:
         L += [f"### Claim {c.number}: {c.statement}", "", f"**Verdict: {c.verdict}.**", ""]
         L += _blocks(c.evidence)
-    L += ["## Groups at the end of learning", ""]
-    L += _table(a) + [""]
+    L += ["## Groups at the end of learning", "",
+          f"The final via-points' trial (learning update {a.num_updates}); falls per perturbed "
+          f"trial over the learning.", ""]
+    L += _end_table(a) + ["", f"![end of learning against w_S]({SUMMARY_FIGURE})", ""]
+    L += ["## Learning you can see", ""] + _learning_lines(a) + [""]
+    if a.controls:
+        L += ["## Fall-penalty controls", ""] + _control_lines(a) + [""]
+    L += ["## Baseline fit", ""] + _fit_lines(a) + [""]
+    L += ["## Robustness", ""] + _robustness_lines(a) + [""]
     L += ["## Figures", "",
-          "Mean over the runs of each group (band: ±1 standard deviation over runs), one curve "
-          "per w_S (colour map, dark = small w_S) and the conventional baseline (black, dashed); "
-          "x axis: learning update. Distance, E_M and S_m are of the current via-points.", "",
-          "- Fig. 11, walking distance: "
-          f"![walking distance during learning]({FIGURES['distance']})",
-          f"- Fig. 12, cumulative falls, (a) with and (b) without the baseline: "
-          f"![cumulative falls during learning]({FIGURES['falls']})",
-          f"- Fig. 13, E_M: ![E_M during learning]({FIGURES['e_m']})",
-          f"- Fig. 14, similarity: ![similarity during learning]({FIGURES['similarity']})", ""]
-    L += ["## Demonstration", ""] + _demo_lines(a.raw) + [""]
+          "Small multiples: one panel per w_S (its fall-penalty control dashed in the same panel) "
+          "and one for the conventional baseline; the mean over the runs with a band of ±1 "
+          "standard deviation over runs, clipped to the valid range; x: learning update u, the "
+          f"final via-points' trial at u = {a.num_updates} (diamond).", ""]
+    L += [f"- {c.title}: ![{c.key}]({c.figure})" for c in CURVES] + [""]
+    L += ["## Demonstration", ""] + _demo_lines(a.doc) + [""]
     L += ["## Configuration", ""] + _config_lines(a) + [""]
-    L += ["## The baseline's fit to the demonstration", ""] + _fit_lines(a) + [""]
     L += ["## Timing", ""] + _timing_lines(a) + [""]
     return "\n".join(L)
 
 
-def write_report(run_dir) -> Path:
-    """Draw Figs. 11-14 into run_dir and write run_dir/report.md; returns report.md's path.
+def write_report(run_dir, *, robustness: bool | Callable = True) -> Path:
+    """Draw the figures into run_dir and write run_dir/report.md; returns report.md's path.
 
+    robustness: True to measure each group's best walk on the friction x servo-gain grid
+      (:func:`robustness_of`; simulates), False to skip, or a ``grid_falls(setup, theta)``.
     Raises:
-      ConfigError: run_dir/metrics.json is missing or malformed (the message names the file).
+      rundir.RunDirError: metrics.json is missing or malformed (the message names the file).
     """
     out = Path(run_dir)
-    if out.name == "metrics.json" and not out.is_dir():
+    if out.name == rundir.METRICS_FILE and not out.is_dir():
         out = out.parent
-    a = analyse(out / "metrics.json")
+    a = analyse(out)
+    if robustness is not False:
+        a.robustness = robustness_of(out, a, None if robustness is True else robustness)
     draw_figures(a, out)
-    path = out / "report.md"
-    tmp = out / "report.md.tmp"
+    path = out / REPORT_FILE
+    tmp = out / (REPORT_FILE + ".tmp")
     tmp.write_text(render_markdown(a))
     tmp.replace(path)
     return path

@@ -1,6 +1,6 @@
 """The simulated robot: loading the MJCF, physics settings, site ids, standing poses, fall rule.
 
-The model (``assets/robot.xml``) is a Robovie-X-class small humanoid written for this project:
+The model (``mjx_imitation/assets/robot.xml``, package data) is a Robovie-X-class small humanoid written for this project:
 0.34 m, 1.28 kg, 17 hinge joints with hobby-servo position actuators, 16 sites named like the
 KINECT v1 joints. Physics settings come from :class:`PhysicsConfig` (config files' ``physics:``
 section) and are written into the compiled model, so MuJoCo C and MJX see identical settings.
@@ -17,12 +17,13 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 
-from mjx_imitation import skeleton
+from mjx_imitation import package_data, skeleton
 from mjx_imitation.errors import ConfigError
 
-ASSETS_DIR = Path(__file__).resolve().parent.parent / "assets"
-ROBOT_XML = ASSETS_DIR / "robot.xml"
-MOTIONS_DIR = ASSETS_DIR / "motions"
+# Package data (mjx_imitation/assets), found through importlib.resources so a wheel finds it too.
+ASSETS_DIR = package_data.path("assets")
+ROBOT_XML = package_data.robot_xml()
+MOTIONS_DIR = package_data.motions_dir()
 
 # Actuated joints in actuator order (= qpos[7:] order of the model).
 JOINT_NAMES: tuple[str, ...] = (

@@ -10,7 +10,8 @@ Data flow of one rollout (all pure JAX, jitted, vmapped by the caller where it b
 The servo speed limit depends only on the previous command and the new target, not on the
 simulated state, so the command sequence is computed once, before the physics scan, and the very
 same sequence drives MuJoCo C in :func:`play_mujoco` (the reference the MJX path is tested
-against).
+against). The MuJoCo C step loop itself is :func:`mujoco_frames`, a generator of per-step frames
+that ``play_mujoco`` records and other callers (rendering, viewers) read as the robot moves.
 
 Batching: :func:`rollout` is written for ONE via-point set and ONE model; the batched versions are
 made where they are needed with ``jax.vmap`` (:func:`batched_rollout` over via-point sets, and
@@ -21,7 +22,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import NamedTuple
+from typing import Callable, Iterator, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -256,31 +257,54 @@ def batched_rollout(mx, statics, viasets, spec, friction_scale=None, gain_scale=
 # ----------------------------------------------------------------------------- MuJoCo C path
 
 
-def play_mujoco(model: mujoco.MjModel, viaset: viapoints.ViaPointSet, spec: RolloutSpec) -> dict:
-    """Play the same servo commands in MuJoCo C with mj_step (the reference for MJX).
+class MujocoFrame(NamedTuple):
+    """One frame of a MuJoCo C playback, as :func:`mujoco_frames` yields it.
 
-    Returns numpy arrays with the fields of :class:`Trajectory`.
+    step: control steps done (0: the initial pose, before the first command).
+    time: step * control_dt (s).
+    data: the simulator's live ``mujoco.MjData``, valid until the next frame (copy what you keep).
+    distance: forward distance (m) of the torso along the starting heading since t = 0.
+    fell: latched fall flag (robot.fallen), judged after each control step as the MJX rollout
+      does (so False at step 0).
     """
-    statics = RobotStatics.of(model)
-    start, commands = jax.device_get(jax.jit(commands_for, static_argnums=1)(viaset, spec))
+
+    step: int
+    time: float
+    data: mujoco.MjData
+    distance: float
+    fell: bool
+
+
+def mujoco_frames(
+    model: mujoco.MjModel,
+    start: np.ndarray,
+    commands: np.ndarray,
+    spec: RolloutSpec,
+    statics: RobotStatics | None = None,
+) -> Iterator[MujocoFrame]:
+    """The MuJoCo C playback loop (mj_step), the only one: every MuJoCo C path goes through it.
+
+    The robot is set down at ``start`` [J] (rad, robot.standing_qpos), then each command row of
+    ``commands`` [T, J] (rad) is held for ``spec.physics_steps_per_control`` mj_step calls.
+    Yields T + 1 frames: the initial state (step 0), then the state after each control step.
+    """
+    statics = statics if statics is not None else RobotStatics.of(model)
     data = mujoco.MjData(model)
     data.qpos[:] = robot.standing_qpos(model, np.asarray(start, dtype=np.float64))
     data.ctrl[:] = start
     mujoco.mj_forward(model, data)
     tb = statics.torso_body
+    hip = statics.site_ids[skeleton.JOINT_INDEX["HIP_CENTER"]]
     base0 = data.xpos[tb].copy()
     heading0 = math.atan2(data.xmat[tb][3], data.xmat[tb][0])
     fwd = np.array([math.cos(heading0), math.sin(heading0)])
-    T = spec.num_control_steps
-    out = {
-        "base_pos": np.zeros((T, 3)),
-        "heading": np.zeros(T),
-        "distance": np.zeros(T),
-        "fell": np.zeros(T, dtype=bool),
-    }
-    sites = np.zeros((T, skeleton.NUM_JOINTS, 3))
+
+    def distance() -> float:
+        return float(np.dot(data.xpos[tb][:2] - base0[:2], fwd))
+
+    yield MujocoFrame(0, 0.0, data, distance(), False)
     fell = False
-    for k in range(T):
+    for k in range(len(commands)):
         data.ctrl[:] = commands[k]
         for _ in range(spec.physics_steps_per_control):
             mujoco.mj_step(model, data)
@@ -289,13 +313,48 @@ def play_mujoco(model: mujoco.MjModel, viaset: viapoints.ViaPointSet, spec: Roll
             np.all(np.isfinite(data.qpos))
             and data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number == 0
         )
+        up_z = data.xmat[tb].reshape(3, 3)[2, 2]
+        fell = fell or bool(robot.fallen(up_z, data.site_xpos[hip, 2], finite))
+        yield MujocoFrame(k + 1, (k + 1) * spec.control_dt, data, distance(), fell)
+
+
+def play_mujoco(
+    model: mujoco.MjModel,
+    viaset: viapoints.ViaPointSet,
+    spec: RolloutSpec,
+    on_frame: Callable[[MujocoFrame], None] | None = None,
+) -> dict:
+    """Play the same servo commands in MuJoCo C with mj_step (the reference for MJX).
+
+    ``on_frame``, if given, is called with every :class:`MujocoFrame` (the initial state, then
+    after each control step; T + 1 calls) before the frame is recorded, e.g. to render it; it must
+    not change the simulator state.
+
+    Returns numpy arrays with the fields of :class:`Trajectory` (T = spec.num_control_steps rows,
+    the states after each control step).
+    """
+    statics = RobotStatics.of(model)
+    start, commands = jax.device_get(jax.jit(commands_for, static_argnums=1)(viaset, spec))
+    tb = statics.torso_body
+    T = spec.num_control_steps
+    out = {
+        "base_pos": np.zeros((T, 3)),
+        "heading": np.zeros(T),
+        "distance": np.zeros(T),
+        "fell": np.zeros(T, dtype=bool),
+    }
+    sites = np.zeros((T, skeleton.NUM_JOINTS, 3))
+    for frame in mujoco_frames(model, start, commands, spec, statics):
+        if on_frame is not None:
+            on_frame(frame)
+        if frame.step == 0:
+            continue
+        k, data = frame.step - 1, frame.data
         mat = data.xmat[tb].reshape(3, 3)
-        hip_h = data.site_xpos[statics.site_ids[skeleton.JOINT_INDEX["HIP_CENTER"]], 2]
-        fell = fell or bool(robot.fallen(mat[2, 2], hip_h, finite))
         out["base_pos"][k] = data.xpos[tb]
         out["heading"][k] = math.atan2(mat[1, 0], mat[0, 0])
-        out["distance"][k] = float(np.dot(data.xpos[tb][:2] - base0[:2], fwd))
-        out["fell"][k] = fell
+        out["distance"][k] = frame.distance
+        out["fell"][k] = frame.fell
         sites[k] = data.site_xpos[statics.site_ids]
     out["link_postures"] = np.asarray(skeleton.link_postures(sites))
     return out

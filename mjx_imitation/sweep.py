@@ -10,8 +10,9 @@ Names: :class:`ParameterLayout` maps the flat Kohl & Stone vector theta [P] to v
 :class:`Runs` describes the runs; :func:`make_update` builds the jitted update.
 
 Several devices (``devices: N|all``): ``make_update(..., placement=...)`` shards the run axis over a
-mesh (:mod:`mjx_imitation.devices`); each device runs the same vmap over its share of the runs,
-every run's M + 1 trials on one device.
+mesh (:mod:`mjx_imitation.devices`). On any number of devices the runs go in fixed-size chunks
+through one compiled vmap over C runs, every run's M + 1 trials on one device, so the results do
+not depend on the device count.
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from mjx_imitation import evaluation, policy_gradient, robot, rollout, viapoints
+from mjx_imitation import devices, evaluation, policy_gradient, robot, rollout, viapoints
 from mjx_imitation.config import TrainConfig
 from mjx_imitation.errors import ConfigError
 
@@ -87,27 +88,42 @@ class ParameterLayout:
 
 @dataclasses.dataclass(frozen=True)
 class Runs:
-    """The runs of a sweep, in order: for each w_S, runs_per_weight seeds; then the baseline.
+    """The runs of a sweep, in order: for each w_S, runs_per_weight seeds; then the fall-penalty
+    controls (``sweep.controls``); then the baseline.
 
-    labels: group label per run ("w_S=0.6" or "baseline"); w_s: [R] the w_S used while learning
-    (0 for the baseline); seed: [R] run index within its group; baseline: [R] bool.
+    labels: group label per run ("w_S=0.6", "control w_S=0.6" or "baseline").
+    w_s: [R] the similarity weight of E_L while learning (0 for the baseline and the controls).
+    w_d: [R] the distance weight of E_L (1 - w_S; a control keeps the w_D of its w_S).
+    control_w_s: [R] the w_S a control stands in for (0 for other runs).
+    seed: [R] run index within its group; baseline, control: [R] bool.
     """
 
     labels: tuple
     w_s: np.ndarray
+    w_d: np.ndarray
+    control_w_s: np.ndarray
     seed: np.ndarray
     baseline: np.ndarray
+    control: np.ndarray
 
     @classmethod
     def of(cls, cfg: TrainConfig) -> "Runs":
-        labels, w, seeds, base = [], [], [], []
+        rows = []  # (label, w_s, w_d, control_w_s, seed, baseline, control)
         for ws in cfg.sweep.w_s:
             for s in range(cfg.sweep.runs_per_weight):
-                labels.append(group_label(ws)); w.append(float(ws)); seeds.append(s); base.append(False)
+                rows.append((group_label(ws), float(ws), 1.0 - float(ws), 0.0, s, False, False))
+        for ws in cfg.sweep.controls:  # (the control of w_S = 0 would be w_S = 0 itself)
+            for s in range(cfg.sweep.runs_per_weight):
+                rows.append((control_label(ws), 0.0, 1.0 - float(ws), float(ws), s, False, True))
         if cfg.sweep.baseline:
             for s in range(cfg.sweep.runs_per_weight):
-                labels.append("baseline"); w.append(0.0); seeds.append(s); base.append(True)
-        return cls(tuple(labels), np.asarray(w, np.float32), np.asarray(seeds, np.int32), np.asarray(base))
+                rows.append(("baseline", 0.0, 1.0, 0.0, s, True, False))
+        cols = list(zip(*rows)) if rows else [()] * 7
+        return cls(
+            labels=tuple(cols[0]), w_s=np.asarray(cols[1], np.float32), w_d=np.asarray(cols[2], np.float32),
+            control_w_s=np.asarray(cols[3], np.float32), seed=np.asarray(cols[4], np.int32),
+            baseline=np.asarray(cols[5], bool), control=np.asarray(cols[6], bool),
+        )
 
     @property
     def count(self) -> int:
@@ -120,16 +136,71 @@ class Runs:
                 out.append(lab)
         return out
 
+    def subset(self, rows) -> "Runs":
+        rows = np.asarray(rows, int)
+        return Runs(tuple(self.labels[i] for i in rows), self.w_s[rows], self.w_d[rows],
+                    self.control_w_s[rows], self.seed[rows], self.baseline[rows], self.control[rows])
+
+    def learning_params(self, cfg: TrainConfig) -> "RunParams":
+        """The traced E_L weights of every run while learning."""
+        return RunParams(
+            w_s=jnp.asarray(self.w_s), w_d=jnp.asarray(self.w_d),
+            fall_penalty=jnp.full(self.count, cfg.evaluation.fall_penalty, jnp.float32),
+            control=jnp.asarray(self.control, jnp.float32), control_w_s=jnp.asarray(self.control_w_s),
+        )
+
+    def fit_params(self, cfg: TrainConfig) -> "RunParams":
+        """The baseline's fit: E = S_m (w_S = 1, w_D = 0), minus P_L if sweep.baseline_fit_penalty."""
+        n = self.count
+        penalty = cfg.evaluation.fall_penalty if cfg.sweep.baseline_fit_penalty else 0.0
+        return RunParams(
+            w_s=jnp.ones(n, jnp.float32), w_d=jnp.zeros(n, jnp.float32),
+            fall_penalty=jnp.full(n, penalty, jnp.float32), control=jnp.zeros(n, jnp.float32),
+            control_w_s=jnp.zeros(n, jnp.float32),
+        )
+
 
 def group_label(w_s: float) -> str:
     return f"w_S={w_s:.1f}" if abs(w_s * 10 - round(w_s * 10)) < 1e-9 else f"w_S={w_s:g}"
 
 
+def control_label(w_s: float) -> str:
+    return "control " + group_label(w_s)
+
+
+class RunParams(NamedTuple):
+    """Traced per-run constants of E_L (Eq. 11), each [R].
+
+    w_s, w_d: the weights of S_m and D / distance_scale; fall_penalty: P_L; control: 1.0 for a
+    fall-penalty control, whose S_m is replaced by what S_m carries of the fall alone;
+    control_w_s: the similarity weight that proxy gets (the w_S the control stands in for).
+    """
+
+    w_s: jax.Array
+    w_d: jax.Array
+    fall_penalty: jax.Array
+    control: jax.Array
+    control_w_s: jax.Array
+
+
 class UpdateMetrics(NamedTuple):
-    """Per run [R], for one update: the current via-points' own trial, and the M trials."""
+    """Per run [R], for one update.
+
+    The current via-points' own trial (the via-points this update starts from, i.e. those
+    checkpointed after the previous update): distance (m), similarity (S_m, the configured kind),
+    posture_similarity, motion_similarity, e_m (m), e_l, fell (0/1).
+    Over the M perturbed trials: trials_distance, trials_similarity, trials_e_m, trials_e_l (means),
+    trials_falls (count), cumulative_falls (count, all updates so far), trials_fall_fraction,
+    trials_posture_upright / trials_motion_upright (mean S over the non-fallen trials; NaN if all
+    fell) and their standard deviations trials_posture_upright_std / trials_motion_upright_std.
+    The step (Eq. 10): moved_up, moved_down, stayed (parameter counts), diff_se (mean over the
+    parameters of the standard error of A+ - A-, E_L units).
+    """
 
     distance: jax.Array
     similarity: jax.Array
+    posture_similarity: jax.Array
+    motion_similarity: jax.Array
     e_m: jax.Array
     e_l: jax.Array
     fell: jax.Array
@@ -139,6 +210,19 @@ class UpdateMetrics(NamedTuple):
     trials_e_l: jax.Array
     trials_falls: jax.Array
     cumulative_falls: jax.Array
+    trials_fall_fraction: jax.Array
+    trials_posture_upright: jax.Array
+    trials_posture_upright_std: jax.Array
+    trials_motion_upright: jax.Array
+    trials_motion_upright_std: jax.Array
+    moved_up: jax.Array
+    moved_down: jax.Array
+    stayed: jax.Array
+    diff_se: jax.Array
+
+
+# The fields that describe the current via-points' own trial (the "final" trial has these only).
+TRIAL_FIELDS = ("distance", "similarity", "posture_similarity", "motion_similarity", "e_m", "e_l", "fell")
 
 
 class RunState(NamedTuple):
@@ -158,73 +242,120 @@ def run_keys(seed: int, runs: Runs, phase: int, update: int):
     return jax.vmap(lambda k: jax.random.fold_in(k, update))(per_run)
 
 
-def make_update(mx, statics, layout: ParameterLayout, spec: rollout.RolloutSpec, target_phi,
-                cfg: TrainConfig, num_policies: int | None = None, *, placement=None):
-    """Build ``update(state, w_s[R], penalty_on[R], keys[R]) -> (state, UpdateMetrics)`` (jitted).
+def _upright_mean_std(values, upright):
+    """Mean and standard deviation of values [M] over the upright (non-fallen) trials; NaN if none."""
+    w = upright.astype(values.dtype)
+    n = jnp.sum(w)
+    mean = jnp.sum(values * w) / jnp.maximum(n, 1.0)
+    var = jnp.sum(w * (values - mean) ** 2) / jnp.maximum(n - 1.0, 1.0)
+    nan = jnp.asarray(jnp.nan, values.dtype)
+    return jnp.where(n > 0, mean, nan), jnp.where(n > 1, jnp.sqrt(var), nan)
 
-    penalty_on: 1.0 to subtract the fall penalty from E_L, 0.0 not to (the baseline's fit).
+
+def _finite_mean(values):
+    """Mean over the finite entries of values [P]; NaN if none is finite."""
+    finite = jnp.isfinite(values)
+    n = jnp.sum(finite)
+    return jnp.where(n > 0, jnp.sum(jnp.where(finite, values, 0.0)) / jnp.maximum(n, 1), jnp.nan)
+
+
+def control_similarity(results: evaluation.TrialResult, frames: str):
+    """What S_m carries of the fall alone, for the controls: [M + 1] from trial 0's S_m.
+
+    With S_m over the steps before a fall, S_m does not see the fall: the proxy is the current
+    via-points' S_m for every trial (a constant, so only D and P_L rank the trials). With the
+    paper-literal mean over all steps, S_m of a fallen trial is about S_upright x (the fraction
+    of the trial before the fall), a lying robot scoring about 0: the proxy is that, with
+    S_upright taken from the current via-points' own trial.
+    """
+    s_current = results.similarity[0]
+    if frames != "all":
+        return jnp.full_like(results.similarity, s_current)
+    s_upright = jnp.clip(s_current / jnp.maximum(results.upright_fraction[0], 1e-3), 0.0, 1.0)
+    return s_upright * results.upright_fraction
+
+
+def make_update(mx, statics, layout: ParameterLayout, spec: rollout.RolloutSpec, target_phi,
+                cfg: TrainConfig, num_policies: int | None = None, *, eta_deg: float | None = None,
+                placement=None):
+    """Build ``update(state, run_params, keys[R]) -> (state, UpdateMetrics)``.
+
+    run_params: a :class:`RunParams` of [R] arrays (Runs.learning_params / Runs.fit_params).
     num_policies: M (default cfg.learning.num_policies; the baseline's fit uses its own).
+    eta_deg: the step (default cfg.learning.eta_deg; the baseline's fit may use its own).
     placement: a :class:`mjx_imitation.devices.Placement` to shard the runs over several devices
-      (None, the default: one device, plain ``jax.jit``). Sharded, the update takes host or device
-      arrays with any number of runs R, pads R to a multiple of the device count with copies of the
-      last run, runs each device's runs with ``shard_map`` (every run's M + 1 trials on one device,
-      no cross-device reduction) and returns numpy arrays with the R runs (the padding dropped).
+      (None, the default: one device).
+    The update takes host or device arrays with any number of runs R and returns numpy arrays with
+    the R runs. The runs go in chunks of C = devices.chunk_size(R) through one jitted vmap over C
+    runs (every run's M + 1 trials on one device, no cross-device reduction), one chunk after
+    another on one device, n at a time on n devices (``shard_map``), R padded to whole rounds with
+    copies of the last run: the results do not depend on the device count, bit for bit.
+
+    The metrics' current-trial fields are of ``state.theta`` as passed in (before the step); the
+    returned state holds the stepped parameters.
     """
     L, E = cfg.learning, cfg.evaluation
     M = num_policies or L.num_policies
     eps = math.radians(L.epsilon_deg)
-    eta = math.radians(L.eta_deg)
+    eta = math.radians(L.eta_deg if not eta_deg else eta_deg)
     pg_params = policy_gradient.KohlStoneParams(
         epsilon=jnp.float32(eps), eta=jnp.float32(eta),
         lower=jnp.asarray(layout.lower, jnp.float32), upper=jnp.asarray(layout.upper, jnp.float32),
+        significance_z=jnp.float32(L.significance_z),
     )
     target = jnp.asarray(target_phi, jnp.float32)
     rule = L.step_rule
+    kind, frames = E.similarity, E.similarity_frames
 
     def trial(theta):
-        return evaluation.trial(mx, statics, layout.viaset(theta), spec, target)
+        return evaluation.trial(mx, statics, layout.viaset(theta), spec, target, kind, frames)
 
     trials = jax.vmap(trial)  # over the M + 1 parameter vectors of one run
 
-    def run_update(theta, cumulative_falls, w_s, penalty_on, key):
+    def run_update(theta, cumulative_falls, params: RunParams, key):
         state = policy_gradient.KohlStoneState(theta)
         candidates, signs = policy_gradient.ask(key, state, pg_params, M)
         results = trials(jnp.concatenate([theta[None], candidates], axis=0))
         eval_params = evaluation.EvaluationParams(
             distance_scale_m=jnp.float32(E.distance_scale_m),
-            fall_penalty=penalty_on * E.fall_penalty,
+            fall_penalty=params.fall_penalty,
             fall_penalty_m=jnp.float32(E.fall_penalty_m),
         )
-        e_l = evaluation.learning_evaluation(results, w_s, eval_params)
+        is_control = params.control > 0
+        s_used = jnp.where(is_control, control_similarity(results, frames), results.similarity)
+        w_s_used = jnp.where(is_control, params.control_w_s, params.w_s)
+        e_l = evaluation.learning_evaluation(results._replace(similarity=s_used), w_s_used, eval_params,
+                                             w_d=params.w_d)
         e_m = evaluation.motion_evaluation(results, eval_params)
-        new_state, _ = policy_gradient.tell(state, signs, e_l[1:], pg_params, rule)
-        falls = jnp.sum(results.fell[1:].astype(jnp.int32))
-        cumulative = cumulative_falls + falls
+        new_state, info = policy_gradient.tell(state, signs, e_l[1:], pg_params, rule)
+        fell = results.fell[1:]
+        falls = jnp.sum(fell.astype(jnp.int32))
+        upright = jnp.logical_not(fell)
+        posture_mean, posture_std = _upright_mean_std(results.posture_similarity[1:], upright)
+        motion_mean, motion_std = _upright_mean_std(results.motion_similarity[1:], upright)
+        step = info.step
         metrics = UpdateMetrics(
-            distance=results.distance[0], similarity=results.similarity[0], e_m=e_m[0], e_l=e_l[0],
-            fell=results.fell[0],
+            distance=results.distance[0], similarity=results.similarity[0],
+            posture_similarity=results.posture_similarity[0], motion_similarity=results.motion_similarity[0],
+            e_m=e_m[0], e_l=e_l[0], fell=results.fell[0],
             trials_distance=jnp.mean(results.distance[1:]),
             trials_similarity=jnp.mean(results.similarity[1:]),
             trials_e_m=jnp.mean(e_m[1:]), trials_e_l=jnp.mean(e_l[1:]), trials_falls=falls,
-            cumulative_falls=cumulative,
+            cumulative_falls=cumulative_falls + falls,
+            trials_fall_fraction=falls / M,
+            trials_posture_upright=posture_mean, trials_posture_upright_std=posture_std,
+            trials_motion_upright=motion_mean, trials_motion_upright_std=motion_std,
+            moved_up=jnp.sum(step > 0), moved_down=jnp.sum(step < 0), stayed=jnp.sum(step == 0),
+            diff_se=_finite_mean(info.averages.diff_se),
         )
-        return new_state.theta, cumulative, metrics
+        return new_state.theta, cumulative_falls + falls, metrics
 
-    batched = jax.vmap(run_update)  # over runs
+    # Over the C runs of one chunk. Every run goes through this one program with these shapes, on one
+    # device or many, so its arithmetic does not depend on the device count (devices.chunked_runs).
+    chunked = devices.chunked_runs(jax.vmap(run_update), placement)
 
-    if placement is not None:
-        sharded = placement.shard_runs(batched)
-
-        def sharded_update(state: RunState, w_s, penalty_on, keys):
-            theta, cumulative, metrics = sharded(state.theta, state.cumulative_falls, w_s, penalty_on, keys)
-            return RunState(theta, cumulative), metrics
-
-        sharded_update.placement = placement
-        return sharded_update
-
-    @jax.jit
-    def update(state: RunState, w_s, penalty_on, keys):
-        theta, cumulative, metrics = batched(state.theta, state.cumulative_falls, w_s, penalty_on, keys)
+    def update(state: RunState, params: RunParams, keys):
+        theta, cumulative, metrics = chunked(state.theta, state.cumulative_falls, params, keys)
         return RunState(theta, cumulative), metrics
 
     return update

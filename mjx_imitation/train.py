@@ -1,26 +1,22 @@
-"""Config-driven training launches: the run loop, orbax checkpoints, metrics.json, the report.
+"""Config-driven training launches: the run loop (brax-style ``train(..., progress_fn)``).
 
 ``train(config, out_dir)`` resolves and validates the config, prepares the demonstration (its
 walking cycle, tau_m and alpha_m), builds the batched update of :mod:`mjx_imitation.sweep` once,
-and steps it: first the conventional baseline's fit (its runs only, E = S_m), then the learning
-phase for every run. One jitted call per update, a ``progress_fn`` callback after each, an orbax
-checkpoint every ``checkpoint_every`` updates (orbax writes into a temporary directory and renames
-it when complete, so a run killed at any moment leaves only restorable checkpoints), and
-metrics.json rewritten with every checkpoint.
+and steps it: first the conventional baseline's fit (its runs only), then the learning phase for
+every run, then one more trial of the final via-points (``final`` in metrics.json), so what is
+checkpointed, exported and reported is what was measured. One jitted call per update, a
+``progress_fn`` callback after each, an orbax checkpoint every ``checkpoint_every`` updates
+(orbax writes into a temporary directory and renames it when complete, so a run killed at any
+moment leaves only restorable checkpoints), and metrics.json rewritten with every checkpoint.
+The run directory's files and their schema belong to :mod:`mjx_imitation.rundir`.
 
 Determinism: the PRNG key of every update is a pure function of (seed, run, phase, update index)
 (sweep.run_keys) and the state is checkpointed whole, so a run killed and resumed ends with the
 same result as one that was never interrupted.
-
-Layout of DIR: config.yaml (resolved), demonstration.csv/.labels.json (when the procedural
-demonstrator is used), demonstration.npz (the folded walking cycle), checkpoints/<step>/,
-metrics.json, report.md and figures (report module).
 """
 
 from __future__ import annotations
 
-import json
-import math
 import time
 from pathlib import Path
 from typing import Callable
@@ -31,12 +27,40 @@ import numpy as np
 
 from mjx_imitation import config as config_lib
 from mjx_imitation import demonstration as demo_lib
-from mjx_imitation import devices, playback, robot, rollout, sweep
+from mjx_imitation import devices, rollout, rundir, sweep
 from mjx_imitation._mjx import mjx
 from mjx_imitation.errors import ConfigError
 
-FIT_PHASE, LEARN_PHASE = 0, 1
-METRIC_FIELDS = sweep.UpdateMetrics._fields
+FIT_PHASE, LEARN_PHASE = rundir.FIT_PHASE, rundir.LEARN_PHASE
+
+
+class Programs:
+    """Compiled update programs, kept for the life of this object.
+
+    A launch compiles its update (and the baseline's fit) once; launches that share a Programs
+    (a notebook, the tests, a resume in the same process) reuse the compiled code instead of
+    recompiling. The key is everything that defines the program.
+    """
+
+    def __init__(self):
+        self._programs: dict = {}
+
+    def __len__(self) -> int:
+        return len(self._programs)
+
+    def update(self, setup: rundir.Setup, target, num_policies: int, eta_deg: float | None = None,
+               placement=None):
+        cfg = setup.cfg
+        target_np = np.asarray(target)
+        key = (cfg.physics, cfg.motion, setup.spec, cfg.learning, cfg.evaluation, setup.layout.names,
+               num_policies, eta_deg, target_np.shape, target_np.tobytes(),
+               None if placement is None else placement.key)
+        if key not in self._programs:
+            mx = mjx.put_model(setup.model, device=devices.model_device())  # None: one process
+            statics = rollout.RobotStatics.of(setup.model)
+            self._programs[key] = sweep.make_update(mx, statics, setup.layout, setup.spec, target, cfg,
+                                                    num_policies, eta_deg=eta_deg, placement=placement)
+        return self._programs[key]
 
 
 def _check_demo(cfg: config_lib.TrainConfig) -> None:
@@ -44,14 +68,14 @@ def _check_demo(cfg: config_lib.TrainConfig) -> None:
         raise ConfigError(f"demo.path: no such recording: {cfg.demo.path}")
 
 
-def _prepare_out_dir(cfg, out: Path, resume: bool) -> bool:
+def _prepare_out_dir(cfg, run_dir: rundir.RunDir, resume: bool) -> bool:
     """Returns True when resuming an existing run. Raises on a config mismatch."""
-    stored = out / "config.yaml"
-    if stored.exists():
+    out = run_dir.path
+    if run_dir.is_run():
         if not resume:
             raise ConfigError(f"{out}: already holds a run (config.yaml); pass --resume to continue it "
                               "or choose another --out")
-        old = config_lib.load(stored).to_dict()
+        old = run_dir.read_config().to_dict()
         new = cfg.to_dict()
         # `devices` changes where the runs are computed, not what they compute: it may differ.
         diff = sorted(k for k in _diff_keys(old, new) if k != "devices")
@@ -59,8 +83,7 @@ def _prepare_out_dir(cfg, out: Path, resume: bool) -> bool:
             raise ConfigError(f"{out}: cannot resume, the config differs from the stored one at: "
                               + ", ".join(diff))
         return True
-    out.mkdir(parents=True, exist_ok=True)
-    stored.write_text(config_lib.dump(cfg))
+    run_dir.write_config(cfg)
     return False
 
 
@@ -74,13 +97,13 @@ def _diff_keys(a, b, prefix=""):
 
 def prepare_demonstration(cfg, out: Path, walk, progress: Callable[[str], None]) -> demo_lib.WalkDemonstration:
     """The folded demonstrated walking cycle, made once per run directory and reused on resume."""
-    cached = out / "demonstration.npz"
+    cached = rundir.RunDir(out).demonstration_path
     if cached.exists():
         return demo_lib.WalkDemonstration.load(cached)
     from mjx_imitation import mocap
 
     if cfg.demo.path == "demonstrator":
-        path = demo_lib.procedural_recording(out / "demonstration.csv", seed=cfg.seed)
+        path = demo_lib.procedural_recording(Path(out) / "demonstration.csv", seed=cfg.seed)
         progress(f"demonstration: the procedural demonstrator walking at normal speed -> {path}")
     else:
         path = Path(cfg.demo.path)
@@ -92,41 +115,84 @@ def prepare_demonstration(cfg, out: Path, walk, progress: Callable[[str], None])
     return demo
 
 
-class Checkpointer:
-    """orbax CheckpointManager over {theta, cumulative_falls, fit_theta, metrics arrays}."""
-
-    def __init__(self, directory: Path):
-        import orbax.checkpoint as ocp
-
-        self._ocp = ocp
-        self.manager = ocp.CheckpointManager(
-            directory.resolve(),
-            options=ocp.CheckpointManagerOptions(**{
-                "max_to_keep": 2, "create": True, "enable_async_checkpointing": False,
-                **devices.checkpoint_options(directory)}),
-        )
-
-    def latest(self):
-        return self.manager.latest_step()
-
-    def save(self, step: int, tree) -> None:
-        self.manager.save(step, args=self._ocp.args.StandardSave(tree))
-        self.manager.wait_until_finished()
-
-    def restore(self, step: int, like):
-        return self.manager.restore(step, args=self._ocp.args.StandardRestore(like))
-
-    def close(self):
-        self.manager.close()
-
-
 def _default_progress(msg: str) -> None:
     print(msg, flush=True)
 
 
+def _plural(n: int, word: str) -> str:
+    return f"{n} {word}" if n == 1 else f"{n} {word}s"
+
+
+class _Loop:
+    """The state of one launch while it runs: the setup, the programs and the committed state."""
+
+    def __init__(self, setup: rundir.Setup, run_dir: rundir.RunDir, demo, update, fit_update, placement):
+        self.setup, self.run_dir, self.demo = setup, run_dir, demo
+        self.update, self.fit_update = update, fit_update
+        runs, cfg = setup.runs, setup.cfg
+        self.base_rows = np.flatnonzero(runs.baseline)
+        self.fit_runs = runs.subset(self.base_rows)
+        self.learn_params = runs.learning_params(cfg)
+        self.fit_params = self.fit_runs.fit_params(cfg)
+        self.history = setup.history_updates()
+        self.timing = {"first_update_s": {}, "update_s": [], "devices": devices.describe(placement)}
+
+    def step(self, tree: dict, step: int) -> tuple[dict, dict]:
+        """Update ``step`` (0-based, over fit then learning), written into a copy of ``tree``.
+
+        The copy is committed by the caller in one assignment, so an interrupt at any moment
+        leaves the state at a whole number of updates (what gets saved). Returns (new tree, info).
+        """
+        setup, cfg = self.setup, self.setup.cfg
+        F, U = setup.fit_updates, cfg.learning.num_updates
+        t0 = time.perf_counter()
+        new = jax.tree_util.tree_map(np.copy, tree)
+        if step < F:
+            phase, u, runs = FIT_PHASE, step, self.fit_runs
+            keys = sweep.run_keys(cfg.seed, runs, FIT_PHASE, u)
+            metrics = _apply_update(self.fit_update, new, "fit_", u, self.fit_params, keys)
+            if u == F - 1:  # the fitted via-points are where the baseline's learning starts
+                new["theta"][self.base_rows] = new["fit_theta"]
+        else:
+            phase, u, runs = LEARN_PHASE, step - F, setup.runs
+            keys = sweep.run_keys(cfg.seed, runs, LEARN_PHASE, u)
+            metrics = _apply_update(self.update, new, "", u, self.learn_params, keys)
+        new["step"] = np.asarray(step + 1, np.int32)
+        learned = step + 1 - F  # learning updates done after this one
+        if learned >= 0 and learned in self.history:
+            new["theta_history"][self.history.index(learned)] = new["theta"]
+        if step + 1 == F + U:
+            self._final_trial(new)
+        dt = time.perf_counter() - t0
+        name = "fit" if phase == FIT_PHASE else "learn"
+        if name not in self.timing["first_update_s"]:
+            self.timing["first_update_s"][name] = dt
+        else:
+            self.timing["update_s"].append(dt)
+        info = _progress_info(phase, u, F if phase == FIT_PHASE else U, dt, metrics, runs)
+        return new, info
+
+    def _final_trial(self, tree: dict) -> None:
+        """The final via-points' own trial: the update program once more, its step discarded (the
+        same compiled program measures every update's via-points, so `final` is measured exactly
+        as `per_run` is)."""
+        cfg = self.setup.cfg
+        keys = sweep.run_keys(cfg.seed, self.setup.runs, LEARN_PHASE, cfg.learning.num_updates)
+        state = sweep.RunState(jnp.asarray(tree["theta"]), jnp.asarray(tree["cumulative_falls"]))
+        _, metrics = self.update(state, self.learn_params, keys)
+        for f in sweep.TRIAL_FIELDS:
+            tree["final"][f] = np.asarray(getattr(metrics, f), np.float32)
+        tree["final_done"] = np.asarray(1, np.int32)
+
+    def write_metrics(self, tree: dict) -> dict:
+        doc = rundir.build_metrics(self.setup, tree, self.demo.summary(), self.timing)
+        self.run_dir.write_metrics(doc)
+        return doc
+
+
 def train(source=None, out_dir=None, *, overrides=(), resume: bool = False,
           progress_fn: Callable[[dict], None] | None = None, log: Callable[[str], None] = _default_progress,
-          write_report: bool = True) -> dict:
+          programs: Programs | None = None) -> dict:
     """Run (or resume) a training launch; returns the metrics dict written to metrics.json.
 
     Args:
@@ -134,9 +200,11 @@ def train(source=None, out_dir=None, *, overrides=(), resume: bool = False,
       out_dir: the run directory.
       overrides: ``["learning.num_policies=10", ...]`` or ``{"learning.num_policies": 10}``.
       resume: continue the run in out_dir from its latest checkpoint.
-      progress_fn: called after every update with a dict (phase, update, of, seconds, groups ->
-        means of the current via-points' distance, falls, E_M, S_m).
+      progress_fn: called after every update with a dict (phase, update, of, evaluated_update,
+        seconds, groups -> means of the evaluated via-points' distance, falls, E_M, S_m).
       log: where text progress goes.
+      programs: a :class:`Programs` to share compiled updates between launches (default: new).
+    The report is not written here: ``mjx-imitation train`` and ``report.write_report`` do it.
     """
     if out_dir is None:
         raise ConfigError("train: an output directory is required (--out DIR)")
@@ -145,160 +213,99 @@ def train(source=None, out_dir=None, *, overrides=(), resume: bool = False,
     # The devices (jax.distributed first, when the environment asks): a ConfigError before compiling.
     placement = devices.placement_for(cfg.devices)
     # Several processes: process 0 writes out_dir, the others a scratch copy (devices.py).
-    out = Path(out_dir) if devices.is_primary() else devices.scratch_dir(out_dir)
-    write_report = write_report and devices.is_primary()
-    resuming = _prepare_out_dir(cfg, out, resume)
+    run_dir = rundir.RunDir(out_dir if devices.is_primary() else devices.scratch_dir(out_dir))
+    resuming = _prepare_out_dir(cfg, run_dir, resume)
+    programs = programs if programs is not None else Programs()
 
-    physics = cfg.physics
-    model = robot.load_model(physics)
-    walk = playback.load_motion(cfg.motion, model)
-    if not (walk.loop and walk.steps_per_cycle):
-        raise ConfigError(f"motion: {cfg.motion!r} is not a walking cycle (needs loop and steps_per_cycle)")
-    listed = playback.listed_joints(cfg.motion)
-    layout = sweep.ParameterLayout.of(walk, model, listed, cfg.learning.joints, cfg.learning.viapoints)
-    runs = sweep.Runs.of(cfg)
-    spec = rollout.RolloutSpec.from_seconds(playback.default_seconds(walk, cfg.trial.walking_steps), physics)
-    demo = prepare_demonstration(cfg, out, walk, log)
-    target = demo_lib.target_sequence(demo.cycle, demo.robot_period_s, spec.num_control_steps, spec.control_dt)
+    setup = rundir.Setup.of(cfg)
+    demo = prepare_demonstration(cfg, run_dir.path, setup.walk, log)
+    target = demo_lib.target_sequence(demo.cycle, demo.robot_period_s, setup.spec.num_control_steps,
+                                      setup.spec.control_dt)
     target = devices.broadcast_from_primary(target)  # every process computes with process 0's
+    update = programs.update(setup, target, cfg.learning.num_policies, placement=placement)
+    fit_update = programs.update(setup, target, cfg.sweep.baseline_fit_policies,
+                                 eta_deg=cfg.sweep.baseline_fit_eta_deg or None, placement=placement)
+    loop = _Loop(setup, run_dir, demo, update, fit_update, placement)
 
-    update = compiled_update(cfg, model, layout, spec, target, cfg.learning.num_policies, placement)
-    fit_update = compiled_update(cfg, model, layout, spec, target, cfg.sweep.baseline_fit_policies, placement)
-
-    R = runs.count
-    base_rows = np.flatnonzero(runs.baseline)
-    F = cfg.sweep.baseline_fit_updates if base_rows.size else 0
-    U = cfg.learning.num_updates
-    state_tree = empty_state(cfg, runs, layout)
-    ckpt = Checkpointer(out / "checkpoints")
+    F, U, total = setup.fit_updates, cfg.learning.num_updates, setup.total_updates
+    state_tree = rundir.empty_state(setup)
+    ckpt = run_dir.checkpointer()
     step = 0
     if resuming and ckpt.latest() is not None:
         state_tree = jax.tree_util.tree_map(np.asarray, ckpt.restore(ckpt.latest(), state_tree))
         step = int(state_tree["step"])
-        log(f"resumed {out} at update {step} of {F + U}")
+        log(f"resumed {run_dir.path} at checkpoint {step} of {total} (learning update {max(step - F, 0)} of {U})")
     if jax.process_count() > 1:  # every process starts from process 0's state (its checkpoint)
         state_tree = devices.broadcast_from_primary(state_tree)
         step = int(state_tree["step"])
-    total = F + U
-    log(f"training: {R} runs ({', '.join(runs.groups())}), M = {cfg.learning.num_policies}, "
-        f"{layout.size} parameters, {cfg.trial.walking_steps} steps ({spec.seconds:.1f} s) per trial, "
-        f"{U} updates = {U * R * (cfg.learning.num_policies + 1)} trials"
-        + (f", after the baseline's fit: {F} updates of {cfg.sweep.baseline_fit_policies} trials" if F else ""))
+    runs = setup.runs
+    M = cfg.learning.num_policies
+    log(f"training: {_plural(runs.count, 'run')} ({', '.join(runs.groups())}), M = {M}, "
+        f"{_plural(setup.layout.size, 'parameter')}, {_plural(cfg.trial.walking_steps, 'step')} "
+        f"({setup.spec.seconds:.1f} s) per trial, {_plural(U, 'update')} = {U * runs.count * (M + 1)} trials"
+        + (f", after the baseline's fit: {_plural(F, 'update')} of {cfg.sweep.baseline_fit_policies} trials"
+           if F else ""))
 
-    # The first update of each phase compiles (its batch differs): timed apart from the rest.
-    timing = {"first_update_s": {}, "update_s": [], "devices": devices.describe(placement)}
-    w_learn = jnp.asarray(runs.w_s)
-    pen_learn = jnp.ones(R, jnp.float32)
-    w_fit = jnp.ones(len(base_rows), jnp.float32)
-    pen_fit = jnp.zeros(len(base_rows), jnp.float32)
-    fit_runs = _subset_runs(runs, base_rows)
     try:
         while step < total:
-            t0 = time.perf_counter()
-            # The update is written into a copy and committed in one assignment, so an interrupt
-            # at any moment leaves state_tree at a whole number of updates (what gets saved).
-            new = jax.tree_util.tree_map(np.copy, state_tree)
-            if step < F:
-                phase, u = FIT_PHASE, step
-                keys = sweep.run_keys(cfg.seed, fit_runs, FIT_PHASE, u)
-                metrics = _apply_update(fit_update, new, "fit_", u, w_fit, pen_fit, keys)
-                if u == F - 1:  # the fitted via-points are where the baseline's learning starts
-                    new["theta"][base_rows] = new["fit_theta"]
-            else:
-                phase, u = LEARN_PHASE, step - F
-                keys = sweep.run_keys(cfg.seed, runs, LEARN_PHASE, u)
-                metrics = _apply_update(update, new, "", u, w_learn, pen_learn, keys)
-            new["step"] = np.asarray(step + 1, np.int32)
+            new, info = loop.step(state_tree, step)
             state_tree, step = new, step + 1
-            dt = time.perf_counter() - t0
-            phase_name = "fit" if phase == FIT_PHASE else "learn"
-            if phase_name not in timing["first_update_s"]:
-                timing["first_update_s"][phase_name] = dt
-            else:
-                timing["update_s"].append(dt)
-            info = _progress_info(phase, u, F if phase == FIT_PHASE else U, dt, metrics,
-                                  fit_runs if phase == FIT_PHASE else runs)
             log(_progress_line(info))
             if progress_fn is not None:
                 progress_fn(info)
             if step % cfg.checkpoint_every == 0 or step == total:
                 ckpt.save(step, state_tree)
-                _write_metrics(out, cfg, runs, layout, demo, state_tree, step, F, timing, spec)
+                loop.write_metrics(state_tree)
     except KeyboardInterrupt:
         step = int(state_tree["step"])  # the last committed update
         if step and ckpt.latest() != step:
             ckpt.save(step, state_tree)
-            _write_metrics(out, cfg, runs, layout, demo, state_tree, step, F, timing, spec)
+            loop.write_metrics(state_tree)
         ckpt.close()
-        log(f"interrupted at update {step} of {total}; checkpoint saved: resume with --resume")
+        log(f"interrupted at checkpoint {step} of {total}; saved: resume with --resume")
         raise
     ckpt.close()
-    metrics_json = _write_metrics(out, cfg, runs, layout, demo, state_tree, step, F, timing, spec)
-    if write_report:
-        try:
-            from mjx_imitation import report
-        except ImportError:
-            report = None
-        if report is not None:
-            report.write_report(out)
-            log(f"report: {out / 'report.md'}")
-    return metrics_json
+    doc = loop.write_metrics(state_tree)
+    if doc["final"] is not None:
+        log(_final_line(doc, runs))
+    return doc
 
 
-def _apply_update(update_fn, tree: dict, prefix: str, u: int, w_s, penalty_on, keys):
+def _apply_update(update_fn, tree: dict, prefix: str, u: int, params: sweep.RunParams, keys):
     """One update of a phase's runs, written into ``tree`` (state keys ``theta``/
     ``cumulative_falls``/``metrics``, or ``fit_theta``/``fit_falls``/``fit_metrics`` for the
     baseline's fit: ``prefix`` ""/"fit_"). Returns the update's metrics."""
     falls_key = f"{prefix}falls" if prefix else "cumulative_falls"
     st = sweep.RunState(jnp.asarray(tree[f"{prefix}theta"]), jnp.asarray(tree[falls_key]))
-    st, metrics = update_fn(st, w_s, penalty_on, keys)
+    st, metrics = update_fn(st, params, keys)
     tree[f"{prefix}theta"] = np.asarray(st.theta)
     tree[falls_key] = np.asarray(st.cumulative_falls)
-    for f in METRIC_FIELDS:
+    for f in sweep.UpdateMetrics._fields:
         tree[f"{prefix}metrics"][f][u] = np.asarray(getattr(metrics, f), np.float32)
     return metrics
 
 
-_UPDATES: dict = {}
-
-
-def compiled_update(cfg, model, layout, spec, target, num_policies, placement=None):
-    """sweep.make_update, memoised on everything that defines the program, so launches in one
-    process (a notebook, the tests, a resume) share compiled code instead of recompiling."""
-    target_np = np.asarray(target)
-    key = (cfg.physics, cfg.motion, spec, cfg.learning, cfg.evaluation, layout.names, num_policies,
-           target_np.shape, hash(target_np.tobytes()), None if placement is None else placement.key)
-    if key not in _UPDATES:
-        mx = mjx.put_model(model, device=devices.model_device())  # None: one process
-        statics = rollout.RobotStatics.of(model)
-        _UPDATES[key] = sweep.make_update(mx, statics, layout, spec, target, cfg, num_policies,
-                                          placement=placement)
-    return _UPDATES[key]
-
-
-def _subset_runs(runs: sweep.Runs, rows) -> sweep.Runs:
-    rows = np.asarray(rows, int)
-    return sweep.Runs(tuple(runs.labels[i] for i in rows), runs.w_s[rows], runs.seed[rows], runs.baseline[rows])
+def _group_means(values: dict, runs: sweep.Runs) -> dict:
+    labels = np.asarray(runs.labels)
+    out = {}
+    for g in runs.groups():
+        sel = labels == g
+        out[g] = {k: float(np.mean(np.asarray(v, np.float64)[sel])) for k, v in values.items()}
+    return out
 
 
 def _progress_info(phase, u, of, seconds, metrics, runs: sweep.Runs) -> dict:
-    groups = {}
-    m = {f: np.asarray(getattr(metrics, f), np.float64) for f in METRIC_FIELDS}
-    labels = np.asarray(runs.labels)
-    for g in runs.groups():
-        sel = labels == g
-        groups[g] = {
-            "distance_m": float(m["distance"][sel].mean()),
-            "similarity": float(m["similarity"][sel].mean()),
-            "e_m": float(m["e_m"][sel].mean()),
-            "cumulative_falls": float(m["cumulative_falls"][sel].mean()),
-        }
+    m = {
+        "distance_m": metrics.distance, "similarity": metrics.similarity, "e_m": metrics.e_m,
+        "fell": metrics.fell, "cumulative_falls": metrics.cumulative_falls,
+    }
     return {"phase": "fit" if phase == FIT_PHASE else "learn", "update": u + 1, "of": of,
-            "seconds": seconds, "groups": groups}
+            "evaluated_update": u, "seconds": seconds, "groups": _group_means(m, runs)}
 
 
 def _progress_line(info: dict) -> str:
-    head = f"[{info['phase']} {info['update']:>3}/{info['of']}] {info['seconds']:6.2f} s"
+    head = (f"[{info['phase']} {info['update']:>3}/{info['of']}] {info['seconds']:6.2f} s"
+            f"  via-points of update {info['evaluated_update']}:")
     parts = [f"{g}: D {v['distance_m']:.3f} S {v['similarity']:.3f} falls {v['cumulative_falls']:.0f}"
              for g, v in info["groups"].items()]
     if len(parts) > 4:
@@ -306,98 +313,18 @@ def _progress_line(info: dict) -> str:
     return head + "  " + " | ".join(parts)
 
 
-def _write_metrics(out: Path, cfg, runs: sweep.Runs, layout, demo, state_tree, step: int, F: int,
-                   timing: dict, spec) -> dict:
-    done_fit = min(step, F)
-    done_learn = max(0, step - F)
-
-    def rows(arrays, n):
-        return {f: np.asarray(arrays[f][:n]).T.round(6).tolist() for f in METRIC_FIELDS}
-
-    upd = timing["update_s"]
-    result = {
-        "config": cfg.to_dict(),
-        "completed_updates": done_learn,
-        "num_updates": cfg.learning.num_updates,
-        "runs": [
-            {"index": i, "group": runs.labels[i], "w_s": float(runs.w_s[i]), "seed": int(runs.seed[i]),
-             "baseline": bool(runs.baseline[i])}
-            for i in range(runs.count)
-        ],
-        "groups": runs.groups(),
-        "fields": list(METRIC_FIELDS),
-        "per_run": rows(state_tree["metrics"], done_learn),
-        "baseline_fit": {
-            "completed_updates": done_fit,
-            "num_updates": F,
-            "runs": [int(i) for i in np.flatnonzero(runs.baseline)],
-            "per_run": rows(state_tree["fit_metrics"], done_fit) if F else {f: [] for f in METRIC_FIELDS},
-        },
-        "parameters": list(layout.names),
-        "demonstration": demo.summary(),
-        "trial": {"seconds": spec.seconds, "control_steps": spec.num_control_steps,
-                  "physics_steps": spec.physics_steps},
-        "timing": {
-            "first_update_of_phase_s": timing["first_update_s"],
-            "mean_update_s": float(np.mean(upd)) if upd else None,
-            "device": f"{jax.devices()[0].platform}:{jax.devices()[0].device_kind}",
-            "devices": timing.get("devices"),
-        },
-    }
-    tmp = out / "metrics.json.tmp"
-    tmp.write_text(json.dumps(_finite_or_null(result), allow_nan=False) + "\n")
-    tmp.replace(out / "metrics.json")  # atomic: readers never see a half-written file
-    return result
-
-
-def _finite_or_null(x):
-    """JSON has no NaN: non-finite floats become null."""
-    if isinstance(x, float):
-        return x if math.isfinite(x) else None
-    if isinstance(x, dict):
-        return {k: _finite_or_null(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_finite_or_null(v) for v in x]
-    return x
+def _final_line(doc: dict, runs: sweep.Runs) -> str:
+    final = doc["final"]["per_run"]
+    groups = _group_means({"distance": final["distance"], "fell": final["fell"],
+                           "similarity": final["similarity"]}, runs)
+    parts = [f"{g}: D {v['distance']:.3f} S {v['similarity']:.3f} fell {v['fell']:.0%}" for g, v in groups.items()]
+    if len(parts) > 4:
+        parts = parts[:2] + ["..."] + parts[-2:]
+    return f"[final] via-points of update {doc['final']['update']}:  " + " | ".join(parts)
 
 
 def load_run(out_dir):
-    """(config, layout, runs, state tree) of a run directory's latest checkpoint."""
-    out = Path(out_dir)
-    if not (out / "config.yaml").exists():
-        raise ConfigError(f"{out}: not a training run directory (no config.yaml)")
-    cfg = config_lib.load(out / "config.yaml")
-    model = robot.load_model(cfg.physics)
-    walk = playback.load_motion(cfg.motion, model)
-    layout = sweep.ParameterLayout.of(walk, model, playback.listed_joints(cfg.motion), cfg.learning.joints,
-                                      cfg.learning.viapoints)
-    runs = sweep.Runs.of(cfg)
-    ckpt = Checkpointer(out / "checkpoints")
-    step = ckpt.latest()
-    if step is None:
-        ckpt.close()
-        raise ConfigError(f"{out}: no checkpoint yet")
-    tree = ckpt.restore(step, empty_state(cfg, runs, layout))
-    ckpt.close()
-    return cfg, layout, runs, jax.tree_util.tree_map(np.asarray, tree)
-
-
-def empty_state(cfg, runs: sweep.Runs, layout) -> dict:
-    """The checkpointed state of a run at update 0. The baseline's fit entries exist only when
-    there is a baseline (orbax cannot save zero-size arrays)."""
-    R = runs.count
-    nb = int(np.sum(runs.baseline))
-    F = cfg.sweep.baseline_fit_updates if nb else 0
-    U = cfg.learning.num_updates
-    theta0 = np.tile(layout.theta0().astype(np.float32), (R, 1))
-    tree = {
-        "theta": theta0,
-        "cumulative_falls": np.zeros(R, np.int32),
-        "metrics": {f: np.zeros((U, R), np.float32) for f in METRIC_FIELDS},
-        "step": np.zeros((), np.int32),
-    }
-    if F:
-        tree["fit_theta"] = theta0[np.flatnonzero(runs.baseline)].copy()
-        tree["fit_falls"] = np.zeros(nb, np.int32)
-        tree["fit_metrics"] = {f: np.zeros((F, nb), np.float32) for f in METRIC_FIELDS}
-    return tree
+    """(config, layout, runs, state tree) of a run directory's latest checkpoint
+    (:func:`mjx_imitation.rundir.restore` gives the whole restored run)."""
+    run = rundir.restore(out_dir)
+    return run.cfg, run.setup.layout, run.setup.runs, run.state

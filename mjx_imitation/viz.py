@@ -33,32 +33,36 @@ Entity layout of a recording FILE (timeline ``file_time``: seconds on the file's
   /<name>/robot/motion                   TextLog: which motion the robot plays, per segment
 
 Each segment of the segmentation is played from the motion's first via-point, standing on the
-floor, for the segment's duration (MuJoCo C, ``mj_step``, with the servo commands of
-:func:`mjx_imitation.rollout.commands_for`, as :func:`mjx_imitation.rollout.play_mujoco` does);
-at the next segment the robot is set down afresh beside the human, facing the human's way at
-that moment (the robot model faces its +x). Over an unlabelled stretch it holds its last pose.
+floor, for the segment's duration, by the MuJoCo C playback loop of
+:func:`mjx_imitation.rollout.play_mujoco` (``rollout.mujoco_frames``, with the servo commands of
+:func:`mjx_imitation.rollout.commands_for`); at the next segment the robot is set down afresh
+beside the human, facing the human's way at that moment (the robot model faces its +x). Over an
+unlabelled stretch it holds its last pose.
 
-Entity layout of a training run DIR (timelines ``update``: learning update 1..U, and
-``sim_time``: seconds of the replayed walk)::
+Entity layout of a training run DIR, read through :mod:`mjx_imitation.rundir` (timelines
+``update``: learning update u = 0 .. U, the final via-points' trial at u = U, as in report.md;
+and ``sim_time``: seconds of the replayed walk)::
 
-  /<name>/curves/<metric>/<group>        Scalars per update: the mean over the group's runs of
-                                         the current via-points' distance (m), cumulative_falls,
-                                         e_m and similarity (S), one series per group (w_S)
+  /<name>/curves/<curve>/<group>         Scalars per update: the group's mean over its runs of
+                                         the report's curves (report.CURVES): distance (m),
+                                         falls_per_trial (perturbed trials, updates 0 .. u),
+                                         e_m (m) and similarity (S_m), one series per group
   /<name>/walks/<group>/robot            Transform3D (static): the group's lane and the scale
-  /<name>/walks/<group>/robot/bodies/... as above, the best run's current via-points replayed
+  /<name>/walks/<group>/robot/bodies/... as above: the best run's final via-points replayed on
+                                         sim_time, and its first pose at update 0 (so the robots
+                                         keep their limbs on the update timeline)
   /<name>/walks/<group>/distance         Scalars per control step: forward distance (m)
-  /<name>/walks/<group>/info             TextLog: which run, its metrics, the replayed result
+  /<name>/walks/<group>/info             TextLog: which run, its final trial, the replayed result
 
-The best run of a group is the one whose current via-points walked furthest without falling at
-the last completed update (furthest at all if every run fell); its via-points are the latest
-checkpoint's (``train.load_run``).
+The best run of a group is the one with the highest final E_M (``report.best_runs``, the run
+``export`` picks); its via-points are the latest checkpoint's (``rundir.restore``), the final
+ones once the run is done. The blueprint opens a run on the ``update`` timeline (the learning
+curves).
 """
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
-import json
 import math
 import os
 import re
@@ -72,15 +76,12 @@ from mjx_imitation import skeleton
 from mjx_imitation.errors import ConfigError, InputFileError, RecordingTooShortError
 
 __all__ = [
-    "add_parser",
-    "cmd_view",
     "open_stream",
     "close_stream",
     "log_recording",
     "log_run",
     "save",
     "summarize_rrd",
-    "best_runs",
     "entity_part",
     "has_display",
     "simulate_poses",
@@ -88,14 +89,11 @@ __all__ = [
     "RECORDING_TIMELINE",
     "UPDATE_TIMELINE",
     "SIM_TIMELINE",
-    "CURVE_METRICS",
 ]
 
 RECORDING_TIMELINE = "file_time"
 UPDATE_TIMELINE = "update"
 SIM_TIMELINE = "sim_time"
-# metrics.json fields drawn as learning curves (paper Figs. 11-14): distance, falls, E_M, S.
-CURVE_METRICS: tuple[str, ...] = ("distance", "cumulative_falls", "e_m", "similarity")
 DEFAULT_RECORDING_ROBOT_SCALE = 5.0  # 0.34 m robot -> about 1.7 m, a person's height
 DEFAULT_RUN_ROBOT_SCALE = 1.0
 DEFAULT_ROBOT_OFFSET_M = 1.0  # sideways from the human, metres (world units)
@@ -280,80 +278,71 @@ def _geom_archetype(geom: dict):
     raise ValueError(geom["kind"])
 
 
-_COMMANDS_JIT = None
-
-
 def _commands(viaset, spec):
-    global _COMMANDS_JIT
+    """(start [J], commands [T, J]) rad of a via-point set, as numpy (``rollout.commands_for``)."""
     import jax
 
     from mjx_imitation import rollout
 
-    if _COMMANDS_JIT is None:
-        _COMMANDS_JIT = jax.jit(rollout.commands_for, static_argnums=1)
-    start, cmds = jax.device_get(_COMMANDS_JIT(viaset, spec))
+    start, cmds = jax.device_get(jax.jit(rollout.commands_for, static_argnums=1)(viaset, spec))
     return np.asarray(start, np.float64), np.asarray(cmds, np.float64)
+
+
+class _PoseRecorder:
+    """An ``on_frame`` hook of the MuJoCo C playback (``rollout.mujoco_frames``) that keeps every
+    body's pose, the KINECT-named sites, the distance and the fall latch of each frame."""
+
+    def __init__(self, model, frames: int, control_dt: float):
+        from mjx_imitation import robot
+
+        self.site_ids = robot.site_ids(model)
+        self.out = {
+            "time": np.arange(frames) * control_dt,
+            "xpos": np.zeros((frames, model.nbody, 3)),
+            "xquat": np.zeros((frames, model.nbody, 4)),
+            "sites": np.zeros((frames, skeleton.NUM_JOINTS, 3)),
+            "distance": np.zeros(frames),
+            "fell": np.zeros(frames, bool),
+        }
+
+    def __call__(self, frame) -> None:
+        k, out = frame.step, self.out
+        out["xpos"][k] = frame.data.xpos
+        out["xquat"][k] = frame.data.xquat
+        out["sites"][k] = frame.data.site_xpos[self.site_ids]
+        out["distance"][k] = frame.distance
+        out["fell"][k] = frame.fell
 
 
 def simulate_poses(model, viaset, seconds: float, physics=None) -> dict:
     """Play a via-point set in MuJoCo C and record every body's pose per control step.
 
-    Same initial state and servo commands as :func:`mjx_imitation.rollout.play_mujoco`
-    (``robot.standing_qpos`` of the first via-point, ``rollout.commands_for``). Row 0 is the
-    initial pose (t = 0), row k the state after k control steps (t = k control_dt).
+    The playback is :func:`mjx_imitation.rollout.play_mujoco` itself (its per-frame hook records
+    the poses), so the distance and the fall are the ones ``play --engine mujoco`` reports. Row 0
+    is the initial pose (t = 0), row k the state after k control steps (t = k control_dt).
 
     Returns numpy arrays: time [T+1] (s), xpos [T+1, nbody, 3], xquat [T+1, nbody, 4] (wxyz),
     sites [T+1, 16, 3] (the KINECT-named sites), distance [T+1] (m, forward along the start
-    heading), fell [T+1] (latched, robot.fallen).
+    heading), fell [T+1] (latched, robot.fallen; False at t = 0).
     """
     from mjx_imitation import robot, rollout
 
     physics = physics or robot.PhysicsConfig()
     spec = rollout.RolloutSpec.from_seconds(max(seconds, physics.control_dt), physics)
-    start, commands = _commands(viaset, spec)
-    return _simulate(model, start, commands, spec)
+    recorder = _PoseRecorder(model, spec.num_control_steps + 1, spec.control_dt)
+    rollout.play_mujoco(model, viaset, spec, on_frame=recorder)
+    return recorder.out
 
 
 def _simulate(model, start, commands, spec) -> dict:
-    import mujoco
+    """:func:`simulate_poses` for servo commands already made (``rollout.mujoco_frames``, the
+    playback loop of ``play_mujoco``): start [J], commands [T, J] rad; T + 1 rows."""
+    from mjx_imitation import rollout
 
-    from mjx_imitation import robot
-
-    data = mujoco.MjData(model)
-    data.qpos[:] = robot.standing_qpos(model, start)
-    data.ctrl[:] = start
-    mujoco.mj_forward(model, data)
-    site_ids = robot.site_ids(model)
-    tb = model.body("torso").id
-    hip = site_ids[skeleton.JOINT_INDEX["HIP_CENTER"]]
-    base0 = data.xpos[tb].copy()
-    h0 = math.atan2(data.xmat[tb][3], data.xmat[tb][0])
-    fwd = np.array([math.cos(h0), math.sin(h0)])
-    n = len(commands) + 1
-    out = {
-        "time": np.arange(n) * spec.control_dt,
-        "xpos": np.zeros((n, model.nbody, 3)),
-        "xquat": np.zeros((n, model.nbody, 4)),
-        "sites": np.zeros((n, skeleton.NUM_JOINTS, 3)),
-        "distance": np.zeros(n),
-        "fell": np.zeros(n, bool),
-    }
-    fell = False
-    for k in range(n):
-        if k:
-            data.ctrl[:] = commands[k - 1]
-            for _ in range(spec.physics_steps_per_control):
-                mujoco.mj_step(model, data)
-        finite = bool(np.all(np.isfinite(data.qpos))
-                      and data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number == 0)
-        mat = data.xmat[tb].reshape(3, 3)
-        fell = fell or bool(robot.fallen(float(mat[2, 2]), float(data.site_xpos[hip, 2]), finite))
-        out["xpos"][k] = data.xpos
-        out["xquat"][k] = data.xquat
-        out["sites"][k] = data.site_xpos[site_ids]
-        out["distance"][k] = float(np.dot(data.xpos[tb][:2] - base0[:2], fwd))
-        out["fell"][k] = fell
-    return out
+    recorder = _PoseRecorder(model, len(commands) + 1, spec.control_dt)
+    for frame in rollout.mujoco_frames(model, start, commands, spec):
+        recorder(frame)
+    return recorder.out
 
 
 def _log_robot_static(rec, root: str, model, geometry: list[dict]) -> None:
@@ -367,10 +356,13 @@ def _log_robot_static(rec, root: str, model, geometry: list[dict]) -> None:
             rr.LineStrips3D.from_fields(radii=[0.0025], colors=[(255, 60, 60)]), static=True)
 
 
-def _log_robot_poses(rec, root: str, model, t_abs, sim: dict, timeline: str) -> None:
-    """Per-step body transforms and site skeleton under ``root`` at absolute times ``t_abs``."""
+def _log_robot_poses(rec, root: str, model, t_abs, sim: dict, timeline: str,
+                     sequence: bool = False) -> None:
+    """Per-step body transforms and site skeleton under ``root`` at absolute times ``t_abs``
+    (seconds; or sequence numbers on a sequence timeline)."""
     rr = _rr()
-    idx = [_duration_col(timeline, t_abs)]
+    idx = [rr.TimeColumn(timeline, sequence=np.asarray(t_abs, np.int64)) if sequence
+           else _duration_col(timeline, t_abs)]
     for b in range(1, model.nbody):
         rec.send_columns(
             f"{root}/bodies/{entity_part(model.body(b).name)}", indexes=idx,
@@ -642,61 +634,21 @@ def _check_scale(scale) -> None:
 # Training runs
 
 
-def _read_metrics(run_dir: Path) -> dict:
-    path = run_dir / "metrics.json"
-    if not path.exists():
-        raise InputFileError(run_dir, "not a training run directory (no metrics.json)")
-    try:
-        doc = json.loads(path.read_text())
-    except json.JSONDecodeError as err:
-        raise InputFileError(path, f"not valid JSON: {err.msg}", err.lineno) from None
-    for key in ("groups", "runs", "per_run"):
-        if key not in doc:
-            raise InputFileError(path, f"missing key {key!r}")
-    runs = doc["runs"]
-    for key in CURVE_METRICS:
-        rows = doc["per_run"].get(key)
-        if rows is None:
-            raise InputFileError(path, f"per_run has no field {key!r}")
-        if len(rows) != len(runs):
-            raise InputFileError(path, f"per_run.{key} has {len(rows)} runs, runs has {len(runs)}")
-    return doc
+def _curve_name(key: str) -> str:
+    from mjx_imitation import report
 
-
-def _metric(doc: dict, field: str) -> np.ndarray:
-    """per_run[field] as a float array [R, U] (null -> NaN)."""
-    rows = doc["per_run"][field]
-    u = max((len(r) for r in rows), default=0)
-    out = np.full((len(rows), u), np.nan)
-    for i, r in enumerate(rows):
-        out[i, : len(r)] = [np.nan if v is None else float(v) for v in r]
-    return out
-
-
-def best_runs(doc: dict) -> dict[str, int]:
-    """The best run of each group at the last completed update: furthest without a fall of its
-    current via-points (furthest at all if all fell; the group's first run if no update ran)."""
-    dist = _metric(doc, "distance")
-    fell = _metric(doc, "fell") if "fell" in doc["per_run"] else np.zeros_like(dist)
-    out = {}
-    for g in doc["groups"]:
-        idx = [r["index"] for r in doc["runs"] if r["group"] == g]
-        if not idx:
-            continue
-        if dist.shape[1] == 0:
-            out[g] = idx[0]
-            continue
-        d = np.nan_to_num(dist[idx, -1], nan=-np.inf)
-        ok = ~(np.nan_to_num(fell[idx, -1], nan=1.0) > 0)
-        score = np.where(ok, d, d - 1e6)
-        out[g] = idx[int(np.argmax(score))]
-    return out
+    c = next(c for c in report.CURVES if c.key == key)
+    return f"{c.key}: {c.ylabel}"
 
 
 def log_run(run_dir, rec=None, *, name: str | None = None, robot: bool = True,
             robot_scale: float = DEFAULT_RUN_ROBOT_SCALE, lane_m: float = DEFAULT_LANE_M,
             seconds: float | None = None) -> dict:
     """Log a training run: learning curves per group and each group's best walk on the robot.
+
+    The run is read through :mod:`mjx_imitation.rundir` (metrics.json by ``read_metrics``, the
+    via-points by ``restore``); the curves and the best runs are the report's
+    (:func:`mjx_imitation.report.curve`, :func:`mjx_imitation.report.best_runs`).
 
     Args:
       run_dir: a ``mjx-imitation train`` run directory (metrics.json; checkpoints for the walks).
@@ -707,38 +659,42 @@ def log_run(run_dir, rec=None, *, name: str | None = None, robot: bool = True,
       lane_m: the groups' robots stand this far apart sideways (metres before scaling).
       seconds: how long each walk plays (default: one trial, ``trial.walking_steps`` steps).
     Returns:
-      a summary dict (entity, groups, updates, best: {group: {run, seed, distance_m, fell}}).
+      a summary dict (entity, groups, updates: the last learning update on the curves, best:
+      {group: {run, seed, update, final trial and replayed distance/fall}}, warnings).
+    Raises:
+      rundir.RunDirError: the directory or its metrics.json is missing or malformed.
     """
+    from mjx_imitation import report, rundir
+
     rr = _rr()
     rec = _stream(rec)
     _check_scale(robot_scale)
     run_dir = Path(run_dir)
-    if not run_dir.exists():
-        raise InputFileError(run_dir, "no such directory")
-    doc = _read_metrics(run_dir)
+    if not run_dir.is_dir():
+        raise rundir.RunDirError(run_dir, "no such directory")
+    doc = rundir.read_metrics(run_dir)
     root = "/" + entity_part(name or run_dir.resolve().name)
     groups = list(doc["groups"])
     labels = np.array([r["group"] for r in doc["runs"]])
     summary: dict = {"input": str(run_dir), "kind": "run", "entity": root, "groups": groups,
-                     "updates": 0, "timelines": [UPDATE_TIMELINE, SIM_TIMELINE], "best": {},
-                     "robot_scale": None, "warnings": []}
+                     "updates": None, "final": doc["final"] is not None,
+                     "timelines": [UPDATE_TIMELINE, SIM_TIMELINE], "curves": [c.key for c in report.CURVES],
+                     "best": {}, "robot_scale": None, "warnings": []}
     rec.log(root, rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
-    for field in CURVE_METRICS:
-        values = _metric(doc, field)
-        u = values.shape[1]
-        summary["updates"] = max(summary["updates"], u)
-        if u == 0:
+    for c in report.CURVES:
+        x, values = report.curve(doc, c.key)
+        if not len(x):
             continue
+        summary["updates"] = max(summary["updates"] or 0, int(x[-1]))
         for gi, g in enumerate(groups):
             sel = labels == g
             if not sel.any():
                 continue
-            with np.errstate(all="ignore"):
-                mean = np.nanmean(values[sel], axis=0) if sel.sum() > 1 else values[sel][0]
-            path = f"{root}/curves/{field}/{entity_part(g)}"
+            mean, _, _ = report.band(values[sel], c.lower, c.upper)
+            path = f"{root}/curves/{c.key}/{entity_part(g)}"
             rec.log(path, rr.SeriesLines(names=[g], colors=[_color(gi)]), static=True)
-            _send_scalars(rec, path, UPDATE_TIMELINE, np.arange(1, u + 1), mean, sequence=True)
-    if summary["updates"] == 0:
+            _send_scalars(rec, path, UPDATE_TIMELINE, x, mean, sequence=True)
+    if summary["updates"] is None:
         summary["warnings"].append("no learning update completed yet: no curves")
     if robot:
         _log_run_walks(rec, root, run_dir, doc, groups, robot_scale, lane_m, seconds, summary)
@@ -746,26 +702,34 @@ def log_run(run_dir, rec=None, *, name: str | None = None, robot: bool = True,
 
 
 def _log_run_walks(rec, root, run_dir, doc, groups, scale, lane_m, seconds, summary) -> None:
-    from mjx_imitation import playback, robot as robot_lib, train
+    from mjx_imitation import report, rundir
 
     rr = _rr()
     try:
-        cfg, layout, runs, state = train.load_run(run_dir)
-    except ConfigError as err:
+        run = rundir.restore(run_dir)
+    except (rundir.RunDirError, ConfigError) as err:
         summary["warnings"].append(f"best walks not shown: {err}")
         return
-    physics = cfg.physics
-    model = robot_lib.load_model(physics)
+    setup, u = run.setup, run.learning_update
+    final = doc["final"]
+    if final is None:
+        summary["warnings"].append(
+            f"the run has no final trial yet: the walks are the via-points of the latest checkpoint "
+            f"(learning update {u}), each group's run chosen by the E_M of the last measured update")
+    elif u != final["update"]:
+        summary["warnings"].append(f"the latest checkpoint is learning update {u}, not the final "
+                                   f"{final['update']}: its via-points are replayed")
+    physics = setup.cfg.physics
+    model = setup.model
     geometry = robot_geometry(model)
-    seconds = seconds if seconds is not None else playback.default_seconds(
-        layout.base, cfg.trial.walking_steps)
-    theta = np.asarray(state["theta"])
-    best = best_runs(doc)
-    u = int(doc.get("completed_updates", _metric(doc, "distance").shape[1]))
+    seconds = seconds if seconds is not None else setup.spec.seconds
+    theta = np.asarray(run.state["theta"])
+    layout = setup.layout
+    measured = final["per_run"] if final is not None and u == final["update"] else None
     for gi, g in enumerate(groups):
-        if g not in best:
+        r = report.best_runs(doc).get(g)
+        if r is None:
             continue
-        r = best[g]
         viaset = dataclasses.replace(layout.base, angles=layout.angles_of(theta[r]),
                                      name=f"{layout.base.name} ({g}, run {r})")
         sim = simulate_poses(model, viaset, seconds, physics)
@@ -775,23 +739,36 @@ def _log_run_walks(rec, root, run_dir, doc, groups, scale, lane_m, seconds, summ
                                            scale=float(scale)), static=True)
         _log_robot_static(rec, robot_root, model, geometry)
         _log_robot_poses(rec, robot_root, model, sim["time"], sim, SIM_TIMELINE)
+        # On the update timeline the robot stands in its first pose (with its limbs), so the 3D
+        # view is not empty beside the learning curves; it walks on sim_time.
+        first = {k: v[:1] for k, v in sim.items()}
+        _log_robot_poses(rec, robot_root, model, [0], first, UPDATE_TIMELINE, sequence=True)
         rec.log(f"{base}/distance", rr.SeriesLines(names=[g], colors=[_color(gi)]), static=True)
         _send_scalars(rec, f"{base}/distance", SIM_TIMELINE, sim["time"], sim["distance"])
         fell_at = np.flatnonzero(sim["fell"])
-        info = {"run": int(r), "seed": int(runs.seed[r]), "w_s": round(float(runs.w_s[r]), 6),
-                "update": u, "distance_m": float(sim["distance"][-1]),
+        run_row = doc["runs"][r]
+        info = {"run": int(r), "seed": int(run_row["seed"]), "w_s": run_row["w_s"], "update": u,
+                "distance_m": float(sim["distance"][-1] if not fell_at.size else sim["distance"][fell_at[0]]),
                 "fell": bool(fell_at.size),
                 "fall_time_s": float(sim["time"][fell_at[0]]) if fell_at.size else None}
-        last = {f: _metric(doc, f)[r, -1] for f in CURVE_METRICS if _metric(doc, f).shape[1]}
-        text = (f"{g}: best run {r} (seed {info['seed']}) after {u} updates; at its last update "
-                + ", ".join(f"{k} {v:.3f}" for k, v in last.items())
-                + f"; replayed {seconds:.2f} s: distance {info['distance_m']:.3f} m"
+        if measured is not None:
+            info["final_trial"] = {f: measured[f][r] for f in ("distance", "fell", "e_m", "similarity")}
+        text = (f"{g}: best run {r} (seed {info['seed']}), via-points of learning update {u}"
+                + ("" if measured is None else
+                   "; its final trial (MJX): " + ", ".join(
+                       f"{k} {_num(v)}" for k, v in info["final_trial"].items()))
+                + f"; replayed here (MuJoCo C) {seconds:.2f} s: distance {info['distance_m']:.3f} m"
                 + (f", fell at {info['fall_time_s']:.2f} s" if info["fell"] else ", no fall"))
-        rec.send_columns(f"{base}/info", indexes=[_duration_col(SIM_TIMELINE, [0.0])],
+        rec.send_columns(f"{base}/info", indexes=[_duration_col(SIM_TIMELINE, [0.0]),
+                                                  rr.TimeColumn(UPDATE_TIMELINE, sequence=[0])],
                          columns=rr.TextLog.columns(text=[text]))
         summary["best"][g] = info
     summary["robot_scale"] = float(scale)
     summary["walk_seconds"] = float(seconds)
+
+
+def _num(v) -> str:
+    return "n/a" if v is None else f"{float(v):.3f}"
 
 
 # ----------------------------------------------------------------------------------------------
@@ -825,15 +802,22 @@ def _blueprint(summaries: list[dict]):
                                   contents=[f"+ {root}/human/**", f"+ {root}/robot/**"]),
                 rrb.Vertical(*side), column_shares=[3, 2], name=root.strip("/"))
         else:
-            curves = [rrb.TimeSeriesView(origin=f"{root}/curves/{m}", name=m)
-                      for m in CURVE_METRICS]
+            curves = [rrb.TimeSeriesView(origin=f"{root}/curves/{key}", name=_curve_name(key))
+                      for key in s["curves"]]
             tab = rrb.Horizontal(
-                rrb.Vertical(rrb.Spatial3DView(origin=f"{root}/walks", name="best walks"),
-                             rrb.TimeSeriesView(origin=f"{root}/walks", name="distance (m)"),
+                rrb.Grid(*curves, name="learning curves (timeline update)"),
+                rrb.Vertical(rrb.Spatial3DView(origin=f"{root}/walks",
+                                               name="best walks (walk on timeline sim_time)"),
+                             rrb.TimeSeriesView(origin=f"{root}/walks",
+                                                name="replayed distance (m, timeline sim_time)"),
                              row_shares=[3, 1]),
-                rrb.Grid(*curves), column_shares=[1, 1], name=root.strip("/"))
+                column_shares=[1, 1], name=root.strip("/"))
         tabs.append(tab)
-    return rrb.Blueprint(rrb.Tabs(*tabs) if len(tabs) > 1 else tabs[0], collapse_panels=False)
+    # The viewer opens on the first input's own timeline: a run on its learning curves.
+    first = summaries[0] if summaries else {"kind": "recording"}
+    timeline = UPDATE_TIMELINE if first["kind"] == "run" else RECORDING_TIMELINE
+    return rrb.Blueprint(rrb.Tabs(*tabs) if len(tabs) > 1 else tabs[0],
+                         rrb.TimePanel(timeline=timeline), collapse_panels=False)
 
 
 def _unique_names(paths: Sequence[Path]) -> list[str]:
@@ -864,8 +848,12 @@ def save(inputs, out: str | Path | None = None, *, spawn: bool = False, blueprin
     for p in paths:
         if not p.exists():
             raise InputFileError(p, "no such file or directory")
-        if p.is_dir() and not (p / "metrics.json").exists():
-            raise InputFileError(p, "not a training run directory (no metrics.json)")
+        if p.is_dir():
+            from mjx_imitation import rundir
+
+            if not (p / rundir.METRICS_FILE).exists():
+                raise rundir.RunDirError(p, f"not a training run directory (no {rundir.METRICS_FILE})")
+            rundir.read_metrics(p)  # malformed: fail before the .rrd is opened
     if robot_scale is not None:
         _check_scale(robot_scale)
     if segmentation not in (None, False) and sum(not p.is_dir() for p in paths) > 1:
@@ -950,73 +938,3 @@ def summarize_rrd(path) -> dict[str, dict]:
         e["times"] = {k: sorted(v) for k, v in e["times"].items()}
     out["__blueprints__"] = {"count": len(reader.blueprints())}
     return out
-
-
-# ----------------------------------------------------------------------------------------------
-# CLI
-
-
-def add_parser(subparsers) -> argparse.ArgumentParser:
-    """Register the ``view`` subcommand on an argparse subparsers object."""
-    p = subparsers.add_parser(
-        "view",
-        help="log recordings, their segmentation and the robot, or a training run, to rerun",
-        description="Write a rerun recording (.rrd) of each input, under /<name>: for a "
-        "recording FILE the human skeleton (16 joints, 11 links) on the file's clock "
-        "(timeline file_time), the segmentation (label as state changes, each module's "
-        "similarity S, period and phase as time series; the demonstrator's ground truth when a "
-        "<stem>.labels.json lies beside it) and the robot (its MJCF boxes, capsules and spheres, "
-        "body poses from MuJoCo) playing each recognised motion beside the human, drawn "
-        "--robot-scale times its size; for a training run DIR the learning curves per w_S "
-        "(distance, cumulative falls, E_M, S per update; timeline update) and the best walk of "
-        "each group replayed (timeline sim_time). Open the file with `rerun FILE.rrd`. Prints a "
-        "JSON summary (rrd, spawned, inputs with their entity prefixes).",
-    )
-    p.add_argument("inputs", nargs="+", metavar="DIR|FILE",
-                   help="recording file(s) and/or training run directories")
-    p.add_argument("--save", metavar="FILE.rrd", help="write the rerun recording to this file")
-    p.add_argument("--spawn", action="store_true",
-                   help="also open the rerun viewer (needs a display)")
-    p.add_argument("--format", default="auto",
-                   choices=("auto", "utkinect", "msr3d", "msrc12", "ntu", "bvh", "native"),
-                   help="recording file format (default: detected from the content)")
-    p.add_argument("--robot-scale", type=float, default=None,
-                   help="draw the robot this many times its size (default 5 beside a recording, "
-                   "so the 0.34 m robot is about a person's height; 1 for a run)")
-    p.add_argument("--robot-offset", type=float, default=DEFAULT_ROBOT_OFFSET_M, metavar="M",
-                   help="metres between the human and the robot "
-                   f"(default {DEFAULT_ROBOT_OFFSET_M:g})")
-    p.add_argument("--seconds", type=float, default=None,
-                   help="run directories: seconds each best walk plays (default: one trial)")
-    p.add_argument("--no-robot", action="store_true", help="do not simulate or draw the robot")
-    p.add_argument("--no-segmentation", action="store_true",
-                   help="recordings: log the skeleton only (no segmentation, no robot)")
-    p.add_argument("--no-blueprint", action="store_true",
-                   help="let the viewer choose its own layout")
-    p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
-    p.set_defaults(func=cmd_view)
-    return p
-
-
-def cmd_view(args) -> int:
-    """The ``view`` command: log the inputs, print a JSON summary; user errors raise."""
-    if args.save is None and not args.spawn:
-        raise ConfigError("view: give --save FILE.rrd (or --spawn to open the viewer on a display)")
-    if args.spawn and not has_display():
-        raise ConfigError("view: --spawn needs a display (no DISPLAY or WAYLAND_DISPLAY here); "
-                          "use --save FILE.rrd and open it with `rerun FILE.rrd` elsewhere")
-    if args.robot_scale is not None:
-        _check_scale(args.robot_scale)
-    if not (math.isfinite(args.robot_offset)):
-        raise ConfigError(f"view: --robot-offset must be a number, got {args.robot_offset}")
-    if args.seconds is not None and not args.seconds > 0:
-        raise ConfigError(f"view: --seconds must be > 0, got {args.seconds}")
-    progress = None if args.quiet else (lambda msg: print(msg, file=sys.stderr, flush=True))
-    result = save(
-        args.inputs, args.save, spawn=args.spawn, blueprint=not args.no_blueprint,
-        format=args.format, robot=not args.no_robot, robot_scale=args.robot_scale,
-        robot_offset_m=args.robot_offset, seconds=args.seconds,
-        segmentation=False if args.no_segmentation else None, progress=progress,
-    )
-    print(json.dumps(result, indent=2))
-    return 0

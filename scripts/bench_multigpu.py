@@ -12,8 +12,12 @@ mjx_imitation.devices; n = 1 is the plain one-device trainer):
    directory, no report), wall time from the call to its return, compilation included; the
    per-update seconds of both phases come from its progress callback;
 2. ``--updates`` learning updates of every run (after one that compiles, or none when the sweep
-   already compiled the program: train memoises it), timed like the trainer's loop does them (state
-   to the devices, update, state and metrics back to the host).
+   already compiled the program: one train.Programs keeps it), timed like the trainer's loop does
+   them (state to the devices, update, state and metrics back to the host).
+
+The runs go in chunks of C = devices.chunk_size(R) runs per device and program call, the same C for
+every n (so every n gives the same results, bit for bit): ``chunk_runs``, ``rounds_per_update``
+(program calls one after another) and ``padded_runs`` (copies computed and dropped) are reported.
 
 Scaling efficiency at n = t(1) / (n t(n)) for the update and for the sweep (speedup t(1) / t(n)):
 strong scaling, the same sweep on more devices. ``--weak`` multiplies sweep.runs_per_weight by n
@@ -46,40 +50,36 @@ import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
-from mjx_imitation import config, devices, playback, robot, rollout, sweep, train  # noqa: E402
+from mjx_imitation import config, devices, rundir, sweep, train  # noqa: E402
 from mjx_imitation import demonstration as demo_lib  # noqa: E402
 
 
 def _setup(cfg):
-    model = robot.load_model(cfg.physics)
-    walk = playback.load_motion(cfg.motion, model)
-    layout = sweep.ParameterLayout.of(walk, model, playback.listed_joints(cfg.motion), cfg.learning.joints,
-                                      cfg.learning.viapoints)
-    runs = sweep.Runs.of(cfg)
-    spec = rollout.RolloutSpec.from_seconds(playback.default_seconds(walk, cfg.trial.walking_steps), cfg.physics)
+    setup = rundir.Setup.of(cfg)
     with tempfile.TemporaryDirectory() as tmp:
-        demo = train.prepare_demonstration(cfg, Path(tmp), walk, lambda m: None)
+        demo = train.prepare_demonstration(cfg, Path(tmp), setup.walk, lambda m: None)
+    spec = setup.spec
     target = demo_lib.target_sequence(demo.cycle, demo.robot_period_s, spec.num_control_steps, spec.control_dt)
-    return model, layout, runs, spec, target
+    return setup, target
 
 
-def _time_updates(cfg, n, updates, setup, compiled_before):
+def _time_updates(cfg, n, updates, programs, compiled_before):
     """Seconds per learning update on n devices, timed as train.train's loop runs one."""
-    model, layout, _, spec, target = setup
-    runs = sweep.Runs.of(cfg)
+    setup, target = _setup(cfg)
+    runs, layout = setup.runs, setup.layout
     placement = devices.placement_for(n)
-    update = train.compiled_update(cfg, model, layout, spec, target, cfg.learning.num_policies, placement)
+    update = programs.update(setup, target, cfg.learning.num_policies, placement=placement)
     R = runs.count
     theta = np.tile(layout.theta0().astype(np.float32), (R, 1))
     falls = np.zeros(R, np.int32)
-    w, pen = jnp.asarray(runs.w_s), jnp.ones(R, jnp.float32)
+    params = runs.learning_params(cfg)
 
     def one(u):
         nonlocal theta, falls
         keys = sweep.run_keys(cfg.seed, runs, train.LEARN_PHASE, u)
-        st, metrics = update(sweep.RunState(jnp.asarray(theta), jnp.asarray(falls)), w, pen, keys)
+        st, metrics = update(sweep.RunState(jnp.asarray(theta), jnp.asarray(falls)), params, keys)
         theta, falls = np.asarray(st.theta), np.asarray(st.cumulative_falls)
-        for f in train.METRIC_FIELDS:
+        for f in sweep.UpdateMetrics._fields:
             np.asarray(getattr(metrics, f))
 
     t0 = time.perf_counter()
@@ -94,13 +94,13 @@ def _time_updates(cfg, n, updates, setup, compiled_before):
             "update_s": float(np.median(times)) if times else None, "update_s_all": times}
 
 
-def _sweep(cfg, n, run_dir=None):
+def _sweep(cfg, n, programs, run_dir=None):
     """The whole sweep on n devices, as `mjx-imitation train --devices n` runs it."""
     per_phase = {"fit": [], "learn": []}
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(run_dir) / f"devices_{n}" if run_dir else Path(tmp) / "run"
         t0 = time.perf_counter()
-        train.train(cfg, out, overrides=[f"devices={n}"], write_report=False, log=lambda m: None,
+        train.train(cfg, out, overrides=[f"devices={n}"], log=lambda m: None, programs=programs,
                     progress_fn=lambda info: per_phase[info["phase"]].append(info["seconds"]))
         wall = time.perf_counter() - t0
     res = {"sweep_wall_s": wall}
@@ -145,8 +145,8 @@ def main() -> int:
     counts = [int(c) for c in args.counts.split(",") if c.strip()]
     skipped = [n for n in counts if n > len(visible)]
     counts = [n for n in counts if n <= len(visible)]
-    setup = _setup(cfg)
-    spec = setup[3]
+    spec = rundir.Setup.of(cfg).spec
+    programs = train.Programs()  # the sweep's compiled update is reused by the timed updates
 
     def sizes(c):
         runs = sweep.Runs.of(c)
@@ -170,17 +170,18 @@ def main() -> int:
         cfg_n = config.load(cfg, {"sweep.runs_per_weight": cfg.sweep.runs_per_weight * n}) if args.weak else cfg
         R, steps_update, steps_sweep = sizes(cfg_n)
         placement = devices.placement_for(n)
+        chunk = devices.chunk_size(R)  # runs per program call and device (the same for every n)
+        padded = placement.padded(R, chunk) if placement else -(-R // chunk) * chunk
         r = {"devices": devices.describe(placement), "runs": R, "rollouts_per_update": steps_update // spec.physics_steps,
-             "runs_per_device": (placement.padded(R) if placement else R) // n,
-             "padded_runs": (placement.padded(R) if placement else R) - R,
+             "chunk_runs": chunk, "rounds_per_update": padded // (chunk * n), "padded_runs": padded - R,
              "physics_steps_per_update": steps_update, "sweep_physics_steps": steps_sweep}
         print(f"[{n} device(s)] {r['devices']}, {R} runs", file=sys.stderr, flush=True)
         if args.sweep:
-            r.update(_sweep(cfg_n, n, args.run_dir))
+            r.update(_sweep(cfg_n, n, programs, args.run_dir))
             r["sweep_sps"] = steps_sweep / r["sweep_wall_s"]
             print(f"  sweep {r['sweep_wall_s']:.1f} s", file=sys.stderr, flush=True)
         if args.updates > 0:
-            r.update(_time_updates(cfg_n, n, args.updates, setup, compiled_before=args.sweep))
+            r.update(_time_updates(cfg_n, n, args.updates, programs, compiled_before=args.sweep))
             if r["update_s"]:
                 r["update_sps"] = steps_update / r["update_s"]
                 print(f"  update {r['update_s']:.3f} s = {r['update_sps']:,.0f} physics steps/s",

@@ -1,7 +1,7 @@
 """Benchmark of motion segmentation on real people, period accuracy and speed.
 
     JAX_PLATFORMS=cpu .venv/bin/python scripts/bench_segmentation.py [--data DIR] [--json OUT]
-        [--rows] [--modules a,b,...] [--set KEY=VALUE ...] [--no-speed]
+        [--rows] [--modules a,b,...] [--set KEY=VALUE ...] [--no-speed] [--quiet]
 
 1. Recognition: every file named in ``DIR/labels.csv`` and ``DIR/extra_labels.csv`` (DIR defaults
    to ``../shared/data/mocap`` next to the repository) is segmented once, whole, with the default
@@ -12,7 +12,12 @@
    labelled wave_right or wave_left. For the Kinect sets (utkinect, msr3d, msrc12) files holding
    wave_right rows are also segmented MIRRORED (``Recording.mirrored()``) and those rows scored
    as wave_left. Prints a confusion matrix, frame-wise accuracy, per-motion recall and its mean
-   over stand/walk/bow/wave_right/wave_left, overall and per dataset.
+   over stand/walk/bow/wave_right/wave_left, overall and per dataset. A repertoire frame
+   labelled ``unknown`` counts as wrong.
+   Motions the robot does not have: the frames of every row labelled other, bend or
+   jog_in_place (each file segmented once, not mirrored) are scored by the fraction labelled
+   ``unknown`` (what the robot should not imitate), overall, per motion, per dataset, and by
+   what the other frames were labelled.
 2. Period: on every walk / wave row, the median period tau_m the segmentation reports over the
    row's frames against an independent estimate from the raw joint tracks: the spectral peak of
    the forward distance between the ankles (walk: one cycle per stride) or of the waving wrist's
@@ -27,6 +32,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import dataclasses
 import json
 import os
 import sys
@@ -46,6 +52,7 @@ from mjx_imitation.skeleton import JOINT_INDEX  # noqa: E402
 
 MOTIONS = ("stand", "walk", "bow", "wave_right", "wave_left")
 EVAL = MOTIONS + ("wave_both",)
+NON_REPERTOIRE = ("other", "bend", "jog_in_place")  # rows of motions the robot does not have
 KINECT = ("utkinect", "msr_action3d", "msrc12")  # dataset folders of Kinect-style sets
 
 
@@ -118,6 +125,7 @@ def main(argv=None) -> int:
                     "file), e.g. to score without the second wave styles")
     ap.add_argument("--rows", action="store_true",
                     help="also print every labelled row's recall and what its frames were labelled")
+    ap.add_argument("--quiet", action="store_true", help="no per-file progress on stderr")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="override a SegmentationConfig field (ablations), e.g. window_s=2.0; "
                     "null for None, a comma for a tuple (speeds=0.8,1.0)")
@@ -152,9 +160,10 @@ def main(argv=None) -> int:
     periods = []
     errors = []
     row_results = []  # one entry per scored label row (and per mirrored copy)
+    novel = defaultdict(lambda: defaultdict(int))  # (motion, dataset) -> pred -> frames
     files = sorted(labels)
     for i, file in enumerate(files):
-        rows = [r for r in labels[file] if r[0] in EVAL]
+        rows = [r for r in labels[file] if r[0] in EVAL + NON_REPERTOIRE]
         if not rows:
             continue
         path = data / file
@@ -183,6 +192,16 @@ def main(argv=None) -> int:
                 hist = defaultdict(int)
                 for pred in res.label[sel]:
                     hist[pred or "none"] += 1
+                if truth in NON_REPERTOIRE:
+                    row_results.append({
+                        "file": file, "motion": truth, "start": a, "end": b,
+                        "frames": int(sel.sum()),
+                        "unknown": hist.get(sg.UNKNOWN, 0) / max(sel.sum(), 1),
+                        "predicted": dict(hist),
+                    })  # fmt: skip
+                    for pred, n in hist.items():
+                        novel[(truth, ds)][pred] += n
+                    continue
                 row_results.append({
                     "file": file + (" (mirrored)" if remap else ""), "motion": truth,
                     "start": a, "end": b, "frames": int(sel.sum()),
@@ -211,7 +230,8 @@ def main(argv=None) -> int:
                         "error_pct": (float(100 * abs(est / ref - 1))
                                       if np.isfinite(est) and np.isfinite(ref) else None),
                     })  # fmt: skip
-        print(f"[{i + 1}/{len(files)}] {file}", file=sys.stderr)
+        if not args.quiet:
+            print(f"[{i + 1}/{len(files)}] {file}", file=sys.stderr)
 
     def summary(counts):
         rec_ = {}
@@ -236,10 +256,29 @@ def main(argv=None) -> int:
         for m, (ok, n) in per_ds[ds].items():
             overall[m][0] += ok
             overall[m][1] += n
+    def unknown_summary(keys):
+        hist = defaultdict(int)
+        for key in keys:
+            for pred, n in novel[key].items():
+                hist[pred] += n
+        n = sum(hist.values())
+        return {"frames": n, "unknown": hist.get(sg.UNKNOWN, 0),
+                "unknown_fraction": hist.get(sg.UNKNOWN, 0) / n if n else None,
+                "predicted": dict(sorted(hist.items(), key=lambda x: -x[1]))}
+
+    keys = sorted(novel)
     result = {
         "overall": summary(overall),
         "per_dataset": {ds: summary(per_ds[ds]) for ds in sorted(per_ds)},
         "confusion": {t: dict(conf[t]) for t in EVAL if t in conf},
+        "non_repertoire": {
+            **unknown_summary(keys),
+            "per_motion": {m: unknown_summary([k for k in keys if k[0] == m])
+                           for m in NON_REPERTOIRE if any(k[0] == m for k in keys)},
+            "per_dataset": {ds: unknown_summary([k for k in keys if k[1] == ds])
+                            for ds in sorted({k[1] for k in keys})},
+        },
+        "config": {f.name: getattr(cfg, f.name) for f in dataclasses.fields(cfg)},
         "errors": errors,
         "rows": row_results,
     }
@@ -255,9 +294,26 @@ def main(argv=None) -> int:
         print(f"{name:>10}: frames {s['frames']}, accuracy {s['accuracy']:.3f}, "
               f"mean recall {s['mean_recall'] if s['mean_recall'] is None else round(s['mean_recall'], 3)}"
               f" | recall: {rec_}")  # fmt: skip
+    nr = result["non_repertoire"]
+    if nr["frames"]:
+        def line(name, u):
+            top = ", ".join(f"{p} {n}" for p, n in u["predicted"].items())
+            return (f"{name:>12}: frames {u['frames']}, unknown {u['unknown_fraction']:.3f}"
+                    f" | {top}")
+        print(f"\nmotions the robot does not have ({', '.join(NON_REPERTOIRE)} rows): fraction of "
+              "frames labelled unknown")
+        print(line("overall", nr))
+        for name, u in list(nr["per_motion"].items()) + list(nr["per_dataset"].items()):
+            print(line(name, u))
     if args.rows:
+        print("\nnon-repertoire rows (most imitated first): unknown, frames, file, truth [start, end]"
+              " -> predicted frames")
+        for r in sorted((r for r in row_results if "unknown" in r), key=lambda r: r["unknown"]):
+            hist = ", ".join(f"{p} {n}" for p, n in sorted(r["predicted"].items(), key=lambda x: -x[1]))
+            print(f"  {r['unknown']:.2f} {r['frames']:>5} {r['file']} {r['motion']} "
+                  f"[{r['start']}, {r['end']}] -> {hist}")
         print("\nrows (worst first): recall, frames, file, truth [start, end] -> predicted frames")
-        for r in sorted(row_results, key=lambda r: r["recall"]):
+        for r in sorted((r for r in row_results if "recall" in r), key=lambda r: r["recall"]):
             hist = ", ".join(f"{p} {n}" for p, n in sorted(r["predicted"].items(), key=lambda x: -x[1]))
             print(f"  {r['recall']:.2f} {r['frames']:>5} {r['file']} {r['motion']} "
                   f"[{r['start']}, {r['end']}] -> {hist}")

@@ -32,14 +32,14 @@ import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
-from mjx_imitation import bench, config, playback, robot, rollout, sweep, train  # noqa: E402
+from mjx_imitation import bench, config, rollout, rundir, sweep, train  # noqa: E402
 from mjx_imitation import demonstration as demo_lib  # noqa: E402
 from mjx_imitation._mjx import mjx  # noqa: E402
 
 
 def _full_sweep(cfg, run_dir) -> float:
     t0 = time.perf_counter()
-    train.train(cfg, Path(run_dir), write_report=False, log=print)
+    train.train(cfg, Path(run_dir), log=print)
     return time.perf_counter() - t0
 
 
@@ -69,15 +69,10 @@ def main() -> int:
     cfg = config.load(args.config, args.set)
     if args.only_full:
         return _full_only(cfg, args)
-    physics = cfg.physics
-    model = robot.load_model(physics)
-    walk = playback.load_motion(cfg.motion, model)
-    layout = sweep.ParameterLayout.of(walk, model, playback.listed_joints(cfg.motion), cfg.learning.joints,
-                                      cfg.learning.viapoints)
-    runs = sweep.Runs.of(cfg)
-    spec = rollout.RolloutSpec.from_seconds(playback.default_seconds(walk, cfg.trial.walking_steps), physics)
+    setup = rundir.Setup.of(cfg)
+    model, layout, runs, spec = setup.model, setup.layout, setup.runs, setup.spec
     with tempfile.TemporaryDirectory() as tmp:
-        demo = train.prepare_demonstration(cfg, Path(tmp), walk, print)
+        demo = train.prepare_demonstration(cfg, Path(tmp), setup.walk, print)
     target = demo_lib.target_sequence(demo.cycle, demo.robot_period_s, spec.num_control_steps, spec.control_dt)
     mx = mjx.put_model(model)
     statics = rollout.RobotStatics.of(model)
@@ -87,12 +82,11 @@ def main() -> int:
     batch = R * (M + 1)
     steps_per_update = batch * spec.physics_steps
     state = sweep.RunState(jnp.tile(jnp.asarray(layout.theta0(), jnp.float32), (R, 1)), jnp.zeros(R, jnp.int32))
-    w = jnp.asarray(runs.w_s)
-    pen = jnp.ones(R, jnp.float32)
+    params = runs.learning_params(cfg)
     print(f"{R} runs x {M + 1} trials = {batch} rollouts of {spec.physics_steps} physics steps per update")
 
     t0 = time.perf_counter()
-    state, metrics = update(state, w, pen, sweep.run_keys(cfg.seed, runs, 1, 0))
+    state, metrics = update(state, params, sweep.run_keys(cfg.seed, runs, 1, 0))
     jax.block_until_ready(metrics)
     compile_s = time.perf_counter() - t0
     print(f"compile + first update: {compile_s:.1f} s")
@@ -100,7 +94,7 @@ def main() -> int:
     keys = [jax.block_until_ready(sweep.run_keys(cfg.seed, runs, 1, u)) for u in range(1, args.updates + 1)]
     for u in range(1, args.updates + 1):
         t0 = time.perf_counter()
-        state, metrics = update(state, w, pen, keys[u - 1])
+        state, metrics = update(state, params, keys[u - 1])
         jax.block_until_ready(metrics)
         times.append(time.perf_counter() - t0)
         print(f"update {u}: {times[-1]:.3f} s")

@@ -6,8 +6,9 @@
    (a person of human proportions with sensor-like noise, written in the native format); the
    recording is segmented and recognised, and compared with the demonstrator's ground truth.
 3. A small w_S sweep (configs/quick.yaml) learns the walk biased by the demonstrated walk, and the
-   report draws the paper's Figs. 11-14 and report.md.
-4. Everything is logged to a rerun recording (.rrd) to look at with `rerun out/demo/demo.rrd`.
+   report draws the paper's Figs. 11-14, the summary figure and report.md.
+4. Videos (MP4 + a PNG strip of key frames) of the stock walk and of the best learned walk.
+5. Everything is logged to a rerun recording (.rrd) to look at with `rerun out/demo/demo.rrd`.
 Outputs go to out/demo/; running it again resumes the training run instead of starting over.
 """
 
@@ -27,7 +28,7 @@ cli._quiet_imports()
 
 import numpy as np  # noqa: E402
 
-from mjx_imitation import demonstrator, mocap, playback, plots, segmentation, train  # noqa: E402
+from mjx_imitation import demonstrator, mocap, playback, plots, report, segmentation, train  # noqa: E402
 
 OUT = ROOT / "out" / "demo"
 
@@ -77,7 +78,27 @@ def segment_demonstration() -> Path:
 def learn() -> Path:
     run = OUT / "run"
     train.train(ROOT / "configs" / "quick.yaml", run, resume=True)
+    report.write_report(run)
     return run
+
+
+def render_walks(run: Path) -> list[Path]:
+    """The stock walk and the best learned walk (the one `export` would write) as MP4 + PNG."""
+    try:
+        from mjx_imitation import render
+    except ImportError as err:  # the render extra is optional: say why and carry on
+        print(f"  videos skipped: {err}")
+        return []
+    written = []
+    for source, name, kwargs in [("walk", "stock_walk.mp4", {}), (run, "learned_walk.mp4", {})]:
+        try:
+            src, result = render.render(source, OUT / name, **kwargs)
+        except Exception as err:  # no GL library: the message says what to install
+            print(f"  {name} skipped: {err}")
+            continue
+        written += [OUT / name, (OUT / name).with_suffix(".png")]
+        print(f"  {OUT / name} ({src.label})")
+    return written
 
 
 def log_rerun(recording: Path, run: Path) -> Path | None:
@@ -103,12 +124,15 @@ def main() -> int:
     t0 = _step("3. Learning to walk biased by the demonstration: a small w_S sweep (configs/quick.yaml)")
     run = learn()
     print(f"  ({time.perf_counter() - t0:.0f} s)")
-    t0 = _step("4. A rerun recording of the demonstration, its segmentation and the learned walks")
+    t0 = _step("4. Videos of the stock walk and of the best learned walk (MuJoCo's offscreen renderer)")
+    videos = render_walks(run)
+    print(f"  ({time.perf_counter() - t0:.0f} s)")
+    t0 = _step("5. A rerun recording of the demonstration, its segmentation and the learned walks")
     rrd = log_rerun(recording, run)
     print(f"  ({time.perf_counter() - t0:.0f} s)")
     print("\n== Where to look")
     for p in [OUT / "play.json", OUT / "segmentation.json", OUT / "segmentation.png",
-              run / "report.md", *sorted(run.glob("fig*.png")), run / "metrics.json"]:
+              run / "report.md", *sorted(run.glob("fig*.png")), run / "metrics.json", *videos]:
         print(f"  {p}")
     if rrd:
         print(f"  {rrd}   (open with: .venv/bin/rerun {rrd})")

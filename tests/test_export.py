@@ -23,6 +23,7 @@ import pytest
 
 from mjx_imitation import config as config_lib
 from mjx_imitation import export, playback, robot, rollout, sweep, train, viapoints
+from mjx_imitation.cli import export as export_cli
 from mjx_imitation.errors import ConfigError, InputFileError, MjxImitationError
 
 NAMES = list(robot.JOINT_NAMES)
@@ -101,7 +102,7 @@ def _checkpoint_set(layout, theta) -> viapoints.ViaPointSet:
 
 def _parser():
     parser = argparse.ArgumentParser(prog="mjx-imitation")
-    export.add_parser(parser.add_subparsers(dest="command", required=True))
+    export_cli.add_parser(parser.add_subparsers(dest="command", required=True))
     return parser
 
 
@@ -486,7 +487,7 @@ def test_bad_time_unit_or_metadata(tmp_path, line, message):
 
 def test_help_text():
     parser = argparse.ArgumentParser(prog="mjx-imitation")
-    text = export.add_parser(parser.add_subparsers()).format_help()
+    text = export_cli.add_parser(parser.add_subparsers()).format_help()
     for option in ("DIR|CHECKPOINT", "--run", "--format", "--out", "--servo-map", "--check-step-ms"):
         assert option in text
 
@@ -498,7 +499,7 @@ def _cli_has_export() -> bool:
     return "export" in sub.choices
 
 
-@pytest.mark.skipif(not _cli_has_export(), reason="cli.py does not register export.add_parser yet")
+@pytest.mark.skipif(not _cli_has_export(), reason="the cli does not register export yet")
 def test_cli_export_and_play(run_dir, tmp_path):
     out = tmp_path / "walk.json"
     cmd = [sys.executable, "-m", "mjx_imitation.cli"]

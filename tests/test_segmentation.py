@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 
 from mjx_imitation import cli, demonstrator as dm, mocap, segmentation as sg, similarity as sim
+from mjx_imitation import segmentation_core as core
 from mjx_imitation.errors import RecordingTooShortError
 from mjx_imitation.mocap.recording import Recording
 
@@ -61,11 +62,11 @@ def test_activity_mismatch_compares_the_pattern_up_to_a_scale():
     floor = 0.05
     robot = jnp.asarray([0.15, 0.05, 0.25])  # activity above the floor: 0.1, 0, 0.2
     human = floor + 3.0 * (robot - floor)  # the same links moving three times as much
-    assert float(sg._activity_mismatch(human, robot, floor, (1.0, 2.0, 3.0))) == pytest.approx(0.0, abs=1e-6)
-    assert float(sg._activity_mismatch(human, robot, floor, (1.0,))) == pytest.approx((0.2 + 0.4) / 3)
+    assert float(core._activity_mismatch(human, robot, floor, (1.0, 2.0, 3.0))) == pytest.approx(0.0, abs=1e-6)
+    assert float(core._activity_mismatch(human, robot, floor, (1.0,))) == pytest.approx((0.2 + 0.4) / 3)
     # a different pattern stays apart at every scale
     other = jnp.asarray([0.05, 0.45, 0.05])
-    assert float(sg._activity_mismatch(other, robot, floor, (1.0, 2.0, 3.0))) > 0.1
+    assert float(core._activity_mismatch(other, robot, floor, (1.0, 2.0, 3.0))) > 0.1
 
 
 def _held(rep, name, frac, n=90, seed=0):
@@ -143,8 +144,8 @@ def test_bank_matches_similarity_functions(rep):
     demo = dm.demonstrate([dm.Segment("walk", 4.0)], seed=0)
     phi = np.asarray(jax.vmap(lambda j: __import__("mjx_imitation").skeleton.link_postures(j))(
         jnp.asarray(demo.joints[: cfg.window_frames], jnp.float32)))
-    bank_p, bank_a = sg._banks(rep, cfg, cfg.window_frames)
-    speeds = sg._period_speeds(cfg)
+    bank_p, bank_a = core._banks(rep, cfg, cfg.window_frames)
+    speeds = core._period_speeds(cfg)
     j = rep.cyc_index.index(rep.names.index("walk"))
     big_p = float(rep.cyc_period_s[j])
     g = 9

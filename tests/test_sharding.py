@@ -1,26 +1,34 @@
-"""The sweep sharded over several devices (mjx_imitation.devices): same results as one device.
+"""The sweep on several devices (mjx_imitation.devices): bitwise the results of one device.
+
+The runs go in chunks of a fixed size C (devices.chunk_size, a function of the run count only)
+through one compiled vmap-of-C program, one chunk after another on one device, n at a time on n
+devices; so every run meets the same kernels whatever the device count, and metrics.json must be
+the same bit for bit (issue 13: before chunking, 4 devices against 1 differed in 187 of 633 values
+beyond 1e-3 on the quick config, the runs having diverged on last-bit differences).
 
 The sharded cases need several devices, and JAX reads
 ``XLA_FLAGS=--xla_force_host_platform_device_count=4`` only when it starts, while the other test
 files of this pytest process use one CPU device. So one SUBPROCESS (``_CHILD`` below) runs every
 sharded case with 4 fake CPU devices and writes what it saw to a JSON file that the tests here
-check. To keep compilation (40-120 s per distinct MJX program on 2 cores) small, the child compiles
-exactly three programs, one per device set, and reuses them (train.compiled_update memoises):
+check. Compilation (30-120 s per distinct MJX program on 2 cores) dominates, so the child compiles
+one program per device set (the runs of the fit and of the learning phase share it: same M, same
+chunk shape) and reuses it (one train.Programs):
 
-- devices=1: the reference (the unsharded path, plain jax.jit), 4 runs;
-- devices=4: 4 runs over 4 devices (even);
-- devices=3: 4 runs padded to 6 over 3 devices (uneven: 2 dummy copies, dropped);
+- devices=1: the reference (one device, no mesh);
+- devices=4: 8 runs, 2 rounds of 4 chunks;
+- devices=3: 8 runs padded to 9 (3 rounds; the fit's 2 runs padded to 3);
 - devices=4 interrupted after the first update, resumed with devices=3 (no new program);
 - devices=8 and devices=5 with 4 visible: ConfigError naming the key, before any compilation (and
-  before the run directory is made), also through ``mjx-imitation train --devices 8``.
+  before the run directory is made), also through ``mjx-imitation train --devices 8``;
+- devices.chunked_runs on a cheap batched function with C = 3 (chunks of several runs, padding).
 
 Several hosts are stood in for by two processes on this machine (2 fake CPU devices each, joined
 by jax.distributed.initialize() through JAX_COORDINATOR_ADDRESS / JAX_NUM_PROCESSES /
 JAX_PROCESS_ID, CPU collectives over gloo) running the same launch with devices=all: one more
 compilation, in both processes at once.
 
-The tiny config: configs/quick.yaml with 2 weights x 2 runs, no baseline, M = 2, 2 updates,
-1 walking step.
+The config: configs/quick.yaml (3 w_S and the baseline, 2 runs each: R = 8, M = 6) with 3 learning
+updates, 2 walking steps and the baseline's fit at M = 6 (so fit and learning share the program).
 """
 
 from __future__ import annotations
@@ -38,58 +46,81 @@ from mjx_imitation import devices
 from mjx_imitation.errors import ConfigError
 
 FAKE_DEVICES = 4
-TINY = [
-    "sweep.w_s=[0.0,1.0]", "sweep.runs_per_weight=2", "sweep.baseline=false",
-    "learning.num_policies=2", "learning.num_updates=2", "trial.walking_steps=1",
-]
+QUICK = ["learning.num_updates=3", "trial.walking_steps=2", "sweep.baseline_fit_policies=6"]
 
 _CHILD = r'''
 import json, sys, time
 from pathlib import Path
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 
-from mjx_imitation import cli, devices, train
+from mjx_imitation import cli, devices, rundir, train
 from mjx_imitation.errors import ConfigError
 
-out_root, quick, tiny = Path(sys.argv[1]), sys.argv[2], json.loads(sys.argv[3])
+out_root, quick, overrides = Path(sys.argv[1]), sys.argv[2], json.loads(sys.argv[3])
 report = {"visible": len(jax.devices()), "all": len(devices.select("all")), "errors": {}, "runs": {}}
+programs = train.Programs()
+quiet = lambda m: None
 
 for n in (8, 5):  # more than visible: an error naming the key, before anything is built
     run = out_root / f"too_many_{n}"
     t0 = time.perf_counter()
     try:
-        train.train(quick, run, overrides=tiny + [f"devices={n}"], write_report=False)
+        train.train(quick, run, overrides=overrides + [f"devices={n}"], log=quiet, programs=programs)
         report["errors"][n] = None
     except ConfigError as err:
         report["errors"][n] = {"message": str(err), "seconds": time.perf_counter() - t0,
-                               "dir_made": run.exists(), "programs": len(train._UPDATES)}
+                               "dir_made": run.exists(), "programs": len(programs)}
 code = cli.main(["train", quick, "--out", str(out_root / "cli_8"), "--devices", "8"]
-                + sum((["--set", s] for s in tiny), []))
+                + sum((["--set", s] for s in overrides), []))
 report["cli_exit"] = code
 report["cli_dir_made"] = (out_root / "cli_8").exists()
 
+# chunked_runs itself, chunks of C = 3 runs (R = 7, chunks = 3): a batched function with a matrix
+# product and reductions over the non-run axes, whose bits could depend on the batch it is compiled for.
+w = np.random.default_rng(0).standard_normal((16, 16)).astype(np.float32)
+def fn(x, k):
+    y = jnp.tanh(x @ w) * jax.random.uniform(k, x.shape)
+    return {"y": y, "s": jnp.sum(y * y, axis=(1, 2)), "n": jnp.sum(y > 0, axis=(1, 2))}
+x = np.random.default_rng(1).standard_normal((7, 5, 16)).astype(np.float32)
+keys = np.asarray(jax.vmap(lambda r: jax.random.fold_in(jax.random.PRNGKey(0), r))(jnp.arange(7)))
+calls = {}
+for n in (1, 2, 3, 4):
+    call = devices.chunked_runs(jax.vmap(fn), devices.placement_for(n), chunks=3)
+    calls[n] = {k: np.asarray(v) for k, v in call(x, keys).items()}
+# the chunks alone: runs 0-2, 3-5, and run 6 with two copies of itself (the padding)
+chunks = [(x[0:3], keys[0:3]), (x[3:6], keys[3:6]), (np.repeat(x[6:], 3, 0), np.repeat(keys[6:], 3, 0))]
+by_chunk = [{k: np.asarray(v) for k, v in jax.jit(jax.vmap(fn))(*c).items()} for c in chunks]
+report["chunked"] = {
+    "shapes": {n: {k: list(v.shape) for k, v in c.items()} for n, c in calls.items()},
+    "equal_to_one_device": {n: all(np.array_equal(c[k], calls[1][k]) for k in c) for n, c in calls.items()},
+    "equal_to_chunk_calls": all(np.array_equal(calls[1][k], np.concatenate([b[k] for b in by_chunk])[:7])
+                                for k in calls[1]),
+}
+
 
 def record(name, run, seconds):
-    metrics = json.loads((run / "metrics.json").read_text())
-    _, _, _, state = train.load_run(run)
+    restored = rundir.restore(run)
     report["runs"][name] = {
-        "seconds": seconds, "per_run": metrics["per_run"], "devices": metrics["timing"]["devices"],
-        "completed_updates": metrics["completed_updates"],
-        "theta": np.asarray(state["theta"]).tolist(),
-        "cumulative_falls": np.asarray(state["cumulative_falls"]).tolist(),
-        "metrics": {k: np.asarray(v).tolist() for k, v in state["metrics"].items()},
+        "seconds": seconds, "metrics_json": json.loads((run / "metrics.json").read_text()),
+        "state": {k: (np.asarray(v).tolist() if not isinstance(v, dict) else
+                      {f: np.asarray(a).tolist() for f, a in v.items()})
+                  for k, v in restored.state.items()},
+        "state_bits": {k: (np.asarray(v).tobytes().hex() if not isinstance(v, dict) else
+                           {f: np.asarray(a).tobytes().hex() for f, a in v.items()})
+                       for k, v in restored.state.items()},
     }
 
 
 for n in (1, 4, 3):
     run = out_root / f"devices_{n}"
     t0 = time.perf_counter()
-    train.train(quick, run, overrides=tiny + [f"devices={n}"], write_report=False, log=lambda m: None)
+    train.train(quick, run, overrides=overrides + [f"devices={n}"], log=quiet, programs=programs)
     record(f"devices={n}", run, time.perf_counter() - t0)
     print(f"devices={n}: {time.perf_counter() - t0:.1f} s", file=sys.stderr, flush=True)
-report["programs_before_resume"] = len(train._UPDATES)
+report["programs_before_resume"] = len(programs)
 
 
 def stop_after_first(info):
@@ -100,13 +131,13 @@ def stop_after_first(info):
 run = out_root / "resumed"
 t0 = time.perf_counter()
 try:
-    train.train(quick, run, overrides=tiny + ["devices=4"], write_report=False, log=lambda m: None,
-                progress_fn=stop_after_first)
+    train.train(quick, run, overrides=overrides + ["devices=4"], log=quiet, progress_fn=stop_after_first,
+                programs=programs)
 except KeyboardInterrupt:
     pass
-train.train(quick, run, overrides=tiny + ["devices=3"], resume=True, write_report=False, log=lambda m: None)
+train.train(quick, run, overrides=overrides + ["devices=3"], resume=True, log=quiet, programs=programs)
 record("devices=4 then resumed with devices=3", run, time.perf_counter() - t0)
-report["programs"] = len(train._UPDATES)
+report["programs"] = len(programs)
 (out_root / "report.json").write_text(json.dumps(report))
 '''
 
@@ -115,7 +146,7 @@ _PROCESS = r'''
 import sys, json
 from mjx_imitation import train
 
-m = train.train(sys.argv[2], sys.argv[1], overrides=json.loads(sys.argv[3]), write_report=False)
+m = train.train(sys.argv[2], sys.argv[1], overrides=json.loads(sys.argv[3]), log=lambda m: None)
 print("DEVICES", m["timing"]["devices"])
 '''
 
@@ -130,71 +161,86 @@ def _child_env(device_count: int) -> dict:
     return env
 
 
+def _quick() -> str:
+    return str(PROJECT_ROOT / "configs" / "quick.yaml")
+
+
 @pytest.fixture(scope="module")
 def child(tmp_path_factory):
     """Run every sharded case in one subprocess with 4 fake CPU devices; returns its report."""
     root = tmp_path_factory.mktemp("sharding")
-    env = _child_env(FAKE_DEVICES)
     proc = subprocess.run(
-        [sys.executable, "-c", _CHILD, str(root), str(PROJECT_ROOT / "configs" / "quick.yaml"), json.dumps(TINY)],
-        env=env, cwd=str(root), capture_output=True, text=True, timeout=900,
+        [sys.executable, "-c", _CHILD, str(root), _quick(), json.dumps(QUICK)],
+        env=_child_env(FAKE_DEVICES), cwd=str(root), capture_output=True, text=True, timeout=900,
     )
     if proc.returncode != 0:
         pytest.fail(f"the 4-device subprocess failed (exit {proc.returncode}):\n{proc.stderr[-6000:]}")
     return json.loads((root / "report.json").read_text())
 
 
-# Each run's M + 1 trials and every reduction over them stay on one device (no cross-device
-# reduction), but each device's program is compiled for R / n runs instead of R, and XLA may pick
-# other kernels (batched matrix products, fused reductions) for another batch size: float32 values
-# may differ in the last bits, exactly as they do on ONE device between a sweep of 4 runs and one of
-# 1 run (measured here: up to 8e-7 in E_L after one update). Counts (falls) must be equal.
-ATOL = 1e-5
-COUNTS = ("fell", "trials_falls", "cumulative_falls")
+# What metrics.json holds of the results (the rest is config, run list, timing): all bitwise equal.
+RESULT_KEYS = ("completed_updates", "per_run", "final", "viapoints", "baseline_fit")
 
 
-def _assert_same_run(got: dict, ref: dict):
-    assert got["completed_updates"] == ref["completed_updates"] == 2
-    for source in ("per_run", "metrics"):  # metrics.json (rounded to 6 decimals) and the checkpoint
-        for field, values in ref[source].items():
-            a, b = np.asarray(got[source][field], float), np.asarray(values, float)
-            if field in COUNTS:
-                np.testing.assert_array_equal(a, b, err_msg=f"{source}.{field}")
-            else:
-                np.testing.assert_allclose(a, b, rtol=0, atol=ATOL, err_msg=f"{source}.{field}")
-    np.testing.assert_allclose(np.asarray(got["theta"]), np.asarray(ref["theta"]), rtol=0, atol=ATOL)
-    np.testing.assert_array_equal(got["cumulative_falls"], ref["cumulative_falls"])
+def _assert_bitwise_same_run(got: dict, ref: dict):
+    assert got["metrics_json"]["completed_updates"] == ref["metrics_json"]["num_updates"]
+    assert ref["metrics_json"]["final"] is not None
+    for key in RESULT_KEYS:
+        assert got["metrics_json"][key] == ref["metrics_json"][key], f"metrics.json {key} differs"
+    # The checkpoint's unrounded float32 arrays: the same bytes.
+    assert got["state_bits"] == ref["state_bits"]
 
 
-def _max_difference(got: dict, ref: dict) -> float:
-    diffs = [np.max(np.abs(np.asarray(got["metrics"][f], float) - np.asarray(v, float)))
-             for f, v in ref["metrics"].items()]
-    return float(max(diffs + [np.max(np.abs(np.asarray(got["theta"]) - np.asarray(ref["theta"])))]))
+def _count_metrics_values(doc: dict) -> int:
+    def leaves(x):
+        if isinstance(x, dict):
+            return sum(leaves(v) for v in x.values())
+        if isinstance(x, list):
+            return sum(leaves(v) for v in x)
+        return 1
+    return sum(leaves(doc[k]) for k in ("per_run", "final", "viapoints"))
 
 
 def test_child_sees_fake_devices(child):
     assert child["visible"] == FAKE_DEVICES and child["all"] == FAKE_DEVICES
-    assert child["runs"]["devices=1"]["devices"] == "1 x cpu:cpu"
-    assert child["runs"]["devices=4"]["devices"] == "4 x cpu:cpu"
-    assert child["runs"]["devices=3"]["devices"] == "3 x cpu:cpu"
+    assert child["runs"]["devices=1"]["metrics_json"]["timing"]["devices"] == "1 x cpu:cpu"
+    assert child["runs"]["devices=4"]["metrics_json"]["timing"]["devices"] == "4 x cpu:cpu"
+    assert child["runs"]["devices=3"]["metrics_json"]["timing"]["devices"] == "3 x cpu:cpu"
+    assert child["programs_before_resume"] == 3  # one per device set: fit and learning share it
     assert child["programs"] == child["programs_before_resume"]  # the resumed launches built nothing new
 
 
-def test_four_devices_match_one(child):
-    _assert_same_run(child["runs"]["devices=4"], child["runs"]["devices=1"])
-    print("devices=4: largest difference from devices=1:",
-          _max_difference(child["runs"]["devices=4"], child["runs"]["devices=1"]))
+def test_reference_learns_and_falls_are_counted(child):
+    """The reference is a real sweep (8 runs, the fit, 3 updates, the final trial), not a degenerate one."""
+    doc = child["runs"]["devices=1"]["metrics_json"]
+    assert len(doc["runs"]) == 8 and doc["baseline_fit"]["completed_updates"] == 2
+    theta = np.asarray(child["runs"]["devices=1"]["state"]["theta"])
+    history = np.asarray(child["runs"]["devices=1"]["state"]["theta_history"])
+    assert np.all(np.any(theta != history[0], axis=1))  # every run has moved
+    print("values compared in metrics.json:", _count_metrics_values(doc))
 
 
-def test_uneven_split_pads_and_matches_one(child):
-    # 4 runs over 3 devices: padded to 6 with copies of the last run, the copies dropped.
-    _assert_same_run(child["runs"]["devices=3"], child["runs"]["devices=1"])
-    print("devices=3: largest difference from devices=1:",
-          _max_difference(child["runs"]["devices=3"], child["runs"]["devices=1"]))
+def test_four_devices_match_one_bitwise(child):
+    _assert_bitwise_same_run(child["runs"]["devices=4"], child["runs"]["devices=1"])
 
 
-def test_resume_on_other_devices_matches_one(child):
-    _assert_same_run(child["runs"]["devices=4 then resumed with devices=3"], child["runs"]["devices=1"])
+def test_uneven_split_pads_and_matches_one_bitwise(child):
+    # 8 runs over 3 devices: padded to 9 with a copy of the last run, the copy dropped.
+    _assert_bitwise_same_run(child["runs"]["devices=3"], child["runs"]["devices=1"])
+
+
+def test_resume_on_other_devices_matches_one_bitwise(child):
+    _assert_bitwise_same_run(child["runs"]["devices=4 then resumed with devices=3"], child["runs"]["devices=1"])
+
+
+def test_chunks_of_several_runs(child):
+    """R = 7 in chunks of 3 on 1-4 devices: the shapes of R runs, bitwise the one-device result, and
+    every chunk bitwise what the vmap-of-3 program gives for it called alone."""
+    got = child["chunked"]
+    for n in ("1", "2", "3", "4"):
+        assert got["shapes"][n] == {"y": [7, 5, 16], "s": [7], "n": [7]}
+        assert got["equal_to_one_device"][n], f"{n} devices"
+    assert got["equal_to_chunk_calls"]
 
 
 def test_too_many_devices_is_a_config_error_before_compiling(child):
@@ -203,12 +249,12 @@ def test_too_many_devices_is_a_config_error_before_compiling(child):
         assert err is not None, f"devices={n} with {FAKE_DEVICES} visible did not raise"
         assert err["message"].startswith(f"devices: {n} requested but only {FAKE_DEVICES} visible")
         assert not err["dir_made"] and err["programs"] == 0
-        assert err["seconds"] < 30  # no MJX compilation (40-120 s here) happened
+        assert err["seconds"] < 30  # no MJX compilation (30-120 s here) happened
     assert child["cli_exit"] == 2 and not child["cli_dir_made"]
 
 
-def test_two_processes_match_one(child, tmp_path):
-    """jax.distributed over 2 processes x 2 devices = 4 devices, each process holding 2 runs."""
+def test_two_processes_match_one_bitwise(child, tmp_path):
+    """jax.distributed over 2 processes x 2 devices = 4 devices, each process holding 2 of them."""
     import socket
 
     with socket.socket() as sock:
@@ -220,8 +266,7 @@ def test_two_processes_match_one(child, tmp_path):
         env = _child_env(2)
         env.update(JAX_COORDINATOR_ADDRESS=f"localhost:{port}", JAX_NUM_PROCESSES="2", JAX_PROCESS_ID=str(pid))
         procs.append(subprocess.Popen(
-            [sys.executable, "-c", _PROCESS, str(run), str(PROJECT_ROOT / "configs" / "quick.yaml"),
-             json.dumps(TINY + ["devices=all"])],
+            [sys.executable, "-c", _PROCESS, str(run), _quick(), json.dumps(QUICK + ["devices=all"])],
             env=env, cwd=str(tmp_path), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True))
     outputs = []
     try:
@@ -234,22 +279,19 @@ def test_two_processes_match_one(child, tmp_path):
     for pid, (proc, (out, err)) in enumerate(zip(procs, outputs)):
         assert proc.returncode == 0, f"process {pid} failed (exit {proc.returncode}):\n{err[-4000:]}"
         assert "DEVICES 4 x cpu:cpu over 2 processes" in out
-    from mjx_imitation import train
+    from mjx_imitation import rundir
 
-    metrics = json.loads((run / "metrics.json").read_text())
-    _, _, _, state = train.load_run(run)
-    got = {"completed_updates": metrics["completed_updates"], "per_run": metrics["per_run"],
-           "theta": np.asarray(state["theta"]).tolist(),
-           "cumulative_falls": np.asarray(state["cumulative_falls"]).tolist(),
-           "metrics": {k: np.asarray(v).tolist() for k, v in state["metrics"].items()}}
-    _assert_same_run(got, child["runs"]["devices=1"])
-    print("2 processes x 2 devices: largest difference from devices=1:",
-          _max_difference(got, child["runs"]["devices=1"]))
+    restored = rundir.restore(run)
+    got = {"metrics_json": json.loads((run / "metrics.json").read_text()),
+           "state_bits": {k: (np.asarray(v).tobytes().hex() if not isinstance(v, dict) else
+                              {f: np.asarray(a).tobytes().hex() for f, a in v.items()})
+                          for k, v in restored.state.items()}}
+    _assert_bitwise_same_run(got, child["runs"]["devices=1"])
 
 
 # In this process (one CPU device): the device selection rules, no compilation.
 
-def test_one_device_keeps_the_unsharded_path():
+def test_one_device_has_no_mesh():
     assert devices.placement_for(1) is None
     assert devices.placement_for("all") is None  # one visible device
     assert devices.describe(None).startswith("1 x ")
@@ -267,9 +309,23 @@ def test_bad_device_settings(bad):
         devices.select(bad)
 
 
+def test_chunk_size_depends_on_the_runs_only():
+    assert devices.CHUNKS == 8
+    assert [devices.chunk_size(r) for r in (1, 2, 5, 8, 9, 60)] == [1, 1, 1, 1, 2, 8]
+    assert [devices.chunk_size(r, chunks=3) for r in (1, 3, 4, 7)] == [1, 1, 2, 3]
+
+
 def test_padding_rule():
     p = devices.Placement(tuple(devices.select(1)) * 3, mesh=None)  # arithmetic only, no mesh
     assert [p.padded(r) for r in (1, 2, 3, 4, 5, 60)] == [3, 3, 3, 6, 6, 60]
+    # whole rounds of chunk x devices: the paper's 60 runs (C = 8) on 3 devices: 3 rounds of 24
+    assert [p.padded(r, chunk=8) for r in (1, 24, 25, 60)] == [24, 24, 48, 72]
+
+
+def test_chunked_runs_rejects_inputs_of_different_run_counts():
+    call = devices.chunked_runs(lambda a, b: a + b)
+    with pytest.raises(ValueError, match=r"disagree on the number of runs: \[2, 3\]"):
+        call(np.zeros(2), np.zeros(3))
 
 
 @pytest.mark.parametrize(

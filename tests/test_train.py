@@ -1,7 +1,8 @@
 """Training launches: config errors before compiling, a tiny sweep, determinism and resume.
 
 One tiny program (2 runs, M = 3, 1 walking step, no baseline) is compiled once and shared by every
-launch in this file (train.compiled_update memoises it).
+launch in this file (one train.Programs for the module). The exported final via-points are played
+again by ``play`` and must give what the run's ``final`` trial states (measured = exported).
 """
 
 import json
@@ -10,7 +11,7 @@ import numpy as np
 import pytest
 
 from conftest import PROJECT_ROOT
-from mjx_imitation import config, train
+from mjx_imitation import config, export, playback, rundir, train
 from mjx_imitation.errors import ConfigError
 
 TINY = [
@@ -18,6 +19,7 @@ TINY = [
     "learning.num_policies=3", "learning.num_updates=3", "trial.walking_steps=1", "checkpoint_every=1",
 ]
 QUICK = PROJECT_ROOT / "configs" / "quick.yaml"
+PROGRAMS = train.Programs()
 
 
 @pytest.mark.parametrize(
@@ -28,7 +30,7 @@ QUICK = PROJECT_ROOT / "configs" / "quick.yaml"
         ("learning.num_policies=many", "learning.num_policies: expected an integer, got 'many'"),
         ("sweep.w_s=[0.0, 1.5]", "sweep.w_s[1]: w_S must be a number in [0, 1], got 1.5"),
         ("learning.epsilon_deg=0", "learning.epsilon_deg: epsilon must be > 0, got 0.0"),
-        ("learning.step_rule=fast", "learning.step_rule: expected 'paper' or 'normalised'"),
+        ("learning.step_rule=fast", "learning.step_rule: expected one of 'paper', 'kohl_stone'"),
         ("learning.joints=[left_toe]", "learning.joints[0]: unknown joint 'left_toe'"),
         ("physics.timestep=0.5", "physics.timestep must be in"),
         ("devices=0", "devices: expected a number >= 1 or 'all'"),
@@ -67,7 +69,7 @@ def test_overrides_parse_yaml_values():
 @pytest.fixture(scope="module")
 def uninterrupted(tmp_path_factory):
     out = tmp_path_factory.mktemp("train") / "a"
-    metrics = train.train(QUICK, out, overrides=TINY, write_report=False, log=lambda m: None)
+    metrics = train.train(QUICK, out, overrides=TINY, programs=PROGRAMS, log=lambda m: None)
     return out, metrics
 
 
@@ -96,17 +98,19 @@ def test_same_seed_same_result_and_resume_after_a_kill(uninterrupted, tmp_path):
             raise KeyboardInterrupt
 
     with pytest.raises(KeyboardInterrupt):
-        train.train(QUICK, out, overrides=TINY, write_report=False, log=lambda m: None, progress_fn=kill_after_two)
+        train.train(QUICK, out, overrides=TINY, programs=PROGRAMS, log=lambda m: None, progress_fn=kill_after_two)
     partial = json.loads((out / "metrics.json").read_text())
     assert partial["completed_updates"] == 2
     with pytest.raises(ConfigError, match="already holds a run"):
-        train.train(QUICK, out, overrides=TINY, write_report=False, log=lambda m: None)
+        train.train(QUICK, out, overrides=TINY, programs=PROGRAMS, log=lambda m: None)
     with pytest.raises(ConfigError, match=r"config differs from the stored one at: learning.eta_deg"):
-        train.train(QUICK, out, overrides=TINY + ["learning.eta_deg=9"], resume=True, log=lambda m: None)
-    resumed = train.train(QUICK, out, overrides=TINY, resume=True, write_report=False, log=lambda m: None)
+        train.train(QUICK, out, overrides=TINY + ["learning.eta_deg=9"], resume=True, programs=PROGRAMS, log=lambda m: None)
+    resumed = train.train(QUICK, out, overrides=TINY, resume=True, programs=PROGRAMS, log=lambda m: None)
     for field in reference["per_run"]:
         np.testing.assert_array_equal(np.asarray(resumed["per_run"][field]),
                                       np.asarray(reference["per_run"][field]), err_msg=field)
+    assert resumed["final"] == reference["final"]
+    assert resumed["viapoints"] == reference["viapoints"]
 
 
 def test_load_run_restores_the_latest_checkpoint(uninterrupted):
@@ -114,3 +118,41 @@ def test_load_run_restores_the_latest_checkpoint(uninterrupted):
     cfg, layout, runs, state = train.load_run(out)
     assert int(state["step"]) == 3 and state["theta"].shape == (runs.count, layout.size)
     assert np.all(state["theta"] >= layout.lower - 1e-6) and np.all(state["theta"] <= layout.upper + 1e-6)
+
+
+def test_final_trial_and_learning_diagnostics(uninterrupted):
+    out, metrics = uninterrupted
+    doc = rundir.read_metrics(out)
+    final = doc["final"]
+    assert final["update"] == 3 and final["checkpoint_step"] == 3
+    for field in rundir.trial_fields():
+        assert len(final["per_run"][field]) == 2, field
+    per_run = doc["per_run"]
+    P = len(doc["parameters"])
+    moved = np.asarray(per_run["moved_up"]) + np.asarray(per_run["moved_down"]) + np.asarray(per_run["stayed"])
+    np.testing.assert_array_equal(moved, np.full((2, 3), P))
+    assert np.all((np.asarray(per_run["trials_fall_fraction"]) >= 0) & (np.asarray(per_run["trials_fall_fraction"]) <= 1))
+    # via-points kept at update 0, every checkpoint and the end; update 0 is the stock walk
+    assert doc["viapoints"]["updates"] == [0, 1, 2, 3]
+    theta = np.asarray(doc["viapoints"]["theta_deg"])
+    assert theta.shape == (4, 2, P)
+    run = rundir.restore(out)
+    np.testing.assert_allclose(theta[0], np.degrees(np.tile(run.setup.layout.theta0(), (2, 1))), atol=1e-3)
+    np.testing.assert_allclose(theta[-1], np.degrees(run.state["theta"]), atol=1e-3)
+
+
+@pytest.mark.parametrize("engine,tolerance_m", [("mjx", 1e-3), ("mujoco", 5e-3)])
+def test_exported_walk_plays_as_measured(uninterrupted, tmp_path, engine, tolerance_m):
+    """What is exported is what was measured: play the exported file and get the final trial's
+    distance and fall (MJX to the millimetre; MuJoCo C, a different integrator implementation,
+    within 5 mm over the trial)."""
+    out, _ = uninterrupted
+    doc = rundir.read_metrics(out)
+    for index, selector in enumerate(["w_S=0.0,seed=0", "w_S=1.0,seed=0"]):
+        path = tmp_path / f"run{index}.json"
+        summary = export.export(out, path, run=selector)
+        assert summary["update"] == doc["final"]["update"] and summary["metrics_source"] == "metrics.json final"
+        assert summary["distance_m"] == pytest.approx(doc["final"]["per_run"]["distance"][index], abs=1e-6)
+        played = playback.play(path, steps=1, engine=engine)
+        assert played["distance_m"] == pytest.approx(doc["final"]["per_run"]["distance"][index], abs=tolerance_m)
+        assert played["fell"] == bool(doc["final"]["per_run"]["fell"][index])

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import ast
+import dataclasses
 import json
 import sys
 from pathlib import Path
@@ -21,6 +22,7 @@ pytest.importorskip("rerun")
 from mjx_imitation import demonstrator as dm  # noqa: E402
 from mjx_imitation import mocap, playback, robot, skeleton, viz  # noqa: E402
 from mjx_imitation import segmentation as sg  # noqa: E402
+from mjx_imitation.cli import view as view_cli  # noqa: E402
 from mjx_imitation.errors import ConfigError, InputFileError, MjxImitationError  # noqa: E402
 
 PROJECT_ROOT = Path(__file__).resolve().parents[1]
@@ -71,7 +73,7 @@ def read_component(rrd, entity: str, component: str) -> list:
 def view_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="mjx-imitation")
     sub = parser.add_subparsers(dest="command", required=True)
-    viz.add_parser(sub)
+    view_cli.add_parser(sub)
     return parser
 
 
@@ -98,55 +100,41 @@ def recording_rrd(tmp_path_factory, demo_file, demo_seg):
 
 @pytest.fixture(scope="module")
 def run_dir(tmp_path_factory):
-    """A run directory without training: config.yaml, a checkpoint of the initial state, and a
-    synthetic metrics.json (3 updates) whose best run per group is known."""
+    """A finished run directory without training, made through rundir as the trainer makes it:
+    config.yaml, the checkpoint of the final learning update (every run its own via-points) and
+    metrics.json (schema 2, 3 updates, made-up numbers) whose best run per group is known."""
     from mjx_imitation import config as config_lib
-    from mjx_imitation import train
+    from mjx_imitation import package_data, rundir
 
     out = tmp_path_factory.mktemp("run") / "tiny_run"
-    out.mkdir()
-    cfg = config_lib.load(PROJECT_ROOT / "configs" / "quick.yaml",
+    cfg = config_lib.load(package_data.config("quick"),
                           ["trial.walking_steps=1", "learning.num_updates=3",
                            "sweep.w_s=[0.0, 0.6, 1.0]", "sweep.runs_per_weight=2",
-                           "sweep.baseline=true"])
-    (out / "config.yaml").write_text(config_lib.dump(cfg))
-    _, layout, runs, _ = _layout_runs(cfg)
-    state = train.empty_state(cfg, runs, layout)
-    state["step"] = np.asarray(3 + cfg.sweep.baseline_fit_updates, np.int32)
-    ckpt = train.Checkpointer(out / "checkpoints")
-    ckpt.save(int(state["step"]), state)
-    ckpt.close()
-    R, U = runs.count, 3
+                           "sweep.baseline=true", "sweep.controls=[0.6]"])
+    setup = rundir.Setup.of(cfg)
+    state = rundir.empty_state(setup)
+    R, U, F = setup.runs.count, cfg.learning.num_updates, setup.fit_updates
     rng = np.random.default_rng(0)
-    per_run = {f: rng.uniform(0.0, 1.0, (R, U)).round(4).tolist() for f in train.METRIC_FIELDS}
-    per_run["fell"] = np.zeros((R, U)).tolist()
-    dist = np.array(per_run["distance"])
-    # in every group the second run walks further at the last update, but in group 0 it fell
-    for g in range(len(runs.groups())):
-        a, b = 2 * g, 2 * g + 1
-        dist[a, -1], dist[b, -1] = 0.1, 0.2
-    per_run["distance"] = dist.tolist()
-    per_run["fell"][1][-1] = 1.0
-    per_run["cumulative_falls"] = np.cumsum(np.array(per_run["fell"]), axis=1).tolist()
-    per_run["e_m"][0][1] = None  # a non-finite value written as null
-    doc = {
-        "completed_updates": U, "num_updates": U,
-        "runs": [{"index": i, "group": runs.labels[i], "w_s": float(runs.w_s[i]),
-                  "seed": int(runs.seed[i]), "baseline": bool(runs.baseline[i])} for i in range(R)],
-        "groups": runs.groups(), "fields": list(train.METRIC_FIELDS), "per_run": per_run,
-    }
-    (out / "metrics.json").write_text(json.dumps(doc))
-    return out, doc
-
-
-def _layout_runs(cfg):
-    from mjx_imitation import sweep, train
-
-    model = robot.load_model(cfg.physics)
-    walk = playback.load_motion(cfg.motion, model)
-    layout = sweep.ParameterLayout.of(walk, model, playback.listed_joints(cfg.motion),
-                                      cfg.learning.joints, cfg.learning.viapoints)
-    return model, layout, sweep.Runs.of(cfg), walk
+    for f in state["metrics"]:
+        state["metrics"][f][:] = rng.uniform(0.0, 1.0, (U, R))
+    state["metrics"]["fell"][:] = 0.0
+    state["metrics"]["cumulative_falls"][:] = np.cumsum(rng.integers(0, 3, (U, R)), axis=0)
+    state["metrics"]["e_m"][1, 0] = np.nan  # a non-finite value, written as null
+    for f in state["final"]:
+        state["final"][f][:] = rng.uniform(0.0, 1.0, R)
+    # in every group the second run has the higher final E_M, but in group 0 it is NaN (null)
+    e_m = np.tile([0.1, 0.2], R // 2).astype(np.float32)
+    e_m[1] = np.nan
+    state["final"]["e_m"][:] = e_m
+    state["final_done"] = np.asarray(1, np.int32)
+    state["theta"] += 0.002 * np.arange(R, dtype=np.float32)[:, None]
+    state["step"] = np.asarray(F + U, np.int32)
+    rd = rundir.RunDir(out)
+    rd.write_config(cfg)
+    with rd.checkpointer() as ckpt:
+        ckpt.save(int(state["step"]), state)
+    rd.write_metrics(rundir.build_metrics(setup, state, {}, {}))
+    return out, rd.read_metrics(), setup, state
 
 
 # ---------------------------------------------------------------------------------- recording
@@ -257,38 +245,58 @@ def test_simulate_poses_matches_play_mujoco():
 
 
 def test_run_learning_curves_and_best_walks(tmp_path, run_dir):
-    path, doc = run_dir
+    from mjx_imitation import report, rollout
+
+    path, doc, setup, state = run_dir
     out = tmp_path / "run.rrd"
     result = viz.save([path], out)
     info = result["inputs"][0]
     s = viz.summarize_rrd(out)
     root = info["entity"]
-    assert root == "/tiny_run"
+    assert root == "/tiny_run" and info["updates"] == 3 and info["final"] and not info["warnings"]
     groups = doc["groups"]
-    assert groups == ["w_S=0.0", "w_S=0.6", "w_S=1.0", "baseline"]
-    for metric in viz.CURVE_METRICS:
-        series = sorted(k for k in s if k.startswith(f"{root}/curves/{metric}/"))
-        assert series == sorted(f"{root}/curves/{metric}/{viz.entity_part(g)}" for g in groups)
+    assert groups == ["w_S=0.0", "w_S=0.6", "w_S=1.0", "control w_S=0.6", "baseline"]
+    for c in report.CURVES:
+        series = sorted(k for k in s if k.startswith(f"{root}/curves/{c.key}/"))
+        assert series == sorted(f"{root}/curves/{c.key}/{viz.entity_part(g)}" for g in groups)
+        # learning updates 0 .. U: the trial fields end with the final trial at u = U = 3
+        want = [0, 1, 2] if c.key == "falls_per_trial" else [0, 1, 2, 3]
         for k in series:
-            assert s[k]["rows"] == 3
             assert s[k]["timelines"] == [viz.UPDATE_TIMELINE]
-            assert s[k]["times"][viz.UPDATE_TIMELINE] == [1, 2, 3]
-    # the group mean, with a null (NaN) kept as a gap value
+            assert s[k]["times"][viz.UPDATE_TIMELINE] == want
+    # the group mean of the report's curve, the final trial last
     got = [v[0] for v in read_component(out, f"{root}/curves/distance/w_S_0.6", "Scalars:scalars")]
-    want = np.mean(np.array(doc["per_run"]["distance"])[[2, 3]], axis=0)
+    want = np.mean(np.array(doc["per_run"]["distance"])[[2, 3]], axis=0).tolist()
+    want.append(np.mean(np.array(doc["final"]["per_run"]["distance"])[[2, 3]]))
     np.testing.assert_allclose(got, want, atol=1e-9)
+    falls = [v[0] for v in read_component(out, f"{root}/curves/falls_per_trial/baseline",
+                                          "Scalars:scalars")]
+    cum = np.array(doc["per_run"]["cumulative_falls"])[[8, 9]]
+    np.testing.assert_allclose(falls, np.mean(cum / (np.arange(1, 4) * 6), axis=0), atol=1e-9)
     e_m = [v[0] for v in read_component(out, f"{root}/curves/e_m/w_S_0.0", "Scalars:scalars")]
     assert np.isfinite(e_m[1])  # run 0 null, run 1 finite: the mean over the finite one
-    # best run per group: furthest without falling at the last update
-    assert viz.best_runs(doc) == {"w_S=0.0": 0, "w_S=0.6": 3, "w_S=1.0": 5, "baseline": 7}
-    assert {g: b["run"] for g, b in info["best"].items()} == viz.best_runs(doc)
+    # best run per group: the highest final E_M (null counts as worst), as export picks
+    assert report.best_runs(doc) == {"w_S=0.0": 0, "w_S=0.6": 3, "w_S=1.0": 5,
+                                     "control w_S=0.6": 7, "baseline": 9}
+    assert {g: b["run"] for g, b in info["best"].items()} == report.best_runs(doc)
+    # each walk is the best run's final via-points, replayed by rollout.play_mujoco
     model = robot.load_model()
+    r = info["best"]["w_S=0.6"]["run"]
+    viaset = dataclasses.replace(setup.layout.base, angles=setup.layout.angles_of(state["theta"][r]))
+    spec = rollout.RolloutSpec.from_seconds(info["walk_seconds"], robot.PhysicsConfig())
+    ref = rollout.play_mujoco(model, viaset, spec)
+    replayed = [v[0] for v in read_component(out, f"{root}/walks/w_S_0.6/distance", "Scalars:scalars")]
+    np.testing.assert_allclose(replayed[1:], ref["distance"], atol=1e-12)
+    assert info["best"]["w_S=0.6"]["final_trial"]["e_m"] == doc["final"]["per_run"]["e_m"][r]
     steps = int(round(info["walk_seconds"] / robot.PhysicsConfig().control_dt))
     for g in groups:
         base = f"{root}/walks/{viz.entity_part(g)}"
         for b in range(1, model.nbody):
             e = s[f"{base}/robot/bodies/{model.body(b).name}"]
-            assert e["rows"] == steps + 1 and e["timelines"] == [viz.SIM_TIMELINE]
+            # walking on sim_time, standing (limbs in place) at update 0
+            assert e["rows"] == steps + 2
+            assert e["timelines"] == [viz.SIM_TIMELINE, viz.UPDATE_TIMELINE]
+            assert e["times"][viz.UPDATE_TIMELINE] == [0]
         assert s[f"{base}/distance"]["rows"] == steps + 1
         assert s[f"{base}/info"]["rows"] == 1
         assert s[f"{base}/robot"]["static"]
@@ -296,27 +304,50 @@ def test_run_learning_curves_and_best_walks(tmp_path, run_dir):
                    in v["components"] for k, v in s.items()) == 8
 
 
+def test_run_blueprint_opens_on_the_learning_curves(tmp_path, run_dir):
+    from rerun.chunk import RrdReader
+
+    path, *_ = run_dir
+    out = tmp_path / "bp.rrd"
+    viz.save([path], out, robot=False)
+    reader = RrdReader(str(out))
+    (blueprint,) = reader.blueprints()
+    timelines = []
+    for chunk in reader.stream(store=blueprint).to_chunks():
+        batch = chunk.to_record_batch()
+        for name in batch.schema.names:
+            if name.endswith("TimePanelBlueprint:timeline"):
+                timelines += [v for v in batch.column(name).to_pylist() if v is not None]
+    assert [t if isinstance(t, str) else t[0] for t in timelines] == [viz.UPDATE_TIMELINE]
+
+
 def test_run_without_checkpoint_logs_curves_only(tmp_path, run_dir):
-    path, doc = run_dir
+    from mjx_imitation import rundir
+
+    path, doc, *_ = run_dir
     bare = tmp_path / "bare"
     bare.mkdir()
-    (bare / "metrics.json").write_text(json.dumps(doc))
+    rundir.RunDir(bare).write_metrics(doc)
     result = viz.save([bare], tmp_path / "bare.rrd")
     s = viz.summarize_rrd(tmp_path / "bare.rrd")
     assert sum(k.startswith("/bare/curves/") for k in s) == 4 * len(doc["groups"])
     assert not any(k.startswith("/bare/walks/") for k in s)
-    assert result["inputs"][0]["warnings"]
+    assert result["inputs"][0]["warnings"][0].startswith("best walks not shown:")
 
 
-def test_bad_metrics_json(tmp_path):
+def test_bad_metrics_json(tmp_path, run_dir):
+    from mjx_imitation.rundir import RunDirError
+
     d = tmp_path / "broken"
     d.mkdir()
     (d / "metrics.json").write_text("{not json")
-    with pytest.raises(InputFileError, match="not valid JSON"):
+    with pytest.raises(RunDirError, match="not valid JSON"):
         viz.save([d], tmp_path / "x.rrd")
-    (d / "metrics.json").write_text(json.dumps({"groups": [], "runs": []}))
-    with pytest.raises(InputFileError, match="per_run"):
+    doc = dict(run_dir[1], schema_version=1)  # a metrics.json of the old schema
+    (d / "metrics.json").write_text(json.dumps(doc))
+    with pytest.raises(RunDirError, match="schema_version 1"):
         viz.save([d], tmp_path / "x.rrd")
+    assert not (tmp_path / "x.rrd").exists()
 
 
 # ---------------------------------------------------------------------------------- CLI
@@ -336,7 +367,7 @@ def test_view_cli_saves(tmp_path, demo_file, demo_seg, monkeypatch, capsys):
     out = tmp_path / "cli.rrd"
     args = view_parser().parse_args(["view", str(demo_file), "--save", str(out), "--no-robot",
                                      "--quiet"])
-    assert args.func is viz.cmd_view
+    assert args.func is view_cli.run
     assert args.func(args) == 0
     doc = json.loads(capsys.readouterr().out)
     assert doc["rrd"] == str(out) and doc["spawned"] is False
@@ -372,7 +403,7 @@ def test_view_through_cli_main_if_wired(tmp_path, demo_file, capsys):
 
     sub = next(a for a in cli.build_parser()._actions if isinstance(a, argparse._SubParsersAction))
     if "view" not in sub.choices:
-        pytest.skip("the view subcommand is not wired into cli.py yet")
+        pytest.skip("the view subcommand is not wired into the cli yet")
     assert cli.main(["view", str(demo_file)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("error:") and "--save" in err[0]

@@ -13,13 +13,15 @@ learning:
   num_updates: 100
   epsilon_deg: 2.0       # perturbation of every learned angle
   eta_deg: 1.0           # step of Eq. 10
-  step_rule: paper       # or normalised (Kohl & Stone's original)
+  step_rule: paper       # Eq. 10; or kohl_stone (|step| = eta), significant (|A+ - A-| > z SE)
   joints: []             # [] = every joint the walk file lists (legs and arms, 14)
   viapoints: []          # [] = all 15
 evaluation:
   distance_scale_m: 0.16 # D enters E_L as D / 0.16 m (the stock walk's distance in a trial)
   fall_penalty: 1.0      # P_L
   fall_penalty_m: 0.16   # P_M
+  similarity: posture    # Eq. 2 (or motion: the centred variant, evaluation.py)
+  similarity_frames: all # the paper-literal mean over the whole trial (or before_fall)
 sweep:
   w_s: [0.0, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0]
   runs_per_weight: 5

@@ -1,0 +1,7 @@
+"""``python -m mjx_imitation.cli``, the same as ``mjx-imitation``."""
+
+import sys
+
+from mjx_imitation.cli import main
+
+sys.exit(main())

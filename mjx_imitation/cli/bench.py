@@ -1,0 +1,45 @@
+"""``mjx-imitation bench``: physics steps per second of MJX and of MuJoCo C."""
+
+from __future__ import annotations
+
+import sys
+
+from mjx_imitation.cli._common import add_physics_args, physics_from_args, write_json
+from mjx_imitation.errors import UsageError
+
+NAME = "bench"
+
+
+def add_parser(subparsers):
+    p = subparsers.add_parser(
+        NAME,
+        help="physics steps per second: plain mjx.step, via-point playback, MuJoCo C",
+        description="Measure physics steps/s of plain vmapped mjx.step, of the batched via-point "
+        "playback at the same batch, and of mujoco.rollout on all host cores, on the stock walk. "
+        "JSON: device, batch, mjx_step_sps, playback_sps, mujoco_c_sps.",
+    )
+    p.add_argument("--batch", type=int, default=32, help="rollouts at once (default 32)")
+    p.add_argument("--seconds", type=float, default=1.0, help="simulated seconds per rollout (default 1)")
+    p.add_argument("--no-mujoco-c", action="store_true", help="skip the MuJoCo C measurement")
+    p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
+    p.add_argument("--json", metavar="OUT", help="also write the JSON to this file")
+    add_physics_args(p)
+    p.set_defaults(func=run)
+    return p
+
+
+def run(args) -> int:
+    from mjx_imitation import bench
+
+    if args.batch < 1:
+        raise UsageError(f"--batch must be >= 1, got {args.batch}")
+    progress = (lambda msg: print(msg, file=sys.stderr)) if not args.quiet else (lambda msg: None)
+    result = bench.run(
+        batch=args.batch,
+        seconds=args.seconds,
+        physics=physics_from_args(args),
+        mujoco_c=not args.no_mujoco_c,
+        progress=progress,
+    )
+    write_json(result, args.json)
+    return 0

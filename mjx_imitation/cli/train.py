@@ -1,0 +1,178 @@
+"""``mjx-imitation train``: a config-driven training launch (the whole w_S sweep at once)."""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import re
+import textwrap
+from pathlib import Path
+
+from mjx_imitation.cli._common import int_arg
+from mjx_imitation.errors import ConfigError
+
+NAME = "train"
+
+
+def add_parser(subparsers):
+    p = subparsers.add_parser(
+        NAME,
+        help="learn the walk by the Kohl & Stone policy gradient, the whole w_S sweep at once",
+        description="Run a config-driven training launch (configs/paper.yaml: the paper's sweep; "
+        "configs/quick.yaml: a small one for 2 CPU cores; the packaged ones can be named: "
+        "`train quick`, `train paper`). DIR receives config.yaml (resolved), "
+        "orbax checkpoints, metrics.json and report.md with the figures. A killed run continues "
+        "with --resume and ends exactly as an uninterrupted one.",
+        epilog=_CONFIG_KEYS,  # filled in only when the help is printed (it imports the config)
+        formatter_class=_KeepIndentedFormatter,
+    )
+    p.add_argument("config", metavar="CONFIG",
+                   help="YAML config file, or the name of a packaged one (quick, paper)")
+    p.add_argument("--out", required=True, metavar="DIR", help="run directory")
+    p.add_argument("--set", action="append", metavar="KEY=VALUE",
+                   help="override a config value, e.g. --set learning.num_policies=20 (repeatable; "
+                   "the keys are listed below)")
+    p.add_argument("--resume", action="store_true", help="continue the run in DIR from its last checkpoint")
+    p.add_argument("--devices", metavar="N|all", help="devices to shard the sweep over (default 1)")
+    p.add_argument("--no-report", action="store_true", help="do not draw the report at the end")
+    p.set_defaults(func=run)
+    return p
+
+
+def run(args) -> int:
+    from mjx_imitation import train
+
+    devices = None
+    if args.devices is not None:
+        devices = args.devices if args.devices == "all" else int_arg("--devices", args.devices)
+    overrides = list(args.set or [])
+    if devices is not None:
+        overrides.append(f"devices={devices}")
+    train.train(config_source(args.config), args.out, overrides=overrides, resume=args.resume)
+    if not args.no_report:
+        from mjx_imitation import devices
+
+        if devices.is_primary():
+            from mjx_imitation import report
+
+            report.write_report(args.out)
+            print(f"report: {Path(args.out) / 'report.md'}")
+    report = "" if args.no_report else ", report.md"
+    print(f"run directory: {args.out} (metrics.json{report}, checkpoints/)")
+    return 0
+
+
+def config_source(text: str) -> Path:
+    """A config file's path, or the packaged config of that name (``quick`` -> configs/quick.yaml).
+
+    A file of that name in the current directory wins over the packaged config.
+    """
+    from mjx_imitation import package_data
+
+    path = Path(text)
+    if path.exists() or path.suffix or len(path.parts) != 1:
+        return path
+    packaged = package_data.config(text)
+    if packaged is None:
+        names = ", ".join(package_data.config_names())
+        raise ConfigError(f"{text}: no such config file (and no packaged config of that name: {names})")
+    return packaged
+
+
+# --------------------------------------------------------------------------------------------
+# The config keys, listed from the config dataclasses so that --help cannot fall behind them.
+
+_CONFIG_KEYS = "<the config keys>"
+_FIELD_DOC = re.compile(r"^\s*([a-z_][a-z0-9_]*(?:, [a-z_][a-z0-9_]*)*): (.+)$")
+
+
+def _field_docs(cls) -> dict[str, str]:
+    """The first sentence of each field's description in a dataclass docstring.
+
+    The config dataclasses describe their fields as ``name: text`` lines (continued on indented
+    lines); a line naming several fields (``a, b: text``) describes each of them.
+    """
+    docs: dict[str, str] = {}
+    names: list[str] = []
+    for line in (cls.__doc__ or "").splitlines():
+        m = _FIELD_DOC.match(line)
+        if m:
+            names = m.group(1).split(", ")
+            for n in names:
+                docs[n] = m.group(2).strip()
+        elif names and line.strip():
+            for n in names:
+                docs[n] += " " + line.strip()
+        else:
+            names = []
+    return {n: _first_clause(text) for n, text in docs.items()}
+
+
+def _first_clause(text: str) -> str:
+    """``text`` up to its first '. ' or '; ' outside parentheses ("(Eq. 10: ...)" stays whole)."""
+    depth = 0
+    for i, ch in enumerate(text):
+        depth += (ch == "(") - (ch == ")")
+        if depth == 0 and ch in ".;" and (i + 1 == len(text) or text[i + 1] == " "):
+            return text[:i]
+    return text.rstrip(".;")
+
+
+def _yaml_value(value) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, tuple):
+        return "[" + ", ".join(_yaml_value(v) for v in value) + "]"
+    return str(value)
+
+
+def config_keys(cls=None, prefix: str = "", default=None) -> list[tuple[str, str, str]]:
+    """(key, default as YAML, description) of every leaf of TrainConfig, in declaration order."""
+    from mjx_imitation import config
+
+    cls = cls or config.TrainConfig
+    default = default if default is not None else cls()
+    docs = _field_docs(cls)
+    rows = []
+    for f in dataclasses.fields(cls):
+        value = getattr(default, f.name)
+        key = f"{prefix}{f.name}"
+        if dataclasses.is_dataclass(value):
+            rows.extend(config_keys(type(value), key + ".", value))
+        else:
+            rows.append((key, _yaml_value(value), docs.get(f.name, "")))
+    return rows
+
+
+def config_keys_help(width: int = 100) -> str:
+    """The key list for ``train --help``: ``key = default  description``, wrapped to ``width``."""
+    rows = config_keys()
+    col = max(len(f"{k} = {v}") for k, v, _ in rows if len(v) < 24) + 4
+    lines = []
+    for key, value, doc in rows:
+        left = f"  {key} = {value}"
+        wrapped = textwrap.wrap(doc, max(width - col, 30)) or [""]
+        if len(left) + 2 > col:
+            lines.append(left)
+            lines.extend(" " * col + w for w in wrapped if w)
+        else:
+            lines.append((left.ljust(col) + wrapped[0]).rstrip())
+            lines.extend(" " * col + w for w in wrapped[1:])
+    return ("config keys (a config file's sections and keys, or --set KEY=VALUE with the value "
+            "in YAML; a list is written in brackets, e.g. --set sweep.w_s=[0.5,0.6]); defaults:\n\n"
+            + "\n".join(lines))
+
+
+class _KeepIndentedFormatter(argparse.HelpFormatter):
+    """argparse's formatter, except that paragraphs of indented lines (the key list) stay as written."""
+
+    def _fill_text(self, text, width, indent):
+        if text == _CONFIG_KEYS:
+            text = config_keys_help()
+        out = []
+        for para in text.split("\n\n"):
+            if para.startswith("  "):
+                out.append("\n".join(indent + line for line in para.splitlines()))
+            else:
+                out.append(super()._fill_text(para, width, indent))
+        return "\n\n".join(out)

@@ -1,0 +1,81 @@
+"""``mjx-imitation view``: recordings, their segmentation and the robot, or a run, to rerun."""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+
+from mjx_imitation.cli.segment import FORMATS
+from mjx_imitation.errors import ConfigError
+
+NAME = "view"
+
+
+def add_parser(subparsers):
+    from mjx_imitation import viz  # the default robot offset shown in --help
+
+    offset = viz.DEFAULT_ROBOT_OFFSET_M
+    p = subparsers.add_parser(
+        NAME,
+        help="log recordings, their segmentation and the robot, or a training run, to rerun",
+        description="Write a rerun recording (.rrd) of each input, under /<name>: for a "
+        "recording FILE the human skeleton (16 joints, 11 links) on the file's clock "
+        "(timeline file_time), the segmentation (label as state changes, each module's "
+        "similarity S, period and phase as time series; the demonstrator's ground truth when a "
+        "<stem>.labels.json lies beside it) and the robot (its MJCF boxes, capsules and spheres, "
+        "body poses from MuJoCo) playing each recognised motion beside the human, drawn "
+        "--robot-scale times its size; for a training run DIR the learning curves per w_S "
+        "(distance, cumulative falls, E_M, S per update; timeline update) and the best walk of "
+        "each group replayed (timeline sim_time). Open the file with `rerun FILE.rrd`. Prints a "
+        "JSON summary (rrd, spawned, inputs with their entity prefixes).",
+    )
+    p.add_argument("inputs", nargs="+", metavar="DIR|FILE",
+                   help="recording file(s) and/or training run directories")
+    p.add_argument("--save", metavar="FILE.rrd", help="write the rerun recording to this file")
+    p.add_argument("--spawn", action="store_true",
+                   help="also open the rerun viewer (needs a display)")
+    p.add_argument("--format", default="auto", choices=FORMATS,
+                   help="recording file format (default: detected from the content)")
+    p.add_argument("--robot-scale", type=float, default=None,
+                   help="draw the robot this many times its size (default 5 beside a recording, "
+                   "so the 0.34 m robot is about a person's height; 1 for a run)")
+    p.add_argument("--robot-offset", type=float, default=offset, metavar="M",
+                   help="metres between the human and the robot "
+                   f"(default {offset:g})")
+    p.add_argument("--seconds", type=float, default=None,
+                   help="run directories: seconds each best walk plays (default: one trial)")
+    p.add_argument("--no-robot", action="store_true", help="do not simulate or draw the robot")
+    p.add_argument("--no-segmentation", action="store_true",
+                   help="recordings: log the skeleton only (no segmentation, no robot)")
+    p.add_argument("--no-blueprint", action="store_true",
+                   help="let the viewer choose its own layout")
+    p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
+    p.set_defaults(func=run)
+    return p
+
+
+def run(args) -> int:
+    """Log the inputs, print a JSON summary; user errors raise."""
+    from mjx_imitation import viz
+
+    if args.save is None and not args.spawn:
+        raise ConfigError("view: give --save FILE.rrd (or --spawn to open the viewer on a display)")
+    if args.spawn and not viz.has_display():
+        raise ConfigError("view: --spawn needs a display (no DISPLAY or WAYLAND_DISPLAY here); "
+                          "use --save FILE.rrd and open it with `rerun FILE.rrd` elsewhere")
+    if args.robot_scale is not None:
+        viz._check_scale(args.robot_scale)
+    if not (math.isfinite(args.robot_offset)):
+        raise ConfigError(f"view: --robot-offset must be a number, got {args.robot_offset}")
+    if args.seconds is not None and not args.seconds > 0:
+        raise ConfigError(f"view: --seconds must be > 0, got {args.seconds}")
+    progress = None if args.quiet else (lambda msg: print(msg, file=sys.stderr, flush=True))
+    result = viz.save(
+        args.inputs, args.save, spawn=args.spawn, blueprint=not args.no_blueprint,
+        format=args.format, robot=not args.no_robot, robot_scale=args.robot_scale,
+        robot_offset_m=args.robot_offset, seconds=args.seconds,
+        segmentation=False if args.no_segmentation else None, progress=progress,
+    )
+    print(json.dumps(result, indent=2))
+    return 0

@@ -1,0 +1,195 @@
+"""The rules of the segmentation and their defaults (:class:`SegmentationConfig`).
+
+One frozen dataclass, hashable, so that it is a static argument of the jitted core
+(:mod:`mjx_imitation.segmentation_core`); the post-processing (:mod:`mjx_imitation.segments`) reads
+its label rules. Checked on construction (ConfigError naming the field).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+from mjx_imitation.errors import ConfigError
+
+__all__ = ["SegmentationConfig", "UNKNOWN", "UNKNOWN_INDEX", "NO_VOTE_INDEX"]
+
+UNKNOWN = "unknown"
+"""The label of frames that no repertoire module explains (see SegmentationConfig)."""
+UNKNOWN_INDEX = -2
+"""The core's label index for :data:`UNKNOWN` (module indices are >= 0)."""
+NO_VOTE_INDEX = -1
+"""The core's label index of a frame without a vote (padding, a long tracking gap)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class SegmentationConfig:
+    """Every rule of the segmentation, with its default (hashable: a jit static argument).
+
+    Sampling and windows:
+      rate_hz: the analysis rate (Hz); recordings are resampled to it (default 30, KINECT's).
+      window_s: sliding window over which S and the link activity are scored (s), 2.0: short
+        enough to resolve a 1 s stand between two bows, long enough for ~2 wave cycles.
+      period_window_s: the window, centred like the scoring window, on which tau_m is found
+        (s), 3.0: two cycles of the slowest period searched (max_period_s).
+      hop_s: step between window starts (s), 0.3 (rounded to whole frames).
+      max_gap_s: a resampled frame farther than this from every source frame (a tracking gap)
+        is masked out (s), 0.35.
+      min_window_valid: a window with fewer valid frames than this fraction of its length does
+        not vote (0.3). A recording without one voting window (at the defaults: under 0.6 s of
+        tracked frames) is refused as too short; any longer clip is labelled.
+      min_cycle_s: 1.0 s, one cycle of the repertoire's slowest loop (walk, P = 1 s): a
+        recording shorter than this is labelled, but its segments get no period (null): less
+        than one cycle cannot show one. Non-periodic motions need no cycle.
+      smooth_s: Gaussian sigma (s) of the temporal smoothing of the human link postures
+        (renormalised), against sensor jitter; 0.05 s.
+
+    Period (Eq. 3, passed to :func:`mjx_imitation.similarity.period`):
+      min_period_s, max_period_s: the search range, 0.35 to 1.5 s (waves ~0.4-1 s, walking
+        strides ~0.9-1.4 s); min_strength 0.3 (rho at the peak; below it: not periodic);
+        period_smooth_s 0.05, min_prominence 0.1, harmonic_ratio 0.8 (see that function).
+
+    Periodic modules (Eq. 4):
+      num_alpha: phase grid size (16, refined by a parabola).
+      num_periods: the robot cycle is pre-warped (Eq. 4) at this many human periods
+        P / speed, speeds geometric in [min_speed, max_speed] (28: ~6 % apart); tau_m uses the
+        nearest one (the reported period is tau_m itself).
+      speeds: extra human periods tried as P / speed, besides tau_m: (0.6, 0.8, 1.0, 1.25),
+        so a window without a period (or with a wrong one) is still compared fairly.
+      min_speed, max_speed: 0.5, 2.5 (robot seconds per human second; also the bow's range).
+
+    Non-periodic modules (aligned Eq. 2):
+      num_speeds 7, num_offsets 17 (grid of :func:`mjx_imitation.similarity.aligned_similarity`).
+
+    Score:
+      activity_weight: weight of the link-activity mismatch D (1.0; 0 gives the paper's plain
+        argmax of S).
+      activity_floor: deviation (RMS of unit-vector differences) below which a link counts as
+        still: sensor noise and sway (0.05, about 3 degrees).
+      activity_scales: D compares the human's link activity with the module's scaled by the
+        best of these factors (1, 1.5, 2, 3): a person strides and swings the arms two to three
+        times as far as the 0.34 m robot's walk does, so the PATTERN of moving links is compared
+        up to a common scale; (1.0,) compares magnitudes as they are.
+      link_weights: how Eq. 2 weighs the 11 links within a window. "human" (default): link i
+        weighs link_weight_base + relu(sigma_h,i - activity_floor), the SAME weights for every
+        module of the window, so the links the person moves decide which module matches (a
+        one-arm wave is 2 of 11 links: with equal weights the other 9 make "stand" win);
+        "union": max of the human's and the module's own link activity (per module); "none":
+        equal weights, the paper's Eq. 2.
+      link_weight_base: weight of a still link (0.05, the noise floor's scale): with no link
+        moving every weight is equal and S is Eq. 2.
+      min_coverage: a non-periodic module with a moving part (bow: its start and end hold the
+        standing posture) votes for a frame only through windows whose best alignment puts the
+        frame on that moving part (robot frames farther than activity_floor, RMS over links, from
+        both end postures), and may label the frame only when those windows hold at least this
+        fraction of the frame's window weight (0.5; 0 disables). A module without a moving part
+        (stand) is not restricted.
+      still_s: a frame where every link's RMS deviation from its mean over still_s seconds around
+        it is below activity_floor is "still", and periodic modules (which move their links
+        through the whole cycle) may not label it (0.5 s; 0 disables) ...
+      still_margin: ... unless the frame's posture alone picks the periodic module: its Eq. 2 S
+        beats the best non-periodic module's S by at least this much (0.05, the mean over 11
+        links, i.e. about one link turned by a right angle; None: no exception). A raised hand
+        waved only from the wrist has no moving link but keeps the wave's pose; a person
+        standing still has no walking phase whose pose beats standing by that much.
+
+    Unknown motions (label ``unknown``, :data:`UNKNOWN`): the repertoire does not explain the
+    frame, so nothing is imitated there.
+      unknown_similarity: a frame whose best module's S (Eq. 2 with the link weights above) is
+        below this is unknown: no module is similar enough (0.15; None: off). Real people doing
+        a repertoire motion score down to about 0.2 (a two-hand wave against the one-hand
+        modules), so this only catches what is far from every module (an upside-down or
+        collapsed skeleton).
+      unknown_link_similarity: a frame is unknown when, at the best module's alignment, one of
+        the person's trunk or leg links (the 7 links that do not belong to an arm) has a mean
+        Eq. 2 term below this over the windows holding the frame (0.3, i.e. the link about 73
+        degrees or more from the module's; None: off): the module has no such body posture
+        (seated, crouched, bent far deeper than a bow, lying). The arms are not checked: people
+        wave with one hand or two and swing or bend their arms in many styles that still count
+        as the repertoire's motions.
+        Both defaults were chosen on the shared real recordings (``scripts/bench_segmentation.py``,
+        ``docs/perf.md``) so that no labelled repertoire frame there becomes unknown; 0.31 for
+        the link threshold already costs frames.
+
+    Labels:
+      min_segment_s: runs of one label shorter than this (unknown too) are merged into a
+        neighbouring run (0.5 s): the one whose mean score for that stretch is higher; a run
+        next to an unknown stretch joins its other neighbour where that module may label it,
+        else the unknown stretch. Applied by :func:`segment_recording`, not by
+        :func:`segment_arrays`.
+    """
+
+    rate_hz: float = 30.0
+    window_s: float = 2.0
+    period_window_s: float = 3.0
+    hop_s: float = 0.3
+    max_gap_s: float = 0.35
+    min_window_valid: float = 0.3
+    min_cycle_s: float = 1.0
+    smooth_s: float = 0.05
+    min_period_s: float = 0.35
+    max_period_s: float = 1.5
+    min_strength: float = 0.3
+    period_smooth_s: float = 0.05
+    min_prominence: float = 0.1
+    harmonic_ratio: float = 0.8
+    num_alpha: int = 16
+    num_periods: int = 28
+    speeds: tuple[float, ...] = (0.6, 0.8, 1.0, 1.25)
+    min_speed: float = 0.5
+    max_speed: float = 2.5
+    num_speeds: int = 7
+    num_offsets: int = 17
+    activity_weight: float = 1.0
+    activity_floor: float = 0.05
+    activity_scales: tuple[float, ...] = (1.0, 1.5, 2.0, 3.0)
+    link_weights: str = "human"
+    link_weight_base: float = 0.05
+    min_coverage: float = 0.5
+    still_s: float = 0.5
+    still_margin: float | None = 0.05
+    unknown_similarity: float | None = 0.15
+    unknown_link_similarity: float | None = 0.3
+    min_segment_s: float = 0.5
+
+    def __post_init__(self):
+        object.__setattr__(self, "speeds", tuple(float(s) for s in self.speeds))
+        scales = self.activity_scales
+        scales = (scales,) if isinstance(scales, (int, float)) else scales
+        object.__setattr__(self, "activity_scales", tuple(float(s) for s in scales))
+        pos = ("rate_hz", "window_s", "period_window_s", "hop_s", "min_period_s", "max_period_s", "min_speed",
+               "max_speed", "min_cycle_s")  # fmt: skip
+        for name in pos:
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise ConfigError(f"SegmentationConfig.{name} must be a positive number, got {v!r}")
+        if self.min_speed > self.max_speed:
+            raise ConfigError("SegmentationConfig: min_speed must be <= max_speed")
+        if any(not s > 0 for s in self.speeds):
+            raise ConfigError("SegmentationConfig.speeds must be positive")
+        if not self.activity_scales or any(not s > 0 for s in self.activity_scales):
+            raise ConfigError("SegmentationConfig.activity_scales must be positive numbers")
+        if self.period_window_frames < 2 * math.ceil(self.min_period_s * self.rate_hz) + 2:
+            raise ConfigError("SegmentationConfig.period_window_s is too short for min_period_s")
+        if self.link_weights not in ("human", "union", "none"):
+            raise ConfigError("SegmentationConfig.link_weights must be 'human', 'union' or 'none'")
+        if self.num_alpha < 1 or self.num_speeds < 1 or self.num_offsets < 1:
+            raise ConfigError("SegmentationConfig grid sizes must be >= 1")
+        for name in ("unknown_similarity", "unknown_link_similarity"):
+            v = getattr(self, name)
+            if v is not None and not (isinstance(v, (int, float)) and -1.0 <= v <= 1.0):
+                raise ConfigError(f"SegmentationConfig.{name} must be None or a number in "
+                                  f"[-1, 1] (an Eq. 2 similarity), got {v!r}")
+
+    @property
+    def window_frames(self) -> int:
+        return int(round(self.window_s * self.rate_hz))
+
+    @property
+    def period_window_frames(self) -> int:
+        return int(round(self.period_window_s * self.rate_hz))
+
+    @property
+    def hop_frames(self) -> int:
+        return max(1, int(round(self.hop_s * self.rate_hz)))
+

@@ -1,0 +1,256 @@
+"""Post-processing of the segmentation (numpy): runs, the minimum duration, segments, the result.
+
+The jitted core (:mod:`mjx_imitation.segmentation_core`) labels the frames of a regular analysis
+grid; :func:`build_result` merges runs shorter than ``config.min_segment_s`` into a neighbour,
+maps the grid back onto the recording's own frames and clock, and cuts them into
+:class:`Segment` runs of one motion, with their similarity, period (and where it comes from) and
+phase. :class:`SegmentationResult` holds it all and writes the JSON of ``mjx-imitation segment``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from mjx_imitation.repertoire import Repertoire
+from mjx_imitation.segmentation_config import UNKNOWN, UNKNOWN_INDEX, SegmentationConfig
+
+__all__ = ["Segment", "SegmentationResult", "build_result"]
+
+
+@dataclasses.dataclass(frozen=True)
+class Segment:
+    """A run of one motion (the label), or of ``unknown`` frames.
+
+    start, end: s on the file's clock, the run's first and last frame. similarity: mean S (of
+    the best module, for an unknown run). period: mean period (s); phase: the module's cycle
+    phase at the first frame that module labels; both None for a non-periodic motion and for
+    ``unknown``; period None also in a recording shorter than one cycle
+    (``SegmentationConfig.min_cycle_s``). module: the repertoire entry (a style of the
+    motion; the same as ``motion`` unless a via-point file names another motion; when several
+    styles label parts of the run, the one labelling most frames). period_source: where the
+    period comes from, "autocorrelation" (tau_m, Eq. 3, found on some frames of the run) or
+    "alignment" (no tau_m anywhere in the run: the human period of the best Eq. 4 time warp, on
+    the coarse grid of candidate speeds; an estimate, not a measurement); None if not periodic.
+    """
+
+    motion: str
+    start: float
+    end: float
+    similarity: float
+    period: float | None
+    phase: float | None
+    module: str = ""
+    period_source: str | None = None
+
+    def __post_init__(self):
+        if not self.module:  # one style per motion: the module is the motion
+            object.__setattr__(self, "module", self.motion)
+
+    def to_json(self) -> dict:
+        return dataclasses.asdict(self)
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class SegmentationResult:
+    """Segmentation of one recording, per kept source frame.
+
+    Attributes:
+      path: the recording's file.
+      repertoire: module names (the order of ``scores`` columns).
+      motions: the motion (label) each module performs, in ``repertoire`` order.
+      time: [F] s, the source frames' times (file clock). source_frame: [F] their frame numbers.
+      label: [F] str, the motion, ``unknown`` where no module explains the frame, or '' where
+        no window voted (e.g. in a long tracking gap).
+      module: [F] str, the module (style) that gave the label (``unknown``, '' likewise).
+      similarity: [F] Eq. 2 S of the label, of the best module on unknown frames (NaN without
+        a vote).
+      scores: [F, M] S of every module; period, phase: [F] (NaN if not periodic).
+      segments: contiguous runs (:class:`Segment`).
+      analysis: the resampled-grid arrays (time, label index (UNKNOWN_INDEX: unknown),
+        raw_label, score [T, M], s, period, phase, tau, valid) for plots.
+    """
+
+    path: str
+    repertoire: tuple[str, ...]
+    time: np.ndarray
+    source_frame: np.ndarray
+    label: np.ndarray
+    similarity: np.ndarray
+    scores: np.ndarray
+    period: np.ndarray
+    phase: np.ndarray
+    segments: tuple[Segment, ...]
+    analysis: dict
+    motions: tuple[str, ...] = ()
+    module: np.ndarray | None = None
+
+    def __post_init__(self):  # one style per motion unless told: modules are the motions
+        if not self.motions:
+            object.__setattr__(self, "motions", tuple(self.repertoire))
+        if self.module is None:
+            object.__setattr__(self, "module", np.asarray(self.label, dtype=object).copy())
+
+    def to_json(self) -> dict:
+        """``{"frames": [{time, label, similarity}], "segments": [...], "repertoire": [...],
+        "motion_of": {module: motion}}``."""
+
+        def num(x):
+            x = float(x)
+            return round(x, 6) if math.isfinite(x) else None
+
+        frames = [
+            {"time": num(t), "label": (str(lab) or None), "similarity": num(s)}
+            for t, lab, s in zip(self.time, self.label, self.similarity)
+        ]
+        return {
+            "frames": frames,
+            "segments": [s.to_json() for s in self.segments],
+            "repertoire": list(self.repertoire),
+            "motion_of": dict(zip(self.repertoire, self.motions)),
+        }
+
+
+def _min_duration(label: np.ndarray, score: np.ndarray, valid: np.ndarray, min_frames: int):
+    """Merge runs shorter than ``min_frames`` into a neighbour run.
+
+    The neighbour module scoring higher over the run wins, provided that it may label at least
+    half of the run (finite score); an unknown neighbour (UNKNOWN_INDEX) takes the run only
+    where no neighbouring module may; frames without a vote (NO_VOTE_INDEX) are no neighbour.
+    """
+    label = label.copy()
+
+    def labelled(k) -> bool:
+        return k >= 0 or k == UNKNOWN_INDEX
+
+    for _ in range(50):
+        runs = _runs(label)
+        short = [(a, b) for a, b in runs if b - a < min_frames and labelled(label[a])]
+        if not short:
+            break
+        a, b = min(short, key=lambda r: r[1] - r[0])
+        cands = []
+        if a > 0 and labelled(label[a - 1]):
+            cands.append(label[a - 1])
+        if b < len(label) and labelled(label[b]):
+            cands.append(label[b])
+        if not cands:
+            break  # an isolated short run between gaps stays
+
+        def rank(k):  # (eligible module: 1 / unknown: 0 / module not eligible: -1, mean score)
+            if k == UNKNOWN_INDEX:
+                return (0, 0.0)
+            v = score[a:b, k]
+            v = v[np.isfinite(v)]
+            return (1, float(v.mean())) if len(v) and len(v) * 2 >= b - a else (-1, 0.0)
+
+        best = max(cands, key=rank)
+        if best == label[a]:
+            break
+        label[a:b] = best
+    return label
+
+
+def _runs(label: np.ndarray) -> list[tuple[int, int]]:
+    if len(label) == 0:
+        return []
+    cut = np.flatnonzero(np.diff(label) != 0) + 1
+    edges = np.concatenate([[0], cut, [len(label)]])
+    return [(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:])]
+
+
+def build_result(path, time, source_frame, grid_time, out: dict, repertoire: Repertoire,
+                 config: SegmentationConfig) -> SegmentationResult:
+    """The per-frame output of the core, made into labels, segments and source-frame arrays.
+
+    Args:
+      path: the recording's file (kept in the result).
+      time: [F] s, the source frames' times (file clock); source_frame: [F] their numbers.
+      grid_time: [T] s, the analysis grid (``config.rate_hz``) the core ran on.
+      out: the core's :class:`~mjx_imitation.segmentation_core.SegmentArrays` as numpy arrays,
+        cut to T frames (``{field: array}``).
+      repertoire, config: those the core ran with.
+    Applies the ``min_segment_s`` rule on the grid, maps every source frame to the nearest grid
+    frame and cuts the frames into segments, one per run of one motion (any of its styles).
+    """
+    time = np.asarray(time)
+    t_len = len(grid_time)
+    min_frames = int(round(config.min_segment_s * config.rate_hz))
+    lab = _min_duration(out["label"], out["score"], out["valid"], min_frames)
+    names = repertoire.names
+    # map back: each source frame -> the nearest resampled frame
+    k = np.clip(np.round((time - grid_time[0]) * config.rate_hz).astype(int), 0,
+                t_len - 1)
+    f_lab_i = lab[k]
+    motion_of = repertoire.module_motions
+
+    def name_of(i, of):  # a label index -> module / motion name ('' without a vote)
+        return of[i] if i >= 0 else UNKNOWN if i == UNKNOWN_INDEX else ""
+
+    f_module = np.array([name_of(i, names) for i in f_lab_i], dtype=object)
+    f_label = np.array([name_of(i, motion_of) for i in f_lab_i], dtype=object)
+    lab0 = np.maximum(lab, 0)
+    # S of the label; on unknown frames S of the best module, which was not similar enough
+    s_lab = np.where(lab >= 0, np.take_along_axis(out["s"], lab0[:, None], 1)[:, 0],
+                     np.where(lab == UNKNOWN_INDEX, out["similarity"], np.nan))
+    periodic = np.array(repertoire.periodic)
+    per_ok = (lab >= 0) & periodic[lab0]
+    # period/phase of the (possibly relabelled) module: tau_m, else nan; phase only if unchanged
+    period = np.where(per_ok, np.where(np.isfinite(out["tau"]), out["tau"], out["period"]), np.nan)
+    phase = np.where(per_ok & (lab == out["label"]), out["phase"], np.nan)
+    f_sim = s_lab[k]
+    f_period = period[k]
+    f_tau = np.where(per_ok, out["tau"], np.nan)[k]  # tau_m (Eq. 3) alone, NaN where none
+    f_phase = phase[k]
+    # less than one cycle of the slowest loop cannot show a period: labelled, period null
+    one_cycle = len(time) > 0 and float(time[-1] - time[0]) >= config.min_cycle_s
+    segments = []
+    motion_idx = {m: j for j, m in enumerate(dict.fromkeys(motion_of + (UNKNOWN,)))}
+    f_motion_i = np.array([motion_idx[name_of(i, motion_of)] if i >= 0 or i == UNKNOWN_INDEX
+                           else -1 for i in f_lab_i], int)
+    for a, b in _runs(f_motion_i):  # one segment per run of one MOTION (any of its styles)
+        if f_motion_i[a] < 0:
+            continue
+        start, end, sim_run = float(time[a]), float(time[b - 1]), float(np.nanmean(f_sim[a:b]))
+        if f_lab_i[a] == UNKNOWN_INDEX:
+            segments.append(Segment(motion=UNKNOWN, module=UNKNOWN, start=start, end=end,
+                                    similarity=sim_run, period=None, phase=None))
+            continue
+        mods, counts = np.unique(f_lab_i[a:b], return_counts=True)
+        i = int(mods[np.argmax(counts)])  # the style that labels most of the run
+        # the period: the mean tau_m (Eq. 3) over the frames that have one; only when no frame
+        # of the run has one, the human period of the best Eq. 4 alignment (a coarse grid),
+        # flagged by period_source so that nobody takes it for a measurement
+        tau_run = f_tau[a:b]
+        if np.isfinite(tau_run).any():
+            p, source = tau_run, "autocorrelation"
+        else:
+            p, source = f_period[a:b], "alignment"
+        ph = np.where(f_lab_i[a:b] == i, f_phase[a:b], np.nan)  # phase of that module's cycle
+        has_period = bool(periodic[i] and one_cycle and np.isfinite(p).any())
+        segments.append(
+            Segment(
+                motion=motion_of[i],
+                module=names[i],
+                start=start,
+                end=end,
+                similarity=sim_run,
+                period=(float(np.nanmean(p)) if has_period else None),
+                phase=(float(ph[np.isfinite(ph)][0]) if periodic[i] and np.isfinite(ph).any()
+                       else None),
+                period_source=(source if has_period else None),
+            )
+        )
+    analysis = {
+        "time": grid_time, "label": lab, "raw_label": out["label"], "score": out["score"],
+        "s": out["s"], "period": period, "phase": phase, "tau": out["tau"],
+        "valid": out["valid"],
+    }  # fmt: skip
+    return SegmentationResult(
+        path=path, repertoire=names, time=time, source_frame=np.asarray(source_frame),
+        label=f_label, module=f_module, motions=motion_of, similarity=f_sim,
+        scores=out["s"][k], period=f_period, phase=f_phase, segments=tuple(segments),
+        analysis=analysis,
+    )  # fmt: skip

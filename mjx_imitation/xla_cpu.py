@@ -1,0 +1,141 @@
+"""XLA:CPU: keep jaxlib's batched LAPACK kernels from deadlocking the intra-op pool (issue 13).
+
+The cause (``docs/cpu_deadlock.md``): jaxlib 0.10's LAPACK FFI kernels (``potrf`` Cholesky,
+``trsm`` triangular solve, ``getrf`` LU, ...) split a batch of matrices into chunks once
+``batch * cost_per_matrix >= 200,000`` FLOP (jaxlib's ``GetLapackBatchChunkSize``), schedule the
+chunks on the XLA:CPU intra-op thread pool and block in ``absl::BlockingCounter::Wait`` until they
+are done. XLA's thunk executor runs independent thunks on that same pool, so when every pool thread
+is such a waiting kernel (on 2 cores: two independent batched Cholesky factorisations, e.g. MJX's
+Newton solver and its implicitfast integrator) nobody is left to run the chunks, and the process
+hangs for good. For MJX's 23x23 Cholesky (23^3/3 = 4,055 FLOP) that is any batch of 50 or more.
+
+The fix, :func:`avoid_lapack_deadlock`: on CPU, a batched call whose batch would be split is
+lowered instead as a loop (``lax.map``) over chunks small enough that jaxlib runs each inline, on
+the calling thread. Every matrix still goes through the same LAPACK routine with the same inputs,
+so results are bitwise those of the unchunked call; nothing else in XLA (thread pool, other kernels,
+GPU lowerings) changes. jaxlib 0.11.1 and later no longer split batches in open-source builds;
+there the loop is merely redundant.
+
+Why not an environment setting: ``PJRT_NPROC=1`` gives the pool one thread so the kernels run
+inline, but it also takes XLA's own intra-op parallelism away, and the pool is never smaller than
+the number of CPU devices (``--devices N`` on fake CPU devices brings the deadlock back).
+``--xla_cpu_multi_thread_eigen=false`` does not reach these kernels at all.
+"""
+
+from __future__ import annotations
+
+import math
+from functools import partial
+
+import jax
+import numpy as np
+from jax import lax
+from jax.interpreters import mlir
+
+# jaxlib's kMinWorkPerTask: a batch whose summed FLOP estimate is below this runs inline.
+_INLINE_FLOP = 200_000
+
+
+def _scale(dtype) -> int:
+    # jaxlib counts complex matrices three times (lapack_kernels.cc).
+    return 3 if np.issubdtype(dtype, np.complexfloating) else 1
+
+
+def _cholesky_cost(avals, params) -> int:
+    """potrf on x [..., n, n]: n^3 / 3, as jaxlib estimates it."""
+    n = avals[0].shape[-1]
+    return max(1, n**3 // 3) * _scale(avals[0].dtype)
+
+
+def _triangular_solve_cost(avals, params) -> int:
+    """trsm on a [..., m, m], b [..., m, k]: jaxlib counts m*k*m (left) or m*k*k (right); the
+    larger of the two is used so that the estimate never falls below jaxlib's."""
+    m, k = avals[1].shape[-2:]
+    return max(1, m * k * max(m, k)) * _scale(avals[1].dtype)
+
+
+def _lu_cost(avals, params) -> int:
+    """getrf on x [..., m, n]: jaxlib counts m*n*min(m, n); max(m, n) bounds it from above."""
+    m, n = avals[0].shape[-2:]
+    return max(1, m * n * max(m, n)) * _scale(avals[0].dtype)
+
+
+# The batched LAPACK primitives the project's physics and via-point code use (MJX's
+# cho_factor/cho_solve, jnp.linalg.solve), with their cost estimates.
+_PRIMITIVES = (
+    (jax.lax.linalg.cholesky_p, _cholesky_cost),
+    (jax.lax.linalg.triangular_solve_p, _triangular_solve_cost),
+    (jax.lax.linalg.lu_p, _lu_cost),
+)
+
+
+def inline_chunk(avals, cost) -> int:
+    """Largest number of matrices per LAPACK call that jaxlib runs inline (at least 1)."""
+    return max(1, (_INLINE_FLOP - 1) // cost(avals, {}))
+
+
+def _map_chunks(prim, chunk: int, params: dict, *operands):
+    """prim over the leading batch of ``operands`` in chunks of ``chunk`` matrices.
+
+    Operands share their batch dims (all but the last two); so do the results. Full chunks go
+    through ``lax.map`` (one LAPACK call each), the remainder through one more call.
+    """
+    batch_shape = operands[0].shape[:-2]
+    size = math.prod(batch_shape)
+    flat = [x.reshape((size,) + x.shape[len(batch_shape):]) for x in operands]
+    full, rest = divmod(size, chunk)
+
+    def call(*xs):
+        out = prim.bind(*xs, **params)
+        return list(out) if prim.multiple_results else [out]
+
+    pieces = []
+    if full:
+        head = [x[: full * chunk].reshape((full, chunk) + x.shape[1:]) for x in flat]
+        outs = lax.map(lambda xs: call(*xs), head)
+        pieces.append([o.reshape((full * chunk,) + o.shape[2:]) for o in outs])
+    if rest:
+        pieces.append(call(*[x[full * chunk:] for x in flat]))
+    joined = [jax.numpy.concatenate(parts) if len(parts) > 1 else parts[0] for parts in zip(*pieces)]
+    return [o.reshape(batch_shape + o.shape[1:]) for o in joined]
+
+
+def _chunked_rule(prim, original, cost):
+    """A CPU lowering of ``prim`` that hands jaxlib at most one inline-sized chunk per call."""
+
+    def rule(ctx, *operands, **params):
+        avals = ctx.avals_in
+        batch = math.prod(avals[0].shape[:-2])
+        chunk = max(1, (_INLINE_FLOP - 1) // cost(avals, params))
+        if batch <= chunk:
+            return original(ctx, *operands, **params)
+        # The chunks bind prim again: their lowering lands back here with batch <= chunk.
+        lowered = mlir.lower_fun(partial(_map_chunks, prim, chunk, params), multiple_results=True)
+        out = lowered(ctx, *operands)
+        return out if prim.multiple_results else out[:1]
+
+    rule.original = original
+    return rule
+
+
+def avoid_lapack_deadlock() -> None:
+    """Lower batched Cholesky, triangular solve and LU on CPU in inline-sized chunks.
+
+    Call once per process, before the first jitted program that contains them is traced (the
+    command-line entry point and scripts do, first thing). Process-wide, idempotent, CPU only:
+    GPU lowerings are untouched, and results are bitwise those of jaxlib's unchunked calls.
+    """
+    # jax keeps platform rules in mlir._platform_specific_lowerings; the rule registered there
+    # today (jaxlib's LAPACK call) is wrapped, not replaced, so the chunks still call LAPACK.
+    table = mlir._platform_specific_lowerings["cpu"]
+    for prim, cost in _PRIMITIVES:
+        entry = table.get(prim)
+        if entry is None or hasattr(entry.rule, "original"):
+            continue  # no CPU-specific rule to wrap (not LAPACK on this jax), or already wrapped
+        mlir.register_lowering(prim, _chunked_rule(prim, entry.rule, cost), platform="cpu")
+
+
+def lapack_deadlock_avoided() -> bool:
+    """Whether :func:`avoid_lapack_deadlock` is in force in this process (for tests, ``bench``)."""
+    table = mlir._platform_specific_lowerings["cpu"]
+    return all(hasattr(getattr(table.get(p), "rule", None), "original") for p, _ in _PRIMITIVES)

@@ -1,0 +1,120 @@
+"""The command-line package: one registration pattern, --version, config keys in --help,
+packaged configs by name, the --set list message, one error hierarchy; and where package data lives."""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import re
+from pathlib import Path
+
+import pytest
+
+import mjx_imitation
+from mjx_imitation import cli, config, export, package_data, robot
+from mjx_imitation.cli import _common
+from mjx_imitation.cli import train as train_cli
+from mjx_imitation.errors import ConfigError, MjxImitationError, UsageError
+
+PROJECT_ROOT = Path(__file__).resolve().parents[1]
+
+
+def _subparsers(parser) -> argparse._SubParsersAction:
+    return next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+
+
+def test_every_subcommand_registers_the_same_way():
+    choices = _subparsers(cli.build_parser()).choices
+    assert list(choices) == [c.NAME for c in cli.COMMANDS]
+    for command in cli.COMMANDS:
+        assert callable(command.add_parser) and callable(command.run)
+        assert choices[command.NAME].get_default("func") is command.run, command.NAME
+
+
+def test_version(capsys):
+    with pytest.raises(SystemExit) as exc:
+        cli.main(["--version"])
+    assert exc.value.code == 0
+    assert capsys.readouterr().out == f"mjx-imitation {mjx_imitation.__version__}\n"
+
+
+def test_usage_error_is_one_line_exit_2(capsys):
+    assert issubclass(UsageError, MjxImitationError)
+    assert cli.main(["play", "walk", "--steps", "0"]) == 2
+    assert capsys.readouterr().err == "error: --steps must be >= 1, got 0\n"
+    assert cli.main(["train", "quick", "--out", "unused", "--devices", "two"]) == 2
+    assert capsys.readouterr().err == "error: --devices: expected a number or 'all', got 'two'\n"
+
+
+def _leaves(obj, prefix=""):
+    for f in dataclasses.fields(obj):
+        value = getattr(obj, f.name)
+        if dataclasses.is_dataclass(value):
+            yield from _leaves(value, f"{prefix}{f.name}.")
+        else:
+            yield f"{prefix}{f.name}", value
+
+
+def test_train_help_lists_every_config_key():
+    text = _subparsers(cli.build_parser()).choices["train"].format_help()
+    keys = [m.group(1) for m in re.finditer(r"^  ([a-z_.]+) = ", text, re.MULTILINE)]
+    assert keys == [k for k, _ in _leaves(config.TrainConfig())]
+    assert "  learning.num_policies = 100 " in text and "M, perturbed via-point sets per update" in text
+    assert "  sweep.baseline = true " in text
+    assert "  physics.timestep = 0.005 " in text and "physics step (s)" in text
+
+
+def test_field_docs_take_the_first_clause_outside_parentheses():
+    @dataclasses.dataclass
+    class Example:
+        """Doc.
+
+        a: first (see Eq. 10: one. two) then. More text.
+        b, c: shared; rest
+          continued.
+        """
+
+        a: int = 1
+        b: int = 2
+        c: int = 3
+
+    assert train_cli._field_docs(Example) == {"a": "first (see Eq. 10: one. two) then", "b": "shared",
+                                              "c": "shared"}
+
+
+def test_set_comma_list_says_brackets():
+    with pytest.raises(ConfigError) as exc:
+        config.load(None, ["sweep.w_s=0.5,0.6"])
+    assert str(exc.value) == ("sweep.w_s: expected a list, got '0.5,0.6'; a list is written in "
+                              "brackets, e.g. sweep.w_s=[0.5,0.6]")
+    assert config.load(None, ["sweep.w_s=[0.5,0.6]"]).sweep.w_s == (0.5, 0.6)
+
+
+def test_train_config_by_name(tmp_path, monkeypatch):
+    names = package_data.config_names()
+    assert {"paper", "quick"} <= set(names) and not {"physics", "servo_map"} & set(names)
+    assert train_cli.config_source("quick") == package_data.configs_dir() / "quick.yaml"
+    assert train_cli.config_source("configs/quick.yaml") == Path("configs/quick.yaml")
+    with pytest.raises(ConfigError) as exc:
+        train_cli.config_source("quik")
+    assert str(exc.value) == f"quik: no such config file (and no packaged config of that name: {', '.join(names)})"
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "quick").write_text("seed: 1\n")  # a file of that name here wins
+    assert train_cli.config_source("quick") == Path("quick")
+
+
+def test_plural():
+    assert [_common.plural(n, "run") for n in (0, 1, 2)] == ["0 runs", "1 run", "2 runs"]
+    assert _common.plural(1, "update") == "1 update" and _common.plural(3, "segment") == "3 segments"
+
+
+def test_package_data_lives_in_the_package():
+    pkg = Path(mjx_imitation.__file__).parent
+    assert robot.ROBOT_XML == pkg / "assets" / "robot.xml" and robot.ROBOT_XML.is_file()
+    assert robot.MOTIONS_DIR == pkg / "assets" / "motions"
+    assert {p.stem for p in robot.MOTIONS_DIR.glob("*.yaml")} >= {"stand", "walk", "bow", "wave_right", "wave_left"}
+    assert export.DEFAULT_SERVO_MAP == pkg / "configs" / "servo_map.yaml"
+    # The checkout's top-level folders are the same files (README commands use configs/...).
+    if (PROJECT_ROOT / "mjx_imitation") == pkg:
+        assert (PROJECT_ROOT / "assets").resolve() == (pkg / "assets").resolve()
+        assert (PROJECT_ROOT / "configs" / "quick.yaml").resolve() == (pkg / "configs" / "quick.yaml").resolve()
