@@ -28,7 +28,7 @@ test: install
 	JAX_PLATFORMS=cpu $(BIN)/python -m pytest -q
 
 bench: install
-	$(BIN)/mjx-imitation bench --batch 32 --seconds 1 --json out/bench_cpu.json
+	$(BIN)/mjx-imitation bench --batch 128 --seconds 1 --json out/bench_cpu.json
 
 clean:
 	rm -rf $(VENV) build *.egg-info

@@ -9,14 +9,4 @@ The modules follow the data flow: mocap -> skeleton (link postures, Eq. 1) -> si
 gradient (Eqs. 8-10) -> sweep -> checkpoint/export/viz.
 """
 
-import os as _os
-
 __version__ = "0.1.0"
-
-# XLA:CPU's multithreaded Eigen pool can wedge for good when executing large vmapped MJX programs
-# (seen here: a batch of 64 rollouts hangs in block_until_ready on 2 cores, every thread parked;
-# the same is reported upstream for other vmap-heavy JAX programs). Single-threaded Eigen avoids
-# it at a small cost on CPU and does not touch GPU kernels. XLA reads the flag when the backend
-# starts, so it is set here, before anything has run; a user's own setting wins.
-if "--xla_cpu_multi_thread_eigen" not in _os.environ.get("XLA_FLAGS", ""):
-    _os.environ["XLA_FLAGS"] = (_os.environ.get("XLA_FLAGS", "") + " --xla_cpu_multi_thread_eigen=false").strip()

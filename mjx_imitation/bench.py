@@ -20,7 +20,7 @@ import mujoco
 import numpy as np
 from mjx_imitation._mjx import mjx
 
-from mjx_imitation import playback, robot, rollout, viapoints
+from mjx_imitation import playback, robot, rollout, viapoints, xla_cpu
 
 
 def _time(fn, *args, repeats: int = 2):
@@ -35,9 +35,14 @@ def _time(fn, *args, repeats: int = 2):
     return best
 
 
-def run(batch: int = 32, seconds: float = 1.0, physics: robot.PhysicsConfig | None = None,
+def run(batch: int = 128, seconds: float = 1.0, physics: robot.PhysicsConfig | None = None,
         mujoco_c: bool = True, progress=print) -> dict:
-    """Measure the three throughputs; returns the ``bench`` JSON dict."""
+    """Measure the three throughputs; returns the ``bench`` JSON dict.
+
+    On CPU, a batch of 50 or more needs :func:`mjx_imitation.xla_cpu.configure` to have run first
+    (the command line does it): without it jaxlib's batched Cholesky can deadlock XLA's thread
+    pool (docs/cpu_deadlock.md). ``lapack_split_avoided`` in the result says whether it had.
+    """
     physics = physics or robot.PhysicsConfig()
     model = robot.load_model(physics)
     mx = mjx.put_model(model)
@@ -90,6 +95,7 @@ def run(batch: int = 32, seconds: float = 1.0, physics: robot.PhysicsConfig | No
         "playback_fraction_of_mjx_step": playback_sps / mjx_step_sps,
         "mujoco_c_sps": mujoco_c_sps,
         "mujoco_c_threads": os.cpu_count(),
+        "lapack_split_avoided": xla_cpu.lapack_deadlock_avoided(),
         "jax_version": jax.__version__,
         "mujoco_version": mujoco.__version__,
     }

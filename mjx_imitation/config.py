@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 import typing
 from pathlib import Path
 from typing import Any
@@ -161,6 +162,10 @@ def _to_plain(obj):
     return obj
 
 
+INT_MIN, INT_MAX = -(2**31), 2**31 - 1
+MAX_CONFIG_FILE_BYTES = 1 << 20  # a config is a few hundred bytes; this bounds what is read
+
+
 def _coerce(value, hint, key: str):
     """Check ``value`` against a field's type hint; returns the value in the field's type."""
     if dataclasses.is_dataclass(hint):
@@ -174,10 +179,15 @@ def _coerce(value, hint, key: str):
     if hint is int:
         if isinstance(value, bool) or not isinstance(value, int):
             raise ConfigError(f"{key}: expected an integer, got {value!r}")
+        lo, lo_text = (0, "0") if key == "seed" else (INT_MIN, "-2**31")
+        if not lo <= value <= INT_MAX:  # they go into int32 arrays and PRNG seeds
+            raise ConfigError(f"{key}: must be an integer in [{lo_text}, 2**31 - 1], got {value}")
         return value
     if hint is float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise ConfigError(f"{key}: expected a number, got {value!r}")
+        if not math.isfinite(value):
+            raise ConfigError(f"{key}: expected a finite number, got {value!r}")
         return float(value)
     if hint is str:
         if not isinstance(value, str):
@@ -250,6 +260,11 @@ def validate(cfg: TrainConfig) -> TrainConfig:
     for i, j in enumerate(L.joints):
         if j not in robot.JOINT_NAMES:
             raise ConfigError(f"learning.joints[{i}]: unknown joint {j!r}")
+    for name, values in (("learning.joints", L.joints), ("learning.viapoints", L.viapoints)):
+        for i, v in enumerate(values):  # a parameter listed twice would be learned twice
+            first = values.index(v)
+            if first != i:
+                raise ConfigError(f"{name}[{i}]: {v!r} is listed twice (also {name}[{first}])")
     d = cfg.devices
     if not (d == "all" or (isinstance(d, int) and not isinstance(d, bool) and d >= 1)):
         raise ConfigError(f"devices: expected a number >= 1 or 'all', got {d!r}")
@@ -286,10 +301,69 @@ def parse_override(text: str) -> tuple[list[str], Any]:
     if not key:
         raise ConfigError(f"--set {text!r}: empty key")
     try:
-        value = yaml.safe_load(raw) if raw.strip() else ""
+        value = yaml.load(raw, Loader=_ConfigLoader) if raw.strip() else ""  # noqa: S506 (SafeLoader)
     except yaml.YAMLError:
         value = raw
     return key.split("."), value
+
+
+class _ConfigLoader(yaml.SafeLoader):
+    """SafeLoader that refuses duplicate keys (the last one would win silently) and reads ``1e-3``
+    as a number (YAML 1.2), as the motion files' loader does."""
+
+    def construct_mapping(self, node, deep=False):
+        if isinstance(node, yaml.MappingNode):
+            seen = {}
+            for key_node, _ in node.value:
+                key = self.construct_object(key_node, deep=deep)
+                try:
+                    if key in seen:
+                        raise yaml.constructor.ConstructorError(
+                            None, None, f"duplicate key {key!r} (also line {seen[key] + 1})", key_node.start_mark)
+                    seen[key] = key_node.start_mark.line
+                except TypeError:  # unhashable: the base class reports it
+                    pass
+        return super().construct_mapping(node, deep=deep)
+
+
+_ConfigLoader.add_implicit_resolver(
+    "tag:yaml.org,2002:float", re.compile(r"^[-+]?(?:[0-9][0-9_]*)(?:\.[0-9_]*)?[eE][-+]?[0-9]+$"),
+    list("-+0123456789"))
+
+
+def _read_tree(path: Path) -> dict:
+    """A config file's mapping; ConfigError (one line) for anything that is not a small YAML text
+    file holding a mapping with unique keys."""
+    try:
+        if path.is_dir():
+            raise ConfigError(f"{path}: is a directory, not a config file")
+        if path.exists() and not path.is_file():
+            raise ConfigError(f"{path}: not a regular file (expected a YAML config file)")
+        size = path.stat().st_size
+        if size > MAX_CONFIG_FILE_BYTES:
+            raise ConfigError(f"{path}: {size} bytes, over the {MAX_CONFIG_FILE_BYTES} bytes a config "
+                              "file may have")
+        text = path.read_bytes().decode("utf-8")
+    except FileNotFoundError:
+        raise ConfigError(f"{path}: no such config file") from None
+    except UnicodeDecodeError as err:
+        raise ConfigError(f"{path}: not a text file (byte 0x{err.object[err.start]:02x} at offset "
+                          f"{err.start} is not UTF-8)") from None
+    except OSError as err:
+        raise ConfigError(f"{path}: cannot read the config file: {err.strerror or err}") from None
+    try:
+        tree = yaml.load(text, Loader=_ConfigLoader)  # noqa: S506 (a SafeLoader subclass)
+    except yaml.MarkedYAMLError as err:
+        mark = err.problem_mark or err.context_mark
+        where = f"{path}:{mark.line + 1}" if mark else str(path)
+        raise ConfigError(f"{where}: not valid YAML: {err.problem or err.context}") from None
+    except yaml.YAMLError as err:
+        raise ConfigError(f"{path}: not valid YAML: {err}") from None
+    if tree is None:
+        raise ConfigError(f"{path}: empty config; name configs/paper.yaml or configs/quick.yaml")
+    if not isinstance(tree, dict):
+        raise ConfigError(f"{path}: expected a mapping at the top level")
+    return tree
 
 
 def _set_path(tree: dict, path: list[str], value) -> None:
@@ -316,15 +390,7 @@ def load(source=None, overrides=()) -> TrainConfig:
     elif source is None:
         tree = {}
     else:
-        path = Path(source)
-        try:
-            tree = yaml.safe_load(path.read_text()) or {}
-        except FileNotFoundError:
-            raise ConfigError(f"{path}: no such config file") from None
-        except yaml.YAMLError as err:
-            raise ConfigError(f"{path}: not valid YAML: {err}") from None
-        if not isinstance(tree, dict):
-            raise ConfigError(f"{path}: expected a mapping at the top level")
+        tree = _read_tree(Path(source))
     items = overrides.items() if isinstance(overrides, dict) else [parse_override(o) for o in overrides]
     for key, value in items:
         _set_path(tree, key.split(".") if isinstance(key, str) else key, value)

@@ -1,38 +1,39 @@
-"""Devices for the sweep: which ones (``devices: 1 | N | all``), the mesh over them, and the run
-axis sharded across it with JAX's own SPMD (``jax.sharding.Mesh`` + ``NamedSharding`` +
-``jax.shard_map``), on one host or, after ``jax.distributed.initialize()``, on several.
+"""Devices for the sweep: which ones (``devices: 1 | N | all``) and the run axis spread over them,
+on one host or, after ``jax.distributed.initialize()``, on several.
 
 Design (docs/perf.md, "Multi-device"):
 
-- What is sharded is the RUN axis R of the sweep (w_S x seed, plus the baseline's runs). Every
-  run's M + 1 trials stay on one device, so nothing is reduced across devices: the per-run means
-  over the M trials, the fall counts and the policy-gradient averages are all computed within one
-  device, with no collective in the update.
-- The same answer on any number of devices (issue 13): the runs are processed in CHUNKS of a fixed
-  size C = :func:`chunk_size` (R) = ceil(R / CHUNKS), a function of R alone, never of the device
-  count. Every chunk goes through the same compiled program, a vmap over C runs, on one device:
-  with one device the chunks are calls of ``jax.jit(fn)`` one after the other; with n devices each
-  call (a "round") is ``shard_map`` of the same fn over n chunks, one per device. Same program, same
-  shapes, so every run sees the same kernels, whatever n, and the results are bitwise those of one
-  device (measured on fake CPU devices, tests/test_sharding.py). Without chunking each device's
-  program was compiled for R / n runs, XLA picked other kernels for that batch, the last bits
-  differed, Eq. 10's comparisons flipped on them and the runs diverged (docs/perf.md). The price is
-  a smaller batch per call on one device (C runs instead of R): measured in docs/perf.md.
-- Padding: R is padded to the next multiple of C x n (whole rounds) with copies of the last run
-  (its state, run parameters and PRNG key); the copies are computed and dropped.
+- What is spread is the RUN axis R of the sweep (w_S x seed, the controls, the baseline's runs).
+  Every run's M + 1 trials stay on one device, so nothing is reduced across devices: the per-run
+  means over the M trials, the fall counts and the policy-gradient averages are all computed within
+  one device, with no collective in the update.
+- The same answer on any number of devices, bit for bit (issue 13): the runs are processed in
+  chunks of a fixed size C = :func:`chunk_size` (R) = ceil(R / CHUNKS), a function of R alone,
+  never of the device count, and every chunk goes through ONE jitted program (a vmap over C runs,
+  :class:`ChunkProgram`), compiled for each device it runs on as a one-device program: the same
+  HLO through the same compiler pipeline, so the same kernels on every device. With n devices a
+  round puts n chunks on the n devices at once (JAX's asynchronous dispatch); rounds follow each
+  other. Not ``shard_map``: an SPMD program over n > 1 devices goes through XLA's partitioning
+  pipeline, which rewrites the HLO (measured here: other multiply/add counts, other last bits than
+  the one-device program of the same chunk), and Eq. 10's comparisons of A+, A0 and A- flip on
+  last bits, after which the runs diverge (docs/perf.md). The price of chunking is a smaller batch
+  per call on one device (C runs instead of R), measured in docs/perf.md, and one compilation per
+  device (run in parallel threads).
+- Padding: R is padded to whole rounds, a multiple of C x n, with copies of the last run (its
+  state, run parameters and PRNG key); the copies are computed and dropped.
 - PRNG keys are made by ``sweep.run_keys`` for all R runs on the host, as before, and only then
   cut into chunks: what a run draws depends only on (seed, run, phase, update).
-- ``devices: 1`` (the default): :func:`placement_for` returns None, and the chunks run with plain
-  ``jax.jit`` on the default device (no mesh).
+- ``devices: 1`` (the default): :func:`placement_for` returns None and the chunks run one after
+  another on the default device.
 
 Several hosts: set ``MJX_IMITATION_DISTRIBUTED=1`` (jax.distributed.initialize() with JAX's
 cluster auto-detection: SLURM, Open MPI, ...), or set all of ``JAX_COORDINATOR_ADDRESS``,
 ``JAX_NUM_PROCESSES`` and ``JAX_PROCESS_ID`` (passed on; ``MJX_IMITATION_DISTRIBUTED=0`` turns
 this off). Every process runs the same ``mjx-imitation train`` command; ``devices: all`` (or N, a
 multiple of the number of processes: N / processes local devices of each) then spans the hosts.
-Every process builds the same host arrays (keys, state), each puts its own shards on its own
-devices (``jax.make_array_from_callback``), and the results are gathered back to every process
-(``multihost_utils.process_allgather``), so the state between updates is identical everywhere.
+Every process builds the same host arrays (keys, state), each runs the chunks of its own devices,
+and the results are gathered back to every process (``multihost_utils.process_allgather``), so
+the state between updates is identical everywhere.
 Process 0 writes the run directory; the others keep a private scratch copy (see train.py).
 """
 
@@ -41,15 +42,14 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
+from concurrent.futures import ThreadPoolExecutor
 from typing import Callable, Sequence
 
 import jax
 import numpy as np
-from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from mjx_imitation.errors import ConfigError
 
-RUN_AXIS = "runs"
 DISTRIBUTED_ENV = "MJX_IMITATION_DISTRIBUTED"
 _JAX_ENV = ("JAX_COORDINATOR_ADDRESS", "JAX_NUM_PROCESSES", "JAX_PROCESS_ID")
 _OFF = ("0", "false", "no", "off")
@@ -131,15 +131,13 @@ def select(setting) -> list:
 
 @dataclasses.dataclass(frozen=True, eq=False)
 class Placement:
-    """A 1-D mesh over the chosen devices, its axis named ``runs``; shards run-batched arrays."""
+    """The chosen devices, in order (process by process); chunk j of a round runs on devices[j]."""
 
     devices: tuple
-    mesh: Mesh
 
     @classmethod
     def over(cls, devices: Sequence) -> "Placement":
-        devices = tuple(devices)
-        return cls(devices, Mesh(np.asarray(devices, dtype=object), (RUN_AXIS,)))
+        return cls(tuple(devices))
 
     @property
     def size(self) -> int:
@@ -147,42 +145,23 @@ class Placement:
 
     @property
     def key(self) -> tuple:
-        """Identifies the program's device set (memoisation keys)."""
-        return tuple((d.process_index, d.platform, d.id) for d in self.devices)
-
-    @property
-    def sharding(self) -> NamedSharding:
-        """The leading (run) axis split over the mesh, every other axis whole."""
-        return NamedSharding(self.mesh, PartitionSpec(RUN_AXIS))
+        """Identifies the device set."""
+        return tuple(_device_key(d) for d in self.devices)
 
     def padded(self, runs: int, chunk: int = 1) -> int:
         """Runs rounded up to whole rounds: a multiple of chunk x the device count."""
         width = chunk * self.size
         return max(1, math.ceil(runs / width)) * width
 
-    def put(self, x, runs_padded: int) -> jax.Array:
-        """A host array [R, ...] padded with copies of its last row to [runs_padded, ...] and put on
-        the mesh, run axis sharded. Every process passes the same x; each puts only its own shards."""
-        host = _pad_runs(np.asarray(x), runs_padded)
-        return jax.make_array_from_callback(host.shape, self.sharding, lambda index: host[index])
 
-    def gather(self, x: jax.Array, runs: int) -> np.ndarray:
-        """The whole array back on the host of every process, padding dropped."""
-        if x.is_fully_addressable:
-            host = np.asarray(x)
-        else:
-            from jax.experimental import multihost_utils
+def _device_key(device) -> tuple:
+    return (device.process_index, device.platform, device.id)
 
-            host = np.asarray(multihost_utils.process_allgather(x, tiled=True))
-        return host[:runs]
 
-    def shard(self, fn: Callable) -> Callable:
-        """``fn`` (batched over a leading run axis, each run independent) on the mesh: jitted
-        ``shard_map``, each device running fn on its slice of the run axis, no communication."""
-        spec = PartitionSpec(RUN_AXIS)
-        # check_vma=False: there are no collectives to type-check, and MJX's loops carry
-        # per-device-constant initial values that the check would reject.
-        return jax.jit(jax.shard_map(fn, mesh=self.mesh, in_specs=spec, out_specs=spec, check_vma=False))
+def _default_device():
+    """Where jax.jit runs uncommitted inputs (jax.devices()[0] unless jax_default_device says otherwise)."""
+    (device,) = jax.device_put(np.zeros((), np.float32)).devices()
+    return device
 
 
 def chunk_size(runs: int, chunks: int | None = None) -> int:
@@ -201,50 +180,84 @@ def _pad_runs(host: np.ndarray, runs_padded: int) -> np.ndarray:
 def _num_runs(args) -> int:
     runs = {int(np.shape(leaf)[0]) for leaf in jax.tree_util.tree_leaves(args)}
     if len(runs) != 1:
-        raise ValueError(f"chunked_runs: the inputs disagree on the number of runs: {sorted(runs)}")
+        raise ValueError(f"ChunkProgram: the inputs disagree on the number of runs: {sorted(runs)}")
     (r,) = runs
     if r < 1:
-        raise ValueError("chunked_runs: no runs")
+        raise ValueError("ChunkProgram: no runs")
     return r
 
 
-def chunked_runs(fn: Callable, placement: Placement | None = None, chunks: int | None = None) -> Callable:
+class ChunkProgram:
     """``fn(*arrays) -> pytree``, every input and output batched over a leading run axis and each run
     independent of the others (a vmap over runs), run chunk by chunk: C = chunk_size(R, chunks) runs
-    per call of one compiled program, on one device (placement None) or n devices at a time
-    (chunks: default CHUNKS, read at each call; 1 = the whole run axis in one call, as before issue 13).
+    per call (chunks: default CHUNKS, read at each call; 1 = the whole run axis in one call, as
+    before issue 13).
 
-    The returned callable takes host or device arrays with R runs (any R >= 1; PRNG keys as raw
-    uint32 arrays) and returns numpy arrays with R runs (gathered to every process). R is padded to
-    whole rounds of C x n runs with copies of the last run. Which device computes a run, and how
-    many devices there are, changes nothing in the arithmetic of that run: every run goes through
-    the same vmap-of-C program with the same shapes (the module doc). The rounds are dispatched
-    one after another without waiting (JAX's asynchronous dispatch), then gathered.
+    ``program(placement, *args)`` takes host or device arrays with R runs (any R >= 1; PRNG keys as
+    raw uint32 arrays) and returns numpy arrays with R runs (gathered to every process). R is padded
+    to whole rounds of C x n runs with copies of the last run; round k puts chunk k n + j on
+    placement.devices[j] (placement None: the default device, n = 1). The one ``jax.jit(fn)`` is
+    compiled once per device and chunk shape (the compiled programs are kept in this object, so
+    one ChunkProgram serves every device set), each as a one-device program: whichever device
+    computes a run, and however many there are, it meets the same kernels.
     """
-    n = count(placement)
-    program = jax.jit(fn) if placement is None else placement.shard(fn)
 
-    def call(*args):
+    def __init__(self, fn: Callable, chunks: int | None = None):
+        self._jit = jax.jit(fn)
+        self._compiled: dict = {}
+        self.chunks = chunks
+
+    def __len__(self) -> int:
+        """Compilations so far (one per device and chunk shape)."""
+        return len(self._compiled)
+
+    def _programs(self, devices: list, chunk) -> list:
+        """The compiled program for each device, compiling the missing ones: lowered one after
+        another (the trace is shared), compiled in parallel threads."""
+        sig = tuple((np.shape(a), np.asarray(a).dtype.str) for a in jax.tree_util.tree_leaves(chunk))
+        missing = [d for d in devices if (_device_key(d), sig) not in self._compiled]
+        if missing:
+            lowered = [self._jit.lower(*jax.device_put(chunk, d)) for d in missing]
+            with ThreadPoolExecutor(max_workers=len(lowered)) as pool:
+                for d, compiled in zip(missing, pool.map(lambda low: low.compile(), lowered)):
+                    self._compiled[(_device_key(d), sig)] = compiled
+        return [self._compiled[(_device_key(d), sig)] for d in devices]
+
+    def __call__(self, placement: "Placement | None", *args):
+        devs = (_default_device(),) if placement is None else placement.devices
+        n = len(devs)
+        me = jax.process_index()
+        local = [j for j, d in enumerate(devs) if d.process_index == me]
         r = _num_runs(args)
-        c = chunk_size(r, chunks)
-        width = c * n
-        padded = math.ceil(r / width) * width
-        host = jax.tree_util.tree_map(lambda a: _pad_runs(np.asarray(a), padded), args)
-        outs = []
-        for start in range(0, padded, width):
-            part = jax.tree_util.tree_map(lambda a: a[start:start + width], host)
-            if placement is not None:
-                part = jax.tree_util.tree_map(lambda a: placement.put(a, width), part)
-            outs.append(program(*part))
-        if placement is None:
-            outs = [jax.tree_util.tree_map(np.asarray, o) for o in outs]
-        else:
-            outs = [jax.tree_util.tree_map(lambda a: placement.gather(a, width), o) for o in outs]
-        return jax.tree_util.tree_map(lambda *xs: np.concatenate(xs)[:r], *outs)
+        c = chunk_size(r, self.chunks)
+        rounds = math.ceil(r / (c * n))
+        host = jax.tree_util.tree_map(lambda a: _pad_runs(np.asarray(a), rounds * n * c), args)
 
-    call.program = program
-    call.placement = placement
-    return call
+        def chunk(i):
+            return jax.tree_util.tree_map(lambda a: a[i * c:(i + 1) * c], host)
+
+        programs = self._programs([devs[j] for j in local], chunk(local[0]))
+        # Dispatch every round before reading any result back (the devices work side by side).
+        outs = [[program(*jax.device_put(chunk(k * n + j), devs[j])) for program, j in zip(programs, local)]
+                for k in range(rounds)]
+        # leaf [rounds, local devices, C, ...] on the host
+        mine = jax.tree_util.tree_map(lambda *xs: np.stack(xs).reshape(rounds, len(local), *np.shape(xs[0])),
+                                      *[o for row in outs for o in row])
+        if len(local) < n:  # several processes, each holding its devices' chunks: all of them to all
+            from jax.experimental import multihost_utils
+
+            gathered = multihost_utils.process_allgather(mine, tiled=False)  # [processes, rounds, local, ...]
+            # where each process's chunks go: its devices' places in the placement, process by process
+            order = [j for p in range(jax.process_count()) for j, d in enumerate(devs) if d.process_index == p]
+
+            def reorder(a):
+                a = np.moveaxis(np.asarray(a), 0, 1).reshape(rounds, n, *np.shape(a)[3:])
+                out = np.empty_like(a)
+                out[:, order] = a
+                return out
+
+            mine = jax.tree_util.tree_map(reorder, gathered)
+        return jax.tree_util.tree_map(lambda a: a.reshape(rounds * n * c, *a.shape[3:])[:r], mine)
 
 
 def model_device():
@@ -284,12 +297,27 @@ def is_primary() -> bool:
 
 
 def broadcast_from_primary(tree):
-    """Process 0's values of a pytree of host arrays, on every process (identity with one process)."""
+    """Process 0's values of a pytree of host arrays, on every process (identity with one process),
+    bit for bit: floats travel as their bits, since broadcast_one_to_all sums process 0's value
+    with the others' zeros, and -0.0 + 0.0 is +0.0."""
     if jax.process_count() == 1:
         return tree
     from jax.experimental import multihost_utils
 
-    return jax.tree_util.tree_map(np.asarray, multihost_utils.broadcast_one_to_all(tree))
+    def as_bits(a):  # floats as 32-bit (16-bit) words, which JAX carries without x64
+        if not np.issubdtype(a.dtype, np.floating):
+            return a
+        return np.ascontiguousarray(a).reshape(-1).view(np.uint16 if a.dtype.itemsize == 2 else np.uint32)
+
+    def from_bits(got, like):
+        got = np.asarray(got)
+        if not np.issubdtype(like.dtype, np.floating):
+            return got.astype(like.dtype, copy=False)
+        return got.view(like.dtype).reshape(like.shape)
+
+    host = jax.tree_util.tree_map(np.asarray, tree)
+    sent = multihost_utils.broadcast_one_to_all(jax.tree_util.tree_map(as_bits, host))
+    return jax.tree_util.tree_map(from_bits, sent, host)
 
 
 def checkpoint_options(directory) -> dict:

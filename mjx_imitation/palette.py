@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import zlib
 
+from mjx_imitation.segmentation_config import UNKNOWN
+
 __all__ = ["MOTION_RGB", "UNKNOWN_RGB", "motion_rgb", "motion_rgb_float", "motion_abbreviation"]
 
 UNKNOWN_RGB = (150, 150, 150)
@@ -22,7 +24,7 @@ MOTION_RGB: dict[str, tuple[int, int, int]] = {
     "bow": (148, 103, 189),  # purple
     "wave_right": (214, 39, 40),  # red
     "wave_left": (255, 127, 14),  # orange
-    "unknown": UNKNOWN_RGB,
+    UNKNOWN: UNKNOWN_RGB,
 }
 
 _OTHER_RGB = (
@@ -46,6 +48,6 @@ def motion_rgb_float(motion: str) -> tuple[float, float, float]:
 def motion_abbreviation(motion: str) -> str:
     """A short form of a motion's name for labels that do not fit: the initials of its
     ``_``-separated parts ("wave_right" -> "WR", "stand" -> "S"); ``unknown`` -> "?"."""
-    if motion == "unknown":
+    if motion == UNKNOWN:
         return "?"
     return "".join(p[0] for p in str(motion).split("_") if p).upper() or "?"

@@ -15,7 +15,7 @@ import jax
 import numpy as np
 from mjx_imitation._mjx import mjx
 
-from mjx_imitation import robot, rollout, viapoints
+from mjx_imitation import robot, rollout, viapoint_files, viapoints
 from mjx_imitation.errors import InputFileError
 
 REPERTOIRE = ("stand", "walk", "bow", "wave_right", "wave_left")
@@ -56,7 +56,7 @@ def listed_joints(motion: str | Path) -> list[str]:
 def load_motion(motion: str | Path, model=None) -> viapoints.ViaPointSet:
     """Load and validate a motion against the robot's joints and ranges (angles in radians)."""
     model = model if model is not None else robot.load_model()
-    return viapoints.load(
+    return viapoint_files.load(
         motion_path(motion), robot.JOINT_NAMES, robot.joint_ranges_deg(model), default_deg=None
     )
 

@@ -46,15 +46,20 @@ def _fit_label(ax, renderer, text: str, x0: float, x1: float) -> str | None:
 
 def _label_timeline(ax, res, renderer) -> None:
     """Segments as coloured spans, each named where its name (or abbreviation) fits inside it."""
-    motions_shown = []
-    for seg in res.segments:
-        ax.axvspan(seg.start, seg.end, color=palette.motion_rgb_float(seg.motion), alpha=0.8, lw=0)
-        motions_shown.append(seg.motion)
+    segs = list(res.segments)
+    # a segment runs from its first frame to the next frame (or the next segment's start), so
+    # that adjacent segments meet
+    dt = float(np.median(np.diff(res.time))) if len(res.time) > 1 else 0.0
+    ends = [min(s.end + dt, n.start) if n.start >= s.end else s.end + dt
+            for s, n in zip(segs, segs[1:])] + ([segs[-1].end + dt] if segs else [])
+    for seg, end in zip(segs, ends):
+        ax.axvspan(seg.start, end, color=palette.motion_rgb_float(seg.motion), alpha=0.8, lw=0)
+    motions_shown = [s.motion for s in segs]
     lo, hi = ax.get_xlim()
-    for seg in res.segments:
-        form = _fit_label(ax, renderer, seg.motion, seg.start, seg.end)
+    for seg, end in zip(segs, ends):
+        form = _fit_label(ax, renderer, seg.motion, seg.start, end)
         if form is not None:
-            mid = 0.5 * (max(seg.start, lo) + min(seg.end, hi))
+            mid = 0.5 * (max(seg.start, lo) + min(end, hi))
             ax.text(mid, 0.5, form, ha="center", va="center", fontsize=LABEL_FONTSIZE,
                     clip_on=True, gid="segment-label")
     handles = [Patch(color=palette.motion_rgb_float(m), alpha=0.8, label=m)

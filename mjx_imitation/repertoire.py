@@ -1,4 +1,5 @@
-"""The robot's repertoire as segmentation modules, recorded by playing each via-point file in MuJoCo C.
+"""The robot's repertoire as segmentation modules, recorded by playing each via-point file in
+MuJoCo C.
 
 A module is the robot's link postures (Eq. 1, the same 11-link table as the human's) over one
 steady cycle of a loop motion (periodic modules: walk, waves) or over the whole of a non-periodic

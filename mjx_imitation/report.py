@@ -301,6 +301,7 @@ class Analysis:
     claims: list[Claim] = field(default_factory=list)
     notes: list[str] = field(default_factory=list)
     robustness: dict | None = None
+    reachable: dict | None = None
 
     @property
     def finished(self) -> bool:
@@ -817,22 +818,30 @@ def _learning_lines(a: Analysis) -> list[str]:
     w = min(CLIMB_WINDOW, a.completed)
     lines += ["", f"Does learning climb? Per run: the mean over the last {w} updates "
                   f"({a.completed - w}-{a.completed - 1}) minus update 0, of the mean E_L of the "
-                  f"perturbed trials and of S ({kind}, used) of the non-fallen ones; mean ± "
+                  f"perturbed trials, of S_m ({kind}, used) of the current via-points' own trial "
+                  f"where it did not fall, and of S_m of the non-fallen perturbed trials; mean ± "
                   f"standard error over the runs, and whether the rise exceeds 2 SE.", ""]
     climb_rows = []
     for g in a.groups:
         cells = [g.label]
-        for name in ("trials_e_l", f"trials_{kind}_upright"):
+        for name in ("trials_e_l", "current_upright_similarity", f"trials_{kind}_upright"):
             m, se = _climb(a, g, name, w)
             cells += [f"{m:+.4f} ± {_f(se, 4)}" if math.isfinite(m) else "n/a",
                       "n/a" if not math.isfinite(se) else ("yes" if m > 2 * se else "no")]
         climb_rows.append(cells)
-    return lines + _md_table(["group", "E_L rise", "> 2 SE", f"S ({kind}) rise", "> 2 SE"], climb_rows)
+    return lines + _md_table(["group", "E_L rise", "> 2 SE", f"current S_m ({kind}) rise", "> 2 SE",
+                              f"perturbed S_m ({kind}) rise", "> 2 SE"], climb_rows)
 
 
 def _climb(a: Analysis, g: Group, name: str, window: int) -> tuple[float, float]:
-    """(mean over runs, standard error) of [mean of the last `window` updates - update 0]."""
-    v = a.rows(name)[np.asarray(g.rows, int)]
+    """(mean over runs, standard error) of [mean of the last `window` updates - update 0].
+
+    name "current_upright_similarity": the current via-points' S_m, NaN where that trial fell.
+    """
+    if name == "current_upright_similarity":
+        v = np.where(a.rows("fell") > 0.5, np.nan, a.rows("similarity"))[np.asarray(g.rows, int)]
+    else:
+        v = a.rows(name)[np.asarray(g.rows, int)]
     if not v.shape[1]:
         return math.nan, math.nan
     rise = _nanmean(v[:, v.shape[1] - window:], axis=1) - v[:, 0]
@@ -911,7 +920,36 @@ def _fit_lines(a: Analysis) -> list[str]:
     if falls.size:
         lines += ["", f"Perturbed trials fallen during the fit: {_pm(_mean_std(falls[:, -1]), 1)} per run "
                       "(not counted in the learning-phase falls)."]
+    r = a.reachable
+    if r and "posture" in r:
+        gap = r["posture"] - r["stock_posture"]
+        lines += ["", f"How far imitation can go: the highest posture S_m (Eq. 2) the robot's body can "
+                      f"reach against this demonstration is {r['posture']:.4f} (each phase of the cycle "
+                      f"retargeted kinematically, the learned joints within their ranges, balance ignored: "
+                      f"an upper bound), against {r['stock_posture']:.4f} for the stock walk's cycle. "
+                      f"So posture S_m has {gap:.4f} to gain at most; the motion kind (centred "
+                      f"postures) is where a demonstration can still teach the walk something."]
+    elif r:
+        lines += ["", f"Highest reachable S_m: {r['message']}."]
     return lines
+
+
+def reachable_of(run_dir) -> dict:
+    """The highest posture S_m the robot's body can reach against the run's demonstration
+    (:mod:`mjx_imitation.imitation_bound`), and the stock walk's, over one cycle: {"posture",
+    "stock_posture"} or {"message": why it was not computed}."""
+    from mjx_imitation import demonstration, imitation_bound, robot
+
+    rd = rundir.RunDir(run_dir)
+    try:
+        setup = rundir.Setup.of(rd.read_config())
+        demo = rd.load_demonstration()
+    except (rundir.RunDirError, OSError, ValueError) as err:
+        return {"message": f"not computed: {err}"}
+    joints = [robot.JOINT_NAMES[j] for j in sorted(set(int(j) for j in setup.layout.joint_index))]
+    bound = imitation_bound.reachable_similarity(demo.cycle, joints, setup.cfg.physics)
+    stock = demonstration.stock_similarity(demo, setup.walk, setup.cfg.physics)
+    return {"posture": bound.posture, "stock_posture": stock}
 
 
 def robustness_of(run_dir, a: Analysis, grid_falls: Callable | None = None) -> dict:
@@ -1330,6 +1368,8 @@ def write_report(run_dir, *, robustness: bool | Callable = True) -> Path:
     a = analyse(out)
     if robustness is not False:
         a.robustness = robustness_of(out, a, None if robustness is True else robustness)
+        if a.baseline is not None:
+            a.reachable = reachable_of(out)
     draw_figures(a, out)
     path = out / REPORT_FILE
     tmp = out / (REPORT_FILE + ".tmp")

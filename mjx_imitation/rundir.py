@@ -43,6 +43,8 @@ import hashlib
 import json
 import math
 import os
+import re
+import sys
 import warnings
 import zipfile
 from pathlib import Path
@@ -296,10 +298,30 @@ class RunLock:
         self.release()
 
 
+def _drop_closed_loop_callbacks() -> None:
+    """After orbax fails a restore, the tensorstore reads still in flight call back into orbax's
+    closed asyncio loop, and each prints a RuntimeError('Event loop is closed') traceback through
+    sys.unraisablehook, after the one-line warning. They are harmless: from the first corrupt
+    checkpoint on, those (and only those) are dropped."""
+    previous = sys.unraisablehook
+    if getattr(previous, "drops_closed_loop", False):
+        return
+
+    def hook(unraisable):
+        exc = unraisable.exc_value
+        if not (isinstance(exc, RuntimeError) and str(exc) == "Event loop is closed"):
+            previous(unraisable)
+
+    hook.drops_closed_loop = True
+    sys.unraisablehook = hook
+
+
 def _first_line(err, limit: int = 160) -> str:
     """An exception's message cut to one short line (tensorstore appends its whole spec)."""
     text = (str(err).strip().splitlines() or [type(err).__name__])[0]
-    text = text.split(" [tensorstore_spec=")[0]
+    text = re.split(r" \[tensorstore_spec", text)[0]
+    text = re.sub(r'Error opening "\w+" driver: ', "", text)
+    text = re.sub(r' in OCDBT database at local file "[^"]*"', "", text)
     return text if len(text) <= limit else text[:limit - 3] + "..."
 
 
@@ -338,12 +360,10 @@ class Checkpointer:
 
         self._ocp = ocp
         self.directory = Path(directory).resolve()
-        self.manager = ocp.CheckpointManager(
-            Path(directory).resolve(),
-            options=ocp.CheckpointManagerOptions(**{
-                "max_to_keep": 2, "create": True, "enable_async_checkpointing": False,
-                **devices.checkpoint_options(directory)}),
-        )
+        self._options = ocp.CheckpointManagerOptions(**{
+            "max_to_keep": 2, "create": True, "enable_async_checkpointing": False,
+            **devices.checkpoint_options(directory)})
+        self.manager = ocp.CheckpointManager(self.directory, options=self._options)
 
     def latest(self):
         return self.manager.latest_step()
@@ -371,6 +391,11 @@ class Checkpointer:
         try:
             tree = as_numpy(self.restore(step, like))
         except self.CORRUPT as err:
+            _drop_closed_loop_callbacks()
+            # A failed restore can leave the manager's item handlers set up for the broken step
+            # (a missing item makes it expect several): a fresh manager reads the next one.
+            self.manager.close()
+            self.manager = self._ocp.CheckpointManager(self.directory, options=self._options)
             raise CorruptCheckpointError(where, step, f"cannot be restored ({type(err).__name__}: "
                                                       f"{_first_line(err)})") from None
         digest = where / DIGEST_FILE
@@ -386,6 +411,20 @@ class Checkpointer:
             raise CorruptCheckpointError(where, step, f"holds step {int(np.asarray(tree['step']))}, "
                                                       f"not {step}")
         return tree
+
+    def set_aside(self, step: int) -> Path:
+        """Move checkpoint ``step`` (a corrupt one) out of orbax's way, to DIR/corrupt_checkpoints/,
+        so a resumed run can write that step again; nothing is deleted. Returns where it went."""
+        src = self.directory / str(step)
+        dest_dir = self.directory.parent / "corrupt_checkpoints"
+        dest_dir.mkdir(exist_ok=True)
+        dest, n = dest_dir / str(step), 1
+        while dest.exists():
+            n += 1
+            dest = dest_dir / f"{step}.{n}"
+        os.replace(src, dest)
+        self.manager.reload()
+        return dest
 
     def restore_latest_intact(self, like, warn: bool = True) -> tuple[int | None, dict | None, list]:
         """The newest checkpoint that restores intact: (step, state, skipped), skipped = the newer

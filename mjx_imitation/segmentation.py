@@ -60,8 +60,9 @@ Layers, one file each (this module is the pipeline and the public API, re-export
   :mod:`mjx_imitation.segmentation_core`    the jitted core :func:`segment_arrays`
   :mod:`mjx_imitation.segments`             numpy post-processing: runs, :class:`Segment`,
                                             :class:`SegmentationResult`
-  here                                      recording -> link postures (:func:`human_link_postures`),
-                                            padding (:func:`pad_to`, :func:`bucket_length`),
+  here                                      recording -> link postures
+                                            (:func:`human_link_postures`), padding
+                                            (:func:`pad_to`, :func:`bucket_length`),
                                             :func:`segment_recording`
 """
 

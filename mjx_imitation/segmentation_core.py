@@ -27,7 +27,8 @@ from mjx_imitation.segmentation_config import NO_VOTE_INDEX, UNKNOWN_INDEX, Segm
 __all__ = ["SegmentArrays", "segment_arrays", "unknown_frames", "BODY_LINKS"]
 
 _ARM_JOINTS = ("SHOULDER_LEFT", "ELBOW_LEFT", "SHOULDER_RIGHT", "ELBOW_RIGHT")
-BODY_LINKS: tuple[int, ...] = tuple(i for i, (a, _) in enumerate(skeleton.LINKS) if a not in _ARM_JOINTS)
+BODY_LINKS: tuple[int, ...] = tuple(i for i, (a, _) in enumerate(skeleton.LINKS)
+                                    if a not in _ARM_JOINTS)
 """The trunk and leg links (indices into skeleton.LINKS) that unknown_link_similarity checks."""
 
 

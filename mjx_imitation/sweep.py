@@ -9,8 +9,8 @@ R x (M + 1) rollouts in one call.
 Names: :class:`ParameterLayout` maps the flat Kohl & Stone vector theta [P] to via-point angles;
 :class:`Runs` describes the runs; :func:`make_update` builds the jitted update.
 
-Several devices (``devices: N|all``): ``make_update(..., placement=...)`` shards the run axis over a
-mesh (:mod:`mjx_imitation.devices`). On any number of devices the runs go in fixed-size chunks
+Several devices (``devices: N|all``): ``make_update(..., placement=...)`` spreads the run axis over
+them (:mod:`mjx_imitation.devices`). On any number of devices the runs go in fixed-size chunks
 through one compiled vmap over C runs, every run's M + 1 trials on one device, so the results do
 not depend on the device count.
 """
@@ -287,9 +287,11 @@ def make_update(mx, statics, layout: ParameterLayout, spec: rollout.RolloutSpec,
       (None, the default: one device).
     The update takes host or device arrays with any number of runs R and returns numpy arrays with
     the R runs. The runs go in chunks of C = devices.chunk_size(R) through one jitted vmap over C
-    runs (every run's M + 1 trials on one device, no cross-device reduction), one chunk after
-    another on one device, n at a time on n devices (``shard_map``), R padded to whole rounds with
-    copies of the last run: the results do not depend on the device count, bit for bit.
+    runs (every run's M + 1 trials on one device, no cross-device reduction), compiled for each
+    device as a one-device program: one chunk after another on one device, n side by side on n
+    devices, R padded to whole rounds with copies of the last run. So the results do not depend on
+    the device count, bit for bit. ``update.on(placement)`` is the same update on other devices,
+    sharing the compiled programs.
 
     The metrics' current-trial fields are of ``state.theta`` as passed in (before the step); the
     returned state holds the stepped parameters.
@@ -350,12 +352,20 @@ def make_update(mx, statics, layout: ParameterLayout, spec: rollout.RolloutSpec,
         )
         return new_state.theta, cumulative_falls + falls, metrics
 
-    # Over the C runs of one chunk. Every run goes through this one program with these shapes, on one
-    # device or many, so its arithmetic does not depend on the device count (devices.chunked_runs).
-    chunked = devices.chunked_runs(jax.vmap(run_update), placement)
+    # Over the C runs of one chunk: one jitted program, compiled per device, through which every run
+    # goes on one device or many, so its arithmetic does not depend on the device count.
+    return _bound_update(devices.ChunkProgram(jax.vmap(run_update)), placement)
+
+
+def _bound_update(program, placement):
+    """The update of ``program`` (a devices.ChunkProgram) on ``placement``; ``update.on(other)`` is the
+    same program on other devices (sharing its compilations)."""
 
     def update(state: RunState, params: RunParams, keys):
-        theta, cumulative, metrics = chunked(state.theta, state.cumulative_falls, params, keys)
+        theta, cumulative, metrics = program(placement, state.theta, state.cumulative_falls, params, keys)
         return RunState(theta, cumulative), metrics
 
+    update.program = program
+    update.placement = placement
+    update.on = lambda other: _bound_update(program, other)
     return update

@@ -17,6 +17,11 @@ same result as one that was never interrupted.
 
 from __future__ import annotations
 
+import contextlib
+import os
+import shutil
+import signal
+import threading
 import time
 from pathlib import Path
 from typing import Callable
@@ -27,9 +32,9 @@ import numpy as np
 
 from mjx_imitation import config as config_lib
 from mjx_imitation import demonstration as demo_lib
-from mjx_imitation import devices, rollout, rundir, sweep
+from mjx_imitation import devices, resources, rollout, rundir, sweep
 from mjx_imitation._mjx import mjx
-from mjx_imitation.errors import ConfigError
+from mjx_imitation.errors import ConfigError, OutputError
 
 FIT_PHASE, LEARN_PHASE = rundir.FIT_PHASE, rundir.LEARN_PHASE
 
@@ -39,7 +44,8 @@ class Programs:
 
     A launch compiles its update (and the baseline's fit) once; launches that share a Programs
     (a notebook, the tests, a resume in the same process) reuse the compiled code instead of
-    recompiling. The key is everything that defines the program.
+    recompiling. The key is everything that defines the program; the devices do not (one program
+    serves every device set, compiled once per device it runs on: devices.ChunkProgram).
     """
 
     def __init__(self):
@@ -53,19 +59,96 @@ class Programs:
         cfg = setup.cfg
         target_np = np.asarray(target)
         key = (cfg.physics, cfg.motion, setup.spec, cfg.learning, cfg.evaluation, setup.layout.names,
-               num_policies, eta_deg, target_np.shape, target_np.tobytes(),
-               None if placement is None else placement.key)
+               num_policies, eta_deg, target_np.shape, target_np.tobytes())
         if key not in self._programs:
             mx = mjx.put_model(setup.model, device=devices.model_device())  # None: one process
             statics = rollout.RobotStatics.of(setup.model)
             self._programs[key] = sweep.make_update(mx, statics, setup.layout, setup.spec, target, cfg,
-                                                    num_policies, eta_deg=eta_deg, placement=placement)
-        return self._programs[key]
+                                                    num_policies, eta_deg=eta_deg)
+        return self._programs[key].on(placement)
 
 
 def _check_demo(cfg: config_lib.TrainConfig) -> None:
     if cfg.demo.path != "demonstrator" and not Path(cfg.demo.path).exists():
         raise ConfigError(f"demo.path: no such recording: {cfg.demo.path}")
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM during :func:`train` (a scheduler, ``docker stop``): saved as Ctrl-C is, then raised."""
+
+
+@contextlib.contextmanager
+def _sigterm_saves():
+    """While train() runs in the main thread, SIGTERM raises :class:`Terminated` there (once; a
+    second SIGTERM during the save is ignored); the previous handler is put back afterwards."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def handler(signum, frame):
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
+        raise Terminated(f"signal {signum} (SIGTERM)")
+
+    old = signal.signal(signal.SIGTERM, handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, old)
+
+
+def _new_entries(path: Path) -> list[str]:
+    """What DIR holds besides a lock file (a left-over lock does not make a directory a run's)."""
+    return sorted(n for n in os.listdir(path) if n != rundir.LOCK_FILE)
+
+
+@contextlib.contextmanager
+def _launch_dir(cfg, run_dir: rundir.RunDir, resume: bool):
+    """The run directory of a launch, locked for its duration; yields whether it resumes.
+
+    Only a run directory, an empty directory or a new path is used: anything else is refused
+    untouched. A launch that fails (or is interrupted) before its first checkpoint leaves the
+    directory as it found it: what it made there (config.yaml, the demonstration, the lock file;
+    the directory itself when it made it) is removed again.
+    """
+    out = run_dir.path
+    if out.exists() and not out.is_dir():
+        raise OutputError(f"{out}: exists and is not a directory (--out names a run directory)")
+    entries = _new_entries(out) if out.is_dir() and not run_dir.is_run() else []
+    if entries:
+        shown = ", ".join(entries[:4]) + (", ..." if len(entries) > 4 else "")
+        raise ConfigError(f"{out}: not empty and not a training run (no {rundir.CONFIG_FILE}; holds "
+                          f"{shown}); choose a new or empty directory for --out")
+    top_made = next((p for p in [out, *out.parents] if p.parent.exists()), out) if not out.exists() else None
+    before = set(os.listdir(out)) if out.is_dir() else set()
+    lock = run_dir.lock()
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        lock.acquire()
+    except BaseException as err:
+        if top_made is not None:
+            shutil.rmtree(top_made, ignore_errors=True)
+        if isinstance(err, OSError):
+            raise OutputError(f"{out}: cannot use as the run directory: {err.strerror or err}") from None
+        raise
+    fresh = not run_dir.is_run()
+    try:
+        yield _prepare_out_dir(cfg, run_dir, resume)
+    except BaseException:
+        lock.release()
+        checkpointed = run_dir.checkpoint_dir.is_dir() and any(
+            p.name.isdigit() for p in run_dir.checkpoint_dir.iterdir())
+        if fresh and not checkpointed:
+            if top_made is not None:
+                shutil.rmtree(top_made, ignore_errors=True)
+            else:
+                for name in set(os.listdir(out)) - before:
+                    made = out / name
+                    if made.is_dir() and not made.is_symlink():
+                        shutil.rmtree(made, ignore_errors=True)
+                    else:
+                        made.unlink(missing_ok=True)
+        raise
+    lock.release()
 
 
 def _prepare_out_dir(cfg, run_dir: rundir.RunDir, resume: bool) -> bool:
@@ -99,7 +182,10 @@ def prepare_demonstration(cfg, out: Path, walk, progress: Callable[[str], None])
     """The folded demonstrated walking cycle, made once per run directory and reused on resume."""
     cached = rundir.RunDir(out).demonstration_path
     if cached.exists():
-        return demo_lib.WalkDemonstration.load(cached)
+        try:
+            return rundir.RunDir(out).load_demonstration()
+        except rundir.RunDirError as err:  # e.g. truncated by a full disk: rebuilt from the recording
+            progress(f"warning: {err}; rebuilding it from the recording")
     from mjx_imitation import mocap
 
     if cfg.demo.path == "demonstrator":
@@ -214,10 +300,17 @@ def train(source=None, out_dir=None, *, overrides=(), resume: bool = False,
     placement = devices.placement_for(cfg.devices)
     # Several processes: process 0 writes out_dir, the others a scratch copy (devices.py).
     run_dir = rundir.RunDir(out_dir if devices.is_primary() else devices.scratch_dir(out_dir))
-    resuming = _prepare_out_dir(cfg, run_dir, resume)
-    programs = programs if programs is not None else Programs()
-
     setup = rundir.Setup.of(cfg)
+    resources.check_launch(setup, placement)  # a launch that cannot fit is refused before compiling
+    with _sigterm_saves(), _launch_dir(cfg, run_dir, resume) as resuming:
+        return _run(setup, run_dir, resuming, placement, progress_fn, log, programs)
+
+
+def _run(setup: rundir.Setup, run_dir: rundir.RunDir, resuming: bool, placement, progress_fn, log,
+         programs) -> dict:
+    """The launch in its prepared, locked run directory (:func:`train`)."""
+    cfg = setup.cfg
+    programs = programs if programs is not None else Programs()
     demo = prepare_demonstration(cfg, run_dir.path, setup.walk, log)
     target = demo_lib.target_sequence(demo.cycle, demo.robot_period_s, setup.spec.num_control_steps,
                                       setup.spec.control_dt)
@@ -232,7 +325,10 @@ def train(source=None, out_dir=None, *, overrides=(), resume: bool = False,
     ckpt = run_dir.checkpointer()
     step = 0
     if resuming and ckpt.latest() is not None:
-        state_tree = jax.tree_util.tree_map(np.asarray, ckpt.restore(ckpt.latest(), state_tree))
+        found, state_tree, corrupt = ckpt.restore_latest_intact(state_tree, warn=False)
+        for err in corrupt:  # moved aside, so that this run can write those steps again
+            log(f"warning: {err.path}: corrupt checkpoint skipped for checkpoint {found}: {err.reason}; "
+                f"moved to {ckpt.set_aside(err.step)}")
         step = int(state_tree["step"])
         log(f"resumed {run_dir.path} at checkpoint {step} of {total} (learning update {max(step - F, 0)} of {U})")
     if jax.process_count() > 1:  # every process starts from process 0's state (its checkpoint)

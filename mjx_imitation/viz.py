@@ -72,7 +72,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from mjx_imitation import skeleton
+from mjx_imitation import palette, skeleton
 from mjx_imitation.errors import ConfigError, InputFileError, RecordingTooShortError
 
 __all__ = [
@@ -422,7 +422,7 @@ def _log_labels(rec, path: str, t, labels, names: Sequence[str]) -> int:
     """StateChange at every change of a per-frame label ('' -> null state). Returns the rows."""
     rr = _rr()
     rec.log(path, rr.StateConfiguration(values=list(names), labels=list(names),
-                                        colors=[_color(i) for i in range(len(names))]),
+                                        colors=[palette.motion_rgb(n) for n in names]),
             static=True)
     runs = _runs_of([str(x) for x in labels])
     if not runs:
@@ -524,10 +524,10 @@ def log_recording(path, rec=None, *, name: str | None = None, format: str = "aut
         raise ValueError(f"segmentation of {len(res.time)} frames for a recording of {len(t)}")
     seg_root = f"{root}/segmentation"
     _log_labels(rec, f"{seg_root}/label", res.time, res.label,
-                tuple(dict.fromkeys(res.motions)))
+                tuple(dict.fromkeys(tuple(res.motions) + ("unknown",))))
     for m, mod in enumerate(names):
         _log_series(rec, f"{seg_root}/similarity/{entity_part(mod)}", res.time, res.scores[:, m],
-                    mod, _color(m))
+                    mod, palette.motion_rgb(res.motions[m]))
     _log_series(rec, f"{seg_root}/label_similarity", res.time, res.similarity, "S of the label",
                 (240, 240, 240))
     _log_series(rec, f"{seg_root}/period", res.time, res.period, "period (s)", (255, 200, 40))
@@ -544,6 +544,7 @@ def log_recording(path, rec=None, *, name: str | None = None, format: str = "aut
                          columns=rr.TextLog.columns(text=text, level=["INFO"] * len(segs)))
     summary["segments"] = [{"motion": s.motion, "module": s.module, "start": s.start,
                             "end": s.end} for s in segs]
+    segs = [s for s in segs if s.motion != "unknown"]  # the robot has nothing to perform there
     if robot and segs:
         _log_recording_robot(rec, root, t, joints, segs, robot_scale, robot_offset_m, physics)
         summary["robot_scale"] = float(robot_scale)

@@ -20,16 +20,21 @@ Why not an environment setting: ``PJRT_NPROC=1`` gives the pool one thread so th
 inline, but it also takes XLA's own intra-op parallelism away, and the pool is never smaller than
 the number of CPU devices (``--devices N`` on fake CPU devices brings the deadlock back).
 ``--xla_cpu_multi_thread_eigen=false`` does not reach these kernels at all.
+
+Entry points (the command line, scripts, the tests' subprocesses) call :func:`configure` first
+thing; importing this module, or the package, changes nothing.
 """
 
 from __future__ import annotations
 
 import math
+import os
 from functools import partial
 
 import jax
 import numpy as np
 from jax import lax
+from jax._src.interpreters import mlir as _mlir_internal  # where the per-platform rules live
 from jax.interpreters import mlir
 
 # jaxlib's kMinWorkPerTask: a batch whose summed FLOP estimate is below this runs inline.
@@ -67,11 +72,6 @@ _PRIMITIVES = (
     (jax.lax.linalg.triangular_solve_p, _triangular_solve_cost),
     (jax.lax.linalg.lu_p, _lu_cost),
 )
-
-
-def inline_chunk(avals, cost) -> int:
-    """Largest number of matrices per LAPACK call that jaxlib runs inline (at least 1)."""
-    return max(1, (_INLINE_FLOP - 1) // cost(avals, {}))
 
 
 def _map_chunks(prim, chunk: int, params: dict, *operands):
@@ -125,17 +125,48 @@ def avoid_lapack_deadlock() -> None:
     command-line entry point and scripts do, first thing). Process-wide, idempotent, CPU only:
     GPU lowerings are untouched, and results are bitwise those of jaxlib's unchunked calls.
     """
-    # jax keeps platform rules in mlir._platform_specific_lowerings; the rule registered there
-    # today (jaxlib's LAPACK call) is wrapped, not replaced, so the chunks still call LAPACK.
-    table = mlir._platform_specific_lowerings["cpu"]
+    # The rule jax registered for CPU (jaxlib's LAPACK call) is wrapped, not replaced, so the
+    # chunks still call LAPACK.
     for prim, cost in _PRIMITIVES:
-        entry = table.get(prim)
-        if entry is None or hasattr(entry.rule, "original"):
+        original = _cpu_rule(prim)
+        if original is None or hasattr(original, "original"):
             continue  # no CPU-specific rule to wrap (not LAPACK on this jax), or already wrapped
-        mlir.register_lowering(prim, _chunked_rule(prim, entry.rule, cost), platform="cpu")
+        mlir.register_lowering(prim, _chunked_rule(prim, original, cost), platform="cpu")
+
+
+def _cpu_rule(prim):
+    """The CPU-specific lowering rule jax has registered for ``prim`` (None if none)."""
+    entry = getattr(_mlir_internal, "_platform_specific_lowerings", {}).get("cpu", {}).get(prim)
+    return getattr(entry, "rule", None)
 
 
 def lapack_deadlock_avoided() -> bool:
     """Whether :func:`avoid_lapack_deadlock` is in force in this process (for tests, ``bench``)."""
-    table = mlir._platform_specific_lowerings["cpu"]
-    return all(hasattr(getattr(table.get(p), "rule", None), "original") for p, _ in _PRIMITIVES)
+    return all(hasattr(_cpu_rule(p), "original") for p, _ in _PRIMITIVES)
+
+
+# Measured on 2 cores (jax 0.10.2, batch 32 of 1 s rollouts, docs/perf.md "CPU batch deadlock"):
+# 9,100-9,400 physics steps/s with single-threaded Eigen against 6,500-7,400 with XLA's default,
+# bitwise the same results. MJX's matrix products are small; threading them only adds contention.
+_EIGEN_FLAG = "--xla_cpu_multi_thread_eigen=false"
+
+
+def configure() -> None:
+    """XLA:CPU set-up for a process that runs MJX batches: call once, first thing, at entry points.
+
+    1. :func:`avoid_lapack_deadlock` (any batch on CPU, bitwise the same results).
+    2. ``--xla_cpu_multi_thread_eigen=false`` appended to ``XLA_FLAGS`` unless the variable already
+       names that flag (the user's choice wins), because it is faster here (see above). XLA reads
+       the flag when its CPU backend starts, so this must run before the first computation; once a
+       backend is up the flag is left alone.
+    """
+    avoid_lapack_deadlock()
+    flags = os.environ.get("XLA_FLAGS", "")
+    if "--xla_cpu_multi_thread_eigen" not in flags and not _backend_started():
+        os.environ["XLA_FLAGS"] = f"{flags} {_EIGEN_FLAG}".strip()
+
+
+def _backend_started() -> bool:
+    from jax._src import xla_bridge
+
+    return xla_bridge.backends_are_initialized()

@@ -1,7 +1,7 @@
 """mjx-imitation export: run selection, JSON/CSV layout, servo map, refusals, round trip to play.
 
-The run directory is built here with train.py's own pieces (config.yaml, orbax checkpoints through
-train.Checkpointer of train.empty_state trees, metrics.json in train's layout) and made-up
+The run directory is built here with rundir's own pieces (config.yaml, orbax checkpoints through
+rundir.Checkpointer of rundir.empty_state trees, metrics.json from rundir.build_metrics) and made-up
 learned parameters, so
 no MJX update is compiled (that takes minutes on CPU). Set MJX_IMITATION_EXPORT_RUN=DIR to also
 run the round trip on a real `mjx-imitation train` run directory.
@@ -22,7 +22,7 @@ import numpy as np
 import pytest
 
 from mjx_imitation import config as config_lib
-from mjx_imitation import export, playback, robot, rollout, sweep, train, viapoints
+from mjx_imitation import export, playback, robot, rollout, rundir, train, viapoint_files, viapoints
 from mjx_imitation.cli import export as export_cli
 from mjx_imitation.errors import ConfigError, InputFileError, MjxImitationError
 
@@ -59,38 +59,36 @@ def _set_param(layout, theta, viapoint, joint, deg):
 def run_dir(tmp_path_factory):
     out = tmp_path_factory.mktemp("run")
     cfg = config_lib.load(CONFIG)
-    (out / "config.yaml").write_text(config_lib.dump(cfg))
-    model = robot.load_model(cfg.physics)
-    walk = playback.load_motion(cfg.motion, model)
-    layout = sweep.ParameterLayout.of(walk, model, playback.listed_joints(cfg.motion))
-    runs = sweep.Runs.of(cfg)
-    tree = train.empty_state(cfg, runs, layout)
+    rd = rundir.RunDir(out)
+    rd.write_config(cfg)
+    setup = rundir.Setup.of(cfg)
+    layout, runs, model = setup.layout, setup.runs, setup.model
+    tree = rundir.empty_state(setup)
     rng = np.random.default_rng(0)
-    F = cfg.sweep.baseline_fit_updates
-    ckpt = train.Checkpointer(out / "checkpoints")
+    F, U = setup.fit_updates, cfg.learning.num_updates
+    for f in rundir.metric_fields():  # learning update 0's via-points (not exported here)
+        tree["metrics"][f][0] = rng.uniform(0.0, 0.01, runs.count).astype(np.float32)
     thetas = {}
-    for step, e_m in ((2, STEP2_E_M), (3, FINAL_E_M)):
-        noise = np.deg2rad(rng.uniform(-1.5, 1.5, size=tree["theta"].shape))
-        theta = np.clip(layout.theta0() + noise, layout.lower, layout.upper).astype(np.float32)
-        _set_param(layout, theta[0], 4, "left_knee_pitch", 120.0)  # 64 -> 120 deg in 67 ms
-        _set_param(layout, theta[1], None, "right_knee_pitch", 145.0)
-        tree["theta"] = theta
-        u = step - F - 1
-        for f in train.METRIC_FIELDS:
-            tree["metrics"][f][u] = rng.uniform(0.0, 0.01, runs.count).astype(np.float32)
-        tree["metrics"]["e_m"][u] = e_m
-        tree["step"] = np.asarray(step, np.int32)
-        ckpt.save(step, tree)
-        thetas[step] = theta.copy()
-    ckpt.close()
-    # metrics.json as train writes it (the part export reads): per_run[field][run][update].
-    per_run = {f: np.asarray(tree["metrics"][f]).T.round(6).tolist() for f in train.METRIC_FIELDS}
-    (out / "metrics.json").write_text(json.dumps({
-        "config": cfg.to_dict(), "completed_updates": 2, "num_updates": 2,
-        "runs": [{"index": i, "group": runs.labels[i], "w_s": float(runs.w_s[i]), "seed": int(runs.seed[i]),
-                  "baseline": bool(runs.baseline[i])} for i in range(runs.count)],
-        "groups": runs.groups(), "fields": list(train.METRIC_FIELDS), "per_run": per_run,
-    }))
+    with rundir.Checkpointer(out / "checkpoints") as ckpt:
+        for step, e_m in ((2, STEP2_E_M), (3, FINAL_E_M)):
+            noise = np.deg2rad(rng.uniform(-1.5, 1.5, size=tree["theta"].shape))
+            theta = np.clip(layout.theta0() + noise, layout.lower, layout.upper).astype(np.float32)
+            _set_param(layout, theta[0], 4, "left_knee_pitch", 120.0)  # 64 -> 120 deg in 67 ms
+            _set_param(layout, theta[1], None, "right_knee_pitch", 145.0)
+            tree["theta"] = theta
+            u = step - F  # the learning update these via-points belong to
+            trial = {f: rng.uniform(0.0, 0.01, runs.count).astype(np.float32) for f in rundir.metric_fields()}
+            trial["e_m"] = e_m
+            if u < U:  # measured by update u + 1 (per_run[u])
+                for f in rundir.metric_fields():
+                    tree["metrics"][f][u] = trial[f]
+            else:  # the final via-points' own trial
+                tree["final"] = {f: trial[f] for f in rundir.trial_fields()}
+                tree["final_done"] = np.asarray(1, np.int32)
+            tree["step"] = np.asarray(step, np.int32)
+            ckpt.save(step, tree)
+            thetas[step] = theta.copy()
+    rd.write_metrics(rundir.build_metrics(setup, tree, {}, {}))
     return types.SimpleNamespace(path=out, layout=layout, runs=runs, thetas=thetas, model=model)
 
 
@@ -128,9 +126,9 @@ def test_default_run_is_the_best_final_e_m(run_dir, tmp_path, capsys):
     doc = json.loads(out.read_text())
     prov = doc["metadata"]["provenance"]
     assert prov["run"] == {"label": "w_S=0.6,seed=1", "index": 3, "group": "w_S=0.6", "w_s": 0.6,
-                           "seed": 1, "baseline": False}
+                           "w_d": 0.4, "seed": 1, "baseline": False, "control": False}
     assert prov["checkpoint_step"] == 3 and prov["update"] == 2 and prov["baseline_fit_updates"] == 1
-    assert prov["metrics"]["source"] == "metrics.json" and prov["metrics"]["update"] == 2
+    assert prov["metrics"]["source"] == "metrics.json final" and prov["metrics"]["update"] == 2
     assert prov["metrics"]["e_m"] == pytest.approx(0.05, abs=1e-6)
     assert prov["config"] == config_lib.load(CONFIG).to_dict()
     assert prov["exported_by"] == "mjx_imitation 0.1.0" and prov["exported_at"].endswith("+00:00")
@@ -196,7 +194,7 @@ def test_json_round_trip_is_the_checkpoint_trajectory(run_dir, tmp_path):
     got_deg = np.array([vp["angles"] for vp in doc["viapoints"]])
     np.testing.assert_allclose(got_deg, want_deg, atol=1e-6)  # degrees, all 17 joints
 
-    loaded = viapoints.load(out, NAMES, _ranges())
+    loaded = viapoint_files.load(out, NAMES, _ranges())
     also = playback.load_motion(out)
     np.testing.assert_array_equal(loaded.angles, also.angles)
     ck = _checkpoint_set(run_dir.layout, theta)
@@ -292,9 +290,9 @@ def test_refuses_the_servo_speed_limit_of_a_learned_walk(run_dir, tmp_path):
     assert v.value == pytest.approx(speed.max(), rel=1e-3) and v.value > 428.6
     assert str(e.value) == (
         f"{run_dir.path}: export refused: run w_S=0.0,seed=0 breaks the servo speed limit: "
-        f"left_knee_pitch at {export._fmt_ms(v.time_ms)} ms: {v.value:.1f} deg/s, over the servo speed "
-        f"limit 428.6 deg/s ({v.samples} samples from {export._fmt_ms(v.first_ms)} to "
-        f"{export._fmt_ms(v.last_ms)} ms) (trajectory checked every 1 ms)"
+        f"left_knee_pitch at {export.format_ms(v.time_ms)} ms: {v.value:.1f} deg/s, over the servo speed "
+        f"limit 428.6 deg/s ({v.samples} samples from {export.format_ms(v.first_ms)} to "
+        f"{export.format_ms(v.last_ms)} ms) (trajectory checked every 1 ms)"
     )
     assert not (tmp_path / "bad.csv").exists()
 
@@ -453,13 +451,13 @@ def test_viapoint_files_in_milliseconds(tmp_path):
     f.write_text("time_unit: ms\nloop: true\nperiod: 1500\njoints: [left_knee_pitch]\n"
                  "metadata: {note: anything, nested: {a: [1, 2]}}\n"
                  "viapoints:\n  - {time: 0, angles: [10]}\n  - {time: 500.5, angles: [30]}\n")
-    v = viapoints.load(f, NAMES)
+    v = viapoint_files.load(f, NAMES)
     np.testing.assert_array_equal(v.times, [0.0, 0.5005])
     assert v.period == 1.5
     seconds = tmp_path / "crouch_s.yaml"
     seconds.write_text("loop: true\nperiod: 1.5\njoints: [left_knee_pitch]\n"
                        "viapoints:\n  - {time: 0, angles: [10]}\n  - {time: 0.5005, angles: [30]}\n")
-    w = viapoints.load(seconds, NAMES)  # no time_unit: seconds, as before
+    w = viapoint_files.load(seconds, NAMES)  # no time_unit: seconds, as before
     np.testing.assert_array_equal(w.times, v.times)
     np.testing.assert_array_equal(w.angles, v.angles)
 
@@ -478,7 +476,7 @@ def test_bad_time_unit_or_metadata(tmp_path, line, message):
     f = tmp_path / "m.yaml"
     f.write_text(f"{line}\njoints: [left_knee_pitch]\nviapoints:\n  - {{time: 0, angles: [10]}}\n")
     with pytest.raises(InputFileError) as e:
-        viapoints.load(f, NAMES)
+        viapoint_files.load(f, NAMES)
     assert str(e.value) == f"{f}: {message}"
 
 

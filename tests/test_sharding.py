@@ -1,20 +1,21 @@
 """The sweep on several devices (mjx_imitation.devices): bitwise the results of one device.
 
 The runs go in chunks of a fixed size C (devices.chunk_size, a function of the run count only)
-through one compiled vmap-of-C program, one chunk after another on one device, n at a time on n
-devices; so every run meets the same kernels whatever the device count, and metrics.json must be
-the same bit for bit (issue 13: before chunking, 4 devices against 1 differed in 187 of 633 values
-beyond 1e-3 on the quick config, the runs having diverged on last-bit differences).
+through one jitted vmap-of-C program compiled per device as a one-device program, one chunk after
+another on one device, n side by side on n devices; so every run meets the same kernels whatever
+the device count, and metrics.json must be the same bit for bit (issue 13: with shard_map over
+R / n runs per device, 4 devices against 1 differed on the quick config in 1,970 of 7,934 values
+of metrics.json beyond 1e-3, the runs having diverged on last-bit differences).
 
 The sharded cases need several devices, and JAX reads
 ``XLA_FLAGS=--xla_force_host_platform_device_count=4`` only when it starts, while the other test
 files of this pytest process use one CPU device. So one SUBPROCESS (``_CHILD`` below) runs every
 sharded case with 4 fake CPU devices and writes what it saw to a JSON file that the tests here
-check. Compilation (30-120 s per distinct MJX program on 2 cores) dominates, so the child compiles
-one program per device set (the runs of the fit and of the learning phase share it: same M, same
-chunk shape) and reuses it (one train.Programs):
+check. Compilation (30-160 s per MJX program on 2 cores) dominates, so the child builds ONE program
+(one train.Programs; the fit and the learning phase share it: same M, same chunk shape) and
+compiles it once per device, four in all:
 
-- devices=1: the reference (one device, no mesh);
+- devices=1: the reference (the default device);
 - devices=4: 8 runs, 2 rounds of 4 chunks;
 - devices=3: 8 runs padded to 9 (3 rounds; the fit's 2 runs padded to 3);
 - devices=4 interrupted after the first update, resumed with devices=3 (no new program);
@@ -24,8 +25,8 @@ chunk shape) and reuses it (one train.Programs):
 
 Several hosts are stood in for by two processes on this machine (2 fake CPU devices each, joined
 by jax.distributed.initialize() through JAX_COORDINATOR_ADDRESS / JAX_NUM_PROCESSES /
-JAX_PROCESS_ID, CPU collectives over gloo) running the same launch with devices=all: one more
-compilation, in both processes at once.
+JAX_PROCESS_ID, CPU collectives over gloo) running the same launch with devices=all: two more
+compilations in each process, both processes at once.
 
 The config: configs/quick.yaml (3 w_S and the baseline, 2 runs each: R = 8, M = 6) with 3 learning
 updates, 2 walking steps and the baseline's fit at M = 6 (so fit and learning share the program).
@@ -83,13 +84,13 @@ report["cli_dir_made"] = (out_root / "cli_8").exists()
 w = np.random.default_rng(0).standard_normal((16, 16)).astype(np.float32)
 def fn(x, k):
     y = jnp.tanh(x @ w) * jax.random.uniform(k, x.shape)
-    return {"y": y, "s": jnp.sum(y * y, axis=(1, 2)), "n": jnp.sum(y > 0, axis=(1, 2))}
+    return {"y": y, "s": jnp.sum(y * y), "n": jnp.sum(y > 0)}
 x = np.random.default_rng(1).standard_normal((7, 5, 16)).astype(np.float32)
 keys = np.asarray(jax.vmap(lambda r: jax.random.fold_in(jax.random.PRNGKey(0), r))(jnp.arange(7)))
 calls = {}
 for n in (1, 2, 3, 4):
-    call = devices.chunked_runs(jax.vmap(fn), devices.placement_for(n), chunks=3)
-    calls[n] = {k: np.asarray(v) for k, v in call(x, keys).items()}
+    call = devices.ChunkProgram(jax.vmap(fn), chunks=3)
+    calls[n] = {k: np.asarray(v) for k, v in call(devices.placement_for(n), x, keys).items()}
 # the chunks alone: runs 0-2, 3-5, and run 6 with two copies of itself (the padding)
 chunks = [(x[0:3], keys[0:3]), (x[3:6], keys[3:6]), (np.repeat(x[6:], 3, 0), np.repeat(keys[6:], 3, 0))]
 by_chunk = [{k: np.asarray(v) for k, v in jax.jit(jax.vmap(fn))(*c).items()} for c in chunks]
@@ -121,6 +122,8 @@ for n in (1, 4, 3):
     record(f"devices={n}", run, time.perf_counter() - t0)
     print(f"devices={n}: {time.perf_counter() - t0:.1f} s", file=sys.stderr, flush=True)
 report["programs_before_resume"] = len(programs)
+compilations = lambda: sum(len(u.program) for u in programs._programs.values())  # per device and shape
+report["compiled_before_resume"] = compilations()
 
 
 def stop_after_first(info):
@@ -138,6 +141,7 @@ except KeyboardInterrupt:
 train.train(quick, run, overrides=overrides + ["devices=3"], resume=True, log=quiet, programs=programs)
 record("devices=4 then resumed with devices=3", run, time.perf_counter() - t0)
 report["programs"] = len(programs)
+report["compiled"] = compilations()
 (out_root / "report.json").write_text(json.dumps(report))
 '''
 
@@ -206,8 +210,9 @@ def test_child_sees_fake_devices(child):
     assert child["runs"]["devices=1"]["metrics_json"]["timing"]["devices"] == "1 x cpu:cpu"
     assert child["runs"]["devices=4"]["metrics_json"]["timing"]["devices"] == "4 x cpu:cpu"
     assert child["runs"]["devices=3"]["metrics_json"]["timing"]["devices"] == "3 x cpu:cpu"
-    assert child["programs_before_resume"] == 3  # one per device set: fit and learning share it
-    assert child["programs"] == child["programs_before_resume"]  # the resumed launches built nothing new
+    assert child["programs_before_resume"] == 1  # fit and learning share it, every device set too
+    assert child["compiled_before_resume"] == FAKE_DEVICES  # compiled once per device
+    assert child["programs"] == 1 and child["compiled"] == FAKE_DEVICES  # the resumed launches: nothing new
 
 
 def test_reference_learns_and_falls_are_counted(child):
@@ -316,16 +321,29 @@ def test_chunk_size_depends_on_the_runs_only():
 
 
 def test_padding_rule():
-    p = devices.Placement(tuple(devices.select(1)) * 3, mesh=None)  # arithmetic only, no mesh
+    p = devices.Placement(tuple(devices.select(1)) * 3)  # arithmetic only
     assert [p.padded(r) for r in (1, 2, 3, 4, 5, 60)] == [3, 3, 3, 6, 6, 60]
     # whole rounds of chunk x devices: the paper's 60 runs (C = 8) on 3 devices: 3 rounds of 24
     assert [p.padded(r, chunk=8) for r in (1, 24, 25, 60)] == [24, 24, 48, 72]
 
 
-def test_chunked_runs_rejects_inputs_of_different_run_counts():
-    call = devices.chunked_runs(lambda a, b: a + b)
+def test_chunk_program_rejects_inputs_of_different_run_counts():
+    program = devices.ChunkProgram(lambda a, b: a + b)
     with pytest.raises(ValueError, match=r"disagree on the number of runs: \[2, 3\]"):
-        call(np.zeros(2), np.zeros(3))
+        program(None, np.zeros(2), np.zeros(3))
+    assert len(program) == 0  # nothing compiled
+
+
+def test_chunk_program_on_one_device_is_the_chunk_calls():
+    """R = 5 in chunks of 2 (the last one padded with a copy of run 4): the outputs of R runs, each
+    chunk's values those of the jitted function on that chunk, one compilation."""
+    program = devices.ChunkProgram(lambda x: {"sq": x * x, "sum": x.sum(axis=1)}, chunks=3)
+    x = np.arange(15, dtype=np.float32).reshape(5, 3)
+    out = program(None, x)
+    assert out["sq"].shape == (5, 3) and out["sum"].shape == (5,)
+    np.testing.assert_array_equal(out["sq"], x * x)
+    np.testing.assert_array_equal(out["sum"], x.sum(axis=1))
+    assert len(program) == 1
 
 
 @pytest.mark.parametrize(

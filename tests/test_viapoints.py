@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 from scipy.interpolate import CubicHermiteSpline
 
+from mjx_imitation import viapoint_files as vf
 from mjx_imitation import viapoints as vp
 from mjx_imitation.errors import InputFileError
 
@@ -382,7 +383,7 @@ def walk_text(**over) -> str:
 def load_text(tmp_path, text, fname="walk.yaml", **kw):
     p = tmp_path / fname
     p.write_text(text, encoding="utf-8")
-    return p, vp.load(p, JOINTS, kw.pop("ranges", RANGES), **kw)
+    return p, vf.load(p, JOINTS, kw.pop("ranges", RANGES), **kw)
 
 
 def test_load_walk_yaml(tmp_path):
@@ -424,9 +425,9 @@ def test_motion_key_names_the_motion_a_style_performs(tmp_path):
     assert s.motion is None
     _, s = load_text(tmp_path, walk_text(name="walk_long", motion="walk"))
     out = tmp_path / "again.yaml"
-    vp.save(out, s, JOINTS)
+    vf.save(out, s, JOINTS)
     assert "motion: walk\n" in out.read_text()
-    assert vp.load(out, JOINTS, RANGES).motion_label == "walk"
+    assert vf.load(out, JOINTS, RANGES).motion_label == "walk"
 
 
 def test_load_json(tmp_path):
@@ -567,7 +568,7 @@ def test_bad_yaml_files(tmp_path, case):
     p = tmp_path / "walk.yaml"
     p.write_text(text, encoding="utf-8")
     with pytest.raises(InputFileError) as e:
-        vp.load(p, JOINTS, RANGES)
+        vf.load(p, JOINTS, RANGES)
     assert str(e.value) == f"{p}: {expected}"
     assert e.value.path == str(p)
 
@@ -578,7 +579,7 @@ def test_brief_example_message(tmp_path, monkeypatch):
     text, _ = BAD_YAML["out_of_range"]
     (tmp_path / "walk.yaml").write_text(text, encoding="utf-8")
     with pytest.raises(InputFileError) as e:
-        vp.load("walk.yaml", JOINTS, RANGES)
+        vf.load("walk.yaml", JOINTS, RANGES)
     assert str(e.value) == (
         "walk.yaml: viapoints[3].angles[2] (left_knee_pitch): "
         "130.0 deg outside joint range [-5.0, 120.0]"
@@ -593,7 +594,7 @@ def test_bad_files_other_kinds(tmp_path):
         if text is not None:
             p.write_text(text, encoding="utf-8")
         with pytest.raises(InputFileError) as e:
-            vp.load(p, JOINTS, kw.pop("ranges", RANGES), **kw)
+            vf.load(p, JOINTS, kw.pop("ranges", RANGES), **kw)
         return str(e.value).removeprefix(str(p))
 
     assert (
@@ -642,8 +643,8 @@ def test_save_load_round_trip(tmp_path, fmt, loop):
         steps_per_cycle=3 if loop else None,
     )
     p = tmp_path / f"motion.{fmt}"
-    vp.save(p, s, JOINTS)
-    back = vp.load(p, JOINTS, RANGES)
+    vf.save(p, s, JOINTS)
+    back = vf.load(p, JOINTS, RANGES)
     assert (back.name, back.loop, back.velocity_rule, back.steps_per_cycle) == (
         s.name,
         s.loop,
@@ -655,14 +656,14 @@ def test_save_load_round_trip(tmp_path, fmt, loop):
     assert np.abs(np.rad2deg(back.angles) - np.rad2deg(angles)).max() < 1e-9
     # a second round trip writes the same text
     p2 = tmp_path / f"again.{fmt}"
-    vp.save(p2, back, JOINTS)
+    vf.save(p2, back, JOINTS)
     assert p2.read_text() == p.read_text()
 
 
 def test_saved_yaml_is_human_readable(tmp_path):
     _, s = load_text(tmp_path, walk_text())
     out = tmp_path / "out.yaml"
-    vp.save(out, s, JOINTS)
+    vf.save(out, s, JOINTS)
     text = out.read_text()
     assert (
         "name: walk\nloop: true\nperiod: 1.2\nvelocity_rule: neighbours\nsteps_per_cycle: 2\n"
@@ -672,7 +673,7 @@ def test_saved_yaml_is_human_readable(tmp_path):
     assert row.startswith("  - {time: 0.9, angles: [0.0, ")
     assert "20.5" in row and "-5.0" in row
     # saved JSON is plain JSON
-    vp.save(tmp_path / "out.json", s, JOINTS)
+    vf.save(tmp_path / "out.json", s, JOINTS)
     doc = json.loads((tmp_path / "out.json").read_text())
     assert doc["joints"] == JOINTS and len(doc["viapoints"]) == 4 and doc["period"] == 1.2
 
@@ -680,4 +681,4 @@ def test_saved_yaml_is_human_readable(tmp_path):
 def test_save_rejects_a_batch(tmp_path):
     batch = vp.stack(perturbed_batch(loop=True, n=2))
     with pytest.raises(ValueError, match="one set"):
-        vp.save(tmp_path / "b.yaml", batch, JOINTS)
+        vf.save(tmp_path / "b.yaml", batch, JOINTS)

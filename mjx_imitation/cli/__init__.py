@@ -15,6 +15,7 @@ import sys
 
 from mjx_imitation import __version__
 from mjx_imitation.cli import bench, export, play, render, report, segment, train, view
+from mjx_imitation.cli._common import one_line_warnings as _one_line_warnings
 from mjx_imitation.cli._common import quiet_imports as _quiet_imports
 from mjx_imitation.errors import MjxImitationError
 
@@ -37,6 +38,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     _quiet_imports()
+    _one_line_warnings()
     os.environ.setdefault("TF_CPP_MIN_LOG_LEVEL", "2")
     parser = build_parser()
     args = parser.parse_args(argv)

@@ -1,14 +1,20 @@
-"""Helpers shared by the subcommands: JSON output, physics options, numbers in words."""
+"""Helpers shared by the subcommands: output paths checked before the work and written whole,
+JSON output, one-line warnings, physics options, numbers in words."""
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import json
 import logging
+import os
+import sys
+import tempfile
+import warnings
 from pathlib import Path
 
-from mjx_imitation.errors import UsageError
+from mjx_imitation.errors import InputWarning, OutputError, UsageError
 
 
 def quiet_imports() -> None:
@@ -22,12 +28,106 @@ def quiet_imports() -> None:
         logging.getLogger(name).setLevel(logging.ERROR)
 
 
+def one_line_warnings() -> None:
+    """Show :class:`~mjx_imitation.errors.InputWarning` as one line, ``warning: message``, on
+    stderr (Python's default adds the file, line and source of the warnings.warn call)."""
+    previous = warnings.showwarning
+    if getattr(previous, "one_line", False):  # main() may run many times in one process
+        return
+
+    def show(message, category, filename, lineno, file=None, line=None):
+        if issubclass(category, InputWarning):
+            print(f"warning: {message}", file=file or sys.stderr, flush=True)
+        else:
+            previous(message, category, filename, lineno, file, line)
+
+    show.one_line = True
+    warnings.showwarning = show
+
+
+def _first_existing(path: Path) -> Path:
+    p = path.absolute()
+    while not p.exists() and p != p.parent:
+        p = p.parent
+    return p
+
+
+def _probe(directory: Path, option: str, path: Path) -> None:
+    """Create and remove a file in ``directory`` (os.access says yes to root on a read-only mount)."""
+    try:
+        fd, name = tempfile.mkstemp(prefix=".mjx-imitation-probe-", dir=directory)
+        os.close(fd)
+        os.unlink(name)
+    except OSError as err:
+        raise OutputError(f"{option} {path}: cannot write in {directory}: {err.strerror or err}") from None
+
+
+def check_output_file(path, option: str, suffixes: tuple[str, ...] | None = None) -> Path:
+    """Refuse an output file before the work starts: a suffix not in ``suffixes`` (when given), a
+    directory, something that is not a regular file (/dev/full), a parent that is a file or cannot
+    be written. Missing parents are fine (they are made when writing). Returns the path."""
+    p = Path(path)
+    if suffixes and p.suffix.lower() not in suffixes:
+        raise OutputError(f"{option} {p}: expected a file name ending in {' or '.join(suffixes)}")
+    if p.is_dir():
+        raise OutputError(f"{option} {p}: is a directory (expected a file name)")
+    if p.exists() and not p.is_file():
+        raise OutputError(f"{option} {p}: exists and is not a regular file")
+    base = _first_existing(p.parent)
+    if not base.is_dir():
+        raise OutputError(f"{option} {p}: {base} is not a directory")
+    _probe(base, option, p)
+    return p
+
+
+def check_output_dir(path, option: str) -> Path:
+    """Refuse an output directory before the work starts: a file there, a parent that is a file or
+    cannot be written. Returns the path."""
+    p = Path(path)
+    if p.exists() and not p.is_dir():
+        raise OutputError(f"{option} {p}: exists and is not a directory")
+    base = _first_existing(p)
+    if not base.is_dir():
+        raise OutputError(f"{option} {p}: {base} is not a directory")
+    _probe(base, option, p)
+    return p
+
+
+@contextlib.contextmanager
+def output_errors(what: str):
+    """Turn an OSError of the work inside (writing outputs, mostly: a full disk, a directory gone)
+    into a one-line OutputError naming the file (or ``what``) and the reason."""
+    try:
+        yield
+    except OSError as err:
+        raise OutputError(f"{err.filename or what}: {err.strerror or err}") from None
+
+
+def write_text_atomic(path, text: str) -> None:
+    """Write ``text`` to ``path`` whole or not at all: a temporary beside it, then a rename (the
+    temporary is removed on failure). Parents are made. An OSError becomes an OutputError."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with open(tmp, "w", encoding="utf-8") as f:
+            f.write(text)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException as err:
+        tmp.unlink(missing_ok=True)
+        if isinstance(err, OSError):
+            raise OutputError(f"{path}: cannot write: {err.strerror or err}") from None
+        raise
+
+
 def write_json(obj, path: str | None) -> None:
-    """Print ``obj`` as JSON on stdout and, unless ``path`` is None or "-", write it there too."""
+    """Print ``obj`` as JSON on stdout and, unless ``path`` is None or "-", write it there too
+    (atomically: :func:`write_text_atomic`)."""
     text = json.dumps(obj, indent=2)
     if path and path != "-":
-        Path(path).parent.mkdir(parents=True, exist_ok=True)
-        Path(path).write_text(text + "\n")
+        write_text_atomic(path, text + "\n")
     print(text)
 
 

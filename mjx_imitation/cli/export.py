@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from mjx_imitation.cli._common import check_output_file, output_errors
 from mjx_imitation.errors import ConfigError
 
 NAME = "export"
@@ -51,15 +52,17 @@ def run(args) -> int:
     runs = args.run or []
     if len(runs) > 1:
         raise ConfigError(f"--run: an export holds one run; got {len(runs)} ({', '.join(runs)})")
-    summary = export.export(
-        args.source,
-        args.out,
-        fmt=args.format,
-        run=runs[0] if runs else None,
-        servo_map=args.servo_map,
-        check_step_ms=args.check_step_ms,
-    )
-    ms = export._fmt_ms
+    check_output_file(args.out, "--out")  # the suffix is export's to check (it follows --format)
+    with output_errors(args.out):  # written whole or not at all (export writes a .tmp, then renames)
+        summary = export.export(
+            args.source,
+            args.out,
+            fmt=args.format,
+            run=runs[0] if runs else None,
+            servo_map=args.servo_map,
+            check_step_ms=args.check_step_ms,
+        )
+    ms = export.format_ms
     period = f", cycle {ms(summary['period_ms'])} ms" if summary["period_ms"] is not None else ""
     print(
         f"wrote {summary['out']} ({summary['format']}): run {summary['run']} "

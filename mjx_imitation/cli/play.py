@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from mjx_imitation.cli._common import add_physics_args, physics_from_args, write_json
+from mjx_imitation.cli._common import add_physics_args, check_output_file, physics_from_args, write_json
 from mjx_imitation.errors import UsageError
 
 NAME = "play"
@@ -36,6 +36,8 @@ def run(args) -> int:
         raise UsageError(f"--steps must be >= 1, got {args.steps}")
     if args.seconds is not None and not args.seconds > 0:
         raise UsageError(f"--seconds must be > 0, got {args.seconds}")
+    if args.json and args.json != "-":
+        check_output_file(args.json, "--json")  # before the simulation, not after it
     result = playback.play(
         args.motion,
         steps=args.steps,

@@ -6,8 +6,9 @@ import json
 import sys
 from pathlib import Path
 
-from mjx_imitation.cli._common import plural, write_json
-from mjx_imitation.errors import InputFileError, UsageError
+from mjx_imitation.cli._common import (check_output_dir, check_output_file, output_errors, plural,
+                                       write_json, write_text_atomic)
+from mjx_imitation.errors import InputFileError, MjxImitationError, OutputError, UsageError
 
 NAME = "segment"
 FORMATS = ("auto", "utkinect", "msr3d", "msrc12", "ntu", "bvh", "native")
@@ -23,7 +24,12 @@ def add_parser(subparsers):
         "motions; times in seconds on the file's clock) and repertoire [names]. One file: that "
         "object. Several files: a list of those objects, each with a leading \"file\" key "
         "(or, with --by-file, one object {file: object}). With --out-dir, DIR/<file stem>.json "
-        "for each input (then stdout only when --json is given).",
+        "for each input (then stdout only when --json is given). Frames that no repertoire "
+        "motion explains are labelled \"unknown\" (and form unknown segments). A clip shorter "
+        "than one cycle (1 s) is labelled, with period null. With several files, a file that "
+        "cannot be segmented is named with its reason on stderr (one line, error: FILE: ...; "
+        "{file, error} in the JSON list) and the others are still written; the exit code is "
+        "then 2.",
     )
     p.add_argument("files", nargs="+", metavar="FILE", help="recording(s)")
     p.add_argument("--format", default="auto", choices=FORMATS,
@@ -39,37 +45,62 @@ def add_parser(subparsers):
     return p
 
 
-def run(args) -> int:
+def _segment_one(path: Path, fmt: str, repertoire, config):
+    """One file's SegmentationResult, or the MjxImitationError that refuses it."""
     from mjx_imitation import mocap, segmentation
 
+    if not path.exists():
+        raise InputFileError(path, "no such file")
+    if path.is_dir():
+        raise InputFileError(path, "is a directory, not a recording")
+    return segmentation.segment_recording(mocap.read(path, fmt), repertoire, config)
+
+
+def run(args) -> int:
+    from mjx_imitation import segmentation
+
     files = [Path(f) for f in args.files]
-    for f in files:
-        if not f.exists():
-            raise InputFileError(f, "no such file")
-        if f.is_dir():
-            raise InputFileError(f, "is a directory, not a recording")
     if args.out_dir and len({f.stem for f in files}) < len(files):
         raise UsageError("--out-dir needs input files with distinct stems")
+    # outputs are checked before the work, not after it
+    if args.json:
+        check_output_file(args.json, "--json")
+    if args.plot:
+        check_output_file(args.plot, "--plot", (".png", ".pdf", ".svg"))
+    if args.out_dir:
+        check_output_dir(args.out_dir, "--out-dir")
     progress = len(files) > 1 and not args.quiet
     repertoire = segmentation.build_repertoire()
     config = segmentation.SegmentationConfig()
-    docs, results = {}, []
+    docs, results, refused = {}, [], {}
     for i, f in enumerate(files):
-        rec = mocap.read(f, args.format)
-        res = segmentation.segment_recording(rec, repertoire, config)
+        try:
+            res = _segment_one(f, args.format, repertoire, config)
+        except OutputError:
+            raise
+        except MjxImitationError as err:
+            if len(files) == 1:
+                raise
+            # one bad file does not cost the batch: name it with its reason, go on, exit 2
+            reason = str(err) if str(f) in str(err) else f"{f}: {err}"
+            refused[str(f)] = reason
+            docs[str(f)] = {"error": reason}
+            print(f"error: {reason}", file=sys.stderr, flush=True)
+            continue
         doc = res.to_json()
         docs[str(f)] = doc
         results.append(res)
         if args.out_dir:
-            out = Path(args.out_dir) / f"{f.stem}.json"
-            out.parent.mkdir(parents=True, exist_ok=True)
-            out.write_text(json.dumps(doc, indent=2) + "\n")
+            write_text_atomic(Path(args.out_dir) / f"{f.stem}.json",
+                              json.dumps(doc, indent=2) + "\n")
         if progress:
-            print(f"[{i + 1}/{len(files)}] {f}: {plural(len(res.segments), 'segment')}", file=sys.stderr)
-    if args.plot:
+            print(f"[{i + 1}/{len(files)}] {f}: {plural(len(res.segments), 'segment')}",
+                  file=sys.stderr)
+    if args.plot and results:
         from mjx_imitation import plots
 
-        plots.plot_segmentation(results, args.plot)
+        with output_errors(args.plot):
+            plots.plot_segmentation(results, args.plot)
     if len(files) == 1:
         obj = docs[str(files[0])]
     elif args.by_file:
@@ -78,4 +109,8 @@ def run(args) -> int:
         obj = [dict(file=str(f), **docs[str(f)]) for f in files]
     if args.json or not args.out_dir:
         write_json(obj, args.json)
+    if refused:
+        print(f"error: {len(refused)} of {plural(len(files), 'file')} refused (named above); "
+              f"the other {len(files) - len(refused)} written", file=sys.stderr)
+        return 2
     return 0

@@ -5,10 +5,11 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import re
+import sys
 import textwrap
 from pathlib import Path
 
-from mjx_imitation.cli._common import int_arg
+from mjx_imitation.cli._common import check_output_dir, int_arg, output_errors
 from mjx_imitation.errors import ConfigError
 
 NAME = "train"
@@ -48,14 +49,21 @@ def run(args) -> int:
     overrides = list(args.set or [])
     if devices is not None:
         overrides.append(f"devices={devices}")
-    train.train(config_source(args.config), args.out, overrides=overrides, resume=args.resume)
+    check_output_dir(args.out, "--out")
+    try:
+        with output_errors(args.out):
+            train.train(config_source(args.config), args.out, overrides=overrides, resume=args.resume)
+    except train.Terminated:
+        print("terminated (SIGTERM)", file=sys.stderr)  # train's log said what it saved
+        return 143  # 128 + SIGTERM, as a shell reports it
     if not args.no_report:
         from mjx_imitation import devices
 
         if devices.is_primary():
             from mjx_imitation import report
 
-            report.write_report(args.out)
+            with output_errors(str(Path(args.out) / "report.md")):
+                report.write_report(args.out)
             print(f"report: {Path(args.out) / 'report.md'}")
     report = "" if args.no_report else ", report.md"
     print(f"run directory: {args.out} (metrics.json{report}, checkpoints/)")

@@ -4,8 +4,11 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import sys
+from pathlib import Path
 
+from mjx_imitation.cli._common import check_output_file, output_errors
 from mjx_imitation.cli.segment import FORMATS
 from mjx_imitation.errors import ConfigError
 
@@ -71,11 +74,27 @@ def run(args) -> int:
     if args.seconds is not None and not args.seconds > 0:
         raise ConfigError(f"view: --seconds must be > 0, got {args.seconds}")
     progress = None if args.quiet else (lambda msg: print(msg, file=sys.stderr, flush=True))
-    result = viz.save(
-        args.inputs, args.save, spawn=args.spawn, blueprint=not args.no_blueprint,
-        format=args.format, robot=not args.no_robot, robot_scale=args.robot_scale,
-        robot_offset_m=args.robot_offset, seconds=args.seconds,
-        segmentation=False if args.no_segmentation else None, progress=progress,
-    )
+    save = partial = None
+    if args.save is not None:
+        save = check_output_file(args.save, "--save", (".rrd",))
+        # rerun writes as it logs: into a temporary .rrd beside it, renamed once complete, so a
+        # failed or interrupted view leaves no partial recording under the name asked for.
+        partial = save.with_name(f".{save.stem}.{os.getpid()}.partial.rrd")
+    try:
+        with output_errors(str(save) if save else "--save"):
+            result = viz.save(
+                args.inputs, partial, spawn=args.spawn, blueprint=not args.no_blueprint,
+                format=args.format, robot=not args.no_robot, robot_scale=args.robot_scale,
+                robot_offset_m=args.robot_offset, seconds=args.seconds,
+                segmentation=False if args.no_segmentation else None, progress=progress,
+            )
+            if partial is not None:
+                os.replace(partial, save)
+    except BaseException:
+        if partial is not None:
+            Path(partial).unlink(missing_ok=True)
+        raise
+    if save is not None:
+        result["rrd"] = str(save)
     print(json.dumps(result, indent=2))
     return 0

@@ -14,13 +14,19 @@ clock, the source frame of every row and a per-joint confidence. Formats (see ea
 
 ``format="auto"`` detects the format from the content (:func:`detect_format`). Camera-frame
 formats default to ``up_axis='y'`` (a level Kinect; BVH too), native to its ``# up:`` comment or
-'z'. Bad files raise :class:`~mjx_imitation.errors.InputFileError` naming the file and line.
+'z'. Bad files raise :class:`~mjx_imitation.errors.InputFileError` naming the file and line; a
+path that is not a regular file, or one over ``resources.RECORDING_FILE_MAX_BYTES`` (1 GiB), is
+refused before it is read. What is read but looks wrong is kept and reported with an
+:class:`~mjx_imitation.errors.InputWarning` and a count on the Recording: frames dropped because
+the clock jumps back (``clock_jumps``, ``dropped_frames``) and frames no standing person makes
+(``implausible_frames``: upside down, lying or collapsed; :mod:`mjx_imitation.mocap.plausibility`).
 """
 
 from __future__ import annotations
 
 from pathlib import Path
 
+from mjx_imitation import resources
 from mjx_imitation.errors import ConfigError
 from mjx_imitation.mocap import bvh, msr3d, msrc12, native, ntu, utkinect
 from mjx_imitation.mocap.auto import FORMATS, detect_format
@@ -67,6 +73,8 @@ def read(
         )
     fmt = format.lower()
     path = Path(path)
+    # A regular file of bounded size: /dev/zero or a pipe would be read without end.
+    resources.check_input_file(path, resources.RECORDING_FILE_MAX_BYTES, "motion capture")
     if fmt == "auto":
         fmt = detect_format(path)
     if fmt == "bvh":

@@ -16,13 +16,15 @@ from __future__ import annotations
 
 import io
 import re
+import warnings
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Sequence
 
 import numpy as np
 
-from mjx_imitation.errors import ConfigError, InputFileError
+from mjx_imitation.errors import ConfigError, InputFileError, InputWarning
+from mjx_imitation.mocap import plausibility
 from mjx_imitation.skeleton import JOINT_INDEX, MIRROR_JOINT, NUM_JOINTS
 
 __all__ = [
@@ -192,6 +194,25 @@ class Recording:
     def joint(self, name: str) -> np.ndarray:
         """[T, 3] positions of one joint by name."""
         return self.joints[:, JOINT_INDEX[name], :]
+
+    # -- what the reader dropped or doubted (counts kept in metadata) --------------------------
+    @property
+    def clock_jumps(self) -> int:
+        """How many times the file's clock jumps back (the frames before an earlier frame's time
+        were dropped: ``metadata['dropped_out_of_order']``)."""
+        return int(self.metadata.get("clock_jumps", 0))
+
+    @property
+    def dropped_frames(self) -> int:
+        """Frames of the file not in the recording: untracked, repeated or out-of-order times."""
+        m = self.metadata
+        return sum(int(m.get(k, 0)) for k in ("dropped_untracked", "dropped_repeated", "dropped_out_of_order"))
+
+    @property
+    def implausible_frames(self) -> int:
+        """Frames no person on their feet makes: upside down, lying, collapsed
+        (:mod:`mjx_imitation.mocap.plausibility`; per kind in ``metadata['implausible']``)."""
+        return int(self.metadata.get("implausible", {}).get("implausible_frames", 0))
 
     # -- selection ------------------------------------------------------------------------
     def take(self, rows) -> "Recording":
@@ -393,9 +414,12 @@ def finish(
 
     ``joints`` [N, 16, 3] are in the file's frame (already in metres). Frames are dropped when
     untracked (every joint exactly 0, every confidence 0, or ``untracked_mask``), when their time
-    repeats an earlier kept frame's (the first is kept) or goes backwards. Raises InputFileError
-    if no frame is left. Joints stored as exactly (0, 0, 0) get confidence 0. Then the rotation
-    taking ``up`` to +z is applied.
+    repeats an earlier kept frame's (the first is kept) or goes backwards (counted in
+    ``metadata['clock_jumps']`` and reported by an InputWarning). Raises InputFileError if no
+    frame is left. Joints stored as exactly (0, 0, 0) get confidence 0. Then the rotation taking
+    ``up`` to +z is applied, and frames no person on their feet makes are counted
+    (``metadata['implausible']``, :mod:`mjx_imitation.mocap.plausibility`; an InputWarning when
+    more than 5% of them are).
     """
     n = joints.shape[0]
     meta = dict(metadata or {})
@@ -428,21 +452,35 @@ def finish(
     repeated[1:] = t[1:] == running_max[:-1]
     meta["dropped_repeated"] = int(repeated.sum())
     meta["dropped_out_of_order"] = int((~later & ~repeated).sum())
+    meta["clock_jumps"] = int(np.sum(t[1:] < t[:-1]))
     if lines is not None and meta["dropped_repeated"]:
         meta["first_repeated_line"] = int(np.asarray(lines)[idx[repeated][0]])
+    if meta["dropped_out_of_order"]:
+        warnings.warn(InputWarning(
+            f"{path}: the clock jumps back {_times(meta['clock_jumps'])}: {meta['dropped_out_of_order']} of "
+            f"{n} frames lie before an earlier frame's time and were dropped"), stacklevel=3)
     idx = idx[later]
     rot = up_rotation(up)
     world = np.einsum("ij,tkj->tki", rot, joints[idx])
     meta["up_axis"] = up_axis_name(up)
+    kept_confidence = np.clip(confidence[idx], 0.0, 1.0)
+    meta["implausible"] = plausibility.count_implausible(world, kept_confidence)
+    if plausibility.worth_a_warning(meta["implausible"], len(idx)):
+        warnings.warn(InputWarning(f"{path}: " + plausibility.describe(meta["implausible"], len(idx))),
+                      stacklevel=3)
     return Recording(
         path=str(path),
         format=fmt,
         time=time[idx],
         joints=world,
         source_frame=np.asarray(source_frame)[idx],
-        confidence=np.clip(confidence[idx], 0.0, 1.0),
+        confidence=kept_confidence,
         metadata=meta,
     )
+
+
+def _times(n: int) -> str:
+    return "once" if n == 1 else f"{n} times"
 
 
 def default_up(up_axis, default):

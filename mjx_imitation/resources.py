@@ -1,0 +1,186 @@
+"""Resource bounds checked before any work starts: the memory a training launch will need against
+what its device has, and the size and kind of the files a user gives.
+
+Memory of a launch. One update is one compiled program over a chunk of C = devices.chunk_size(R)
+runs, each run's M + 1 trials vmapped, so a device holds C x (M + 1) rollouts at once (the
+baseline's fit: its own chunk x (fit policies + 1)). A rollout's peak is its simulator state
+(mjx.Data, carried through the physics scan, with XLA's temporaries of one step) and what it
+records per control step (observations kept for the similarity). Calibration (2-core CPU,
+2026-12-15, ``docs/perf.md`` "Reliability"): one mjx.Data of the robot is 25.8 KB; XLA's compiled
+memory analysis of a vmapped rollout gives 37 KB of temporaries per rollout at 25 control steps
+and about 310 bytes per further control step (temporaries and outputs); the peak RSS of a launch
+grows by 133 KB per rollout at 25 control steps (M = 2 -> 2,000). The constants below give 155 KB
+there, and 3x XLA's per-step figure: the estimate errs high, so a launch it lets through fits.
+
+Everything is computed from shapes (``jax.eval_shape``): nothing is allocated or compiled.
+"""
+
+from __future__ import annotations
+
+import os
+import stat
+from pathlib import Path
+
+from mjx_imitation.errors import ConfigError, InputFileError
+
+# Per rollout: DATA_FACTOR x the bytes of one mjx.Data, plus STEP_BYTES per control step.
+DATA_FACTOR = 5.0
+STEP_BYTES = 1024
+# The process itself: the runtime, the model, the compiled programs, the host-side state.
+BASE_BYTES = 1 << 30
+
+MOTION_FILE_MAX_BYTES = 1 << 20  # a via-point file is a few kB (an export about 20 kB)
+RECORDING_FILE_MAX_BYTES = 1 << 30  # the largest real recordings in ../shared are a few MB
+
+_KINDS = ((stat.S_ISDIR, "a directory"), (stat.S_ISCHR, "a character device"),
+          (stat.S_ISBLK, "a block device"), (stat.S_ISFIFO, "a pipe"), (stat.S_ISSOCK, "a socket"))
+
+
+def _size(n: float) -> str:
+    for unit, scale in (("GiB", 2**30), ("MiB", 2**20), ("KiB", 2**10)):
+        if n >= scale:
+            return f"{n / scale:.1f} {unit}"
+    return f"{int(n)} bytes"
+
+
+def check_input_file(path, limit: int, what: str) -> None:
+    """Refuse what cannot be read in bounded time: a path that is not a regular file (a directory,
+    /dev/zero, a pipe) or one over ``limit`` bytes. A missing path is left to the reader's own
+    message. Raises InputFileError naming the file."""
+    path = Path(path)
+    try:
+        st = os.stat(path)
+    except FileNotFoundError:
+        return
+    except OSError as err:
+        raise InputFileError(path, f"cannot read the file: {err.strerror or err}") from None
+    if not stat.S_ISREG(st.st_mode):
+        kind = next((name for test, name in _KINDS if test(st.st_mode)), "not a regular file")
+        raise InputFileError(path, f"is {kind}, not a {what} file")
+    if st.st_size > limit:
+        raise InputFileError(path, f"{st.st_size} bytes, over the {_size(limit)} a {what} file may have")
+
+
+# ----------------------------------------------------------------------------------------------
+# memory of a launch
+
+
+def data_bytes(model) -> int:
+    """Bytes of one mjx.Data of ``model`` (from shapes only)."""
+    import jax
+    import numpy as np
+
+    from mjx_imitation._mjx import mjx
+
+    shapes = jax.eval_shape(lambda: mjx.make_data(model))
+    return int(sum(np.prod(s.shape) * s.dtype.itemsize for s in jax.tree_util.tree_leaves(shapes)))
+
+
+def rollout_bytes(model, spec) -> int:
+    """Estimated peak bytes of one rollout of ``spec`` (a rollout.RolloutSpec) in a batch."""
+    return int(DATA_FACTOR * data_bytes(model) + STEP_BYTES * spec.num_control_steps)
+
+
+def launch_rollouts(setup) -> list[tuple[str, int]]:
+    """(the config key that sets it, rollouts one device holds at once) per program of a launch."""
+    from mjx_imitation import devices
+
+    cfg, runs = setup.cfg, setup.runs
+    out = [("learning.num_policies", devices.chunk_size(runs.count) * (cfg.learning.num_policies + 1))]
+    if setup.fit_updates:
+        fit_runs = int(sum(bool(b) for b in runs.baseline))
+        out.append(("sweep.baseline_fit_policies",
+                    devices.chunk_size(fit_runs) * (cfg.sweep.baseline_fit_policies + 1)))
+    return out
+
+
+def launch_bytes(setup) -> tuple[int, str, int]:
+    """(estimated peak bytes on one device, the key of the largest program, its rollouts)."""
+    key, rollouts = max(launch_rollouts(setup), key=lambda kr: kr[1])
+    state = 4 * setup.runs.count * (setup.layout.size * (len(setup.history_updates()) + 2)
+                                    + 32 * setup.total_updates)  # the host-side state, float32
+    return BASE_BYTES + rollouts * rollout_bytes(setup.model, setup.spec) + state, key, rollouts
+
+
+def available_bytes(device=None) -> tuple[int | None, str]:
+    """(bytes free for a launch on ``device`` (default: JAX's first), what that is); None if unknown.
+
+    GPU/TPU: the allocator's bytes_limit less bytes_in_use (jax memory_stats). CPU: the memory
+    available to this process (psutil if installed, else /proc/meminfo MemAvailable, else free
+    pages), bounded by a cgroup v2 limit (a container) when one is set.
+    """
+    import jax
+
+    device = device or jax.devices()[0]
+    if device.platform != "cpu":
+        stats = device.memory_stats() or {}
+        if "bytes_limit" in stats:
+            free = int(stats["bytes_limit"]) - int(stats.get("bytes_in_use", 0))
+            return free, f"{device.platform}:{device.device_kind} memory"
+        return None, f"{device.platform} memory"
+    free = _host_available()
+    cgroup = _cgroup_available()
+    if cgroup is not None and (free is None or cgroup < free):
+        return cgroup, "the container's memory (cgroup)"
+    return free, "available RAM"
+
+
+def _host_available() -> int | None:
+    try:
+        import psutil
+    except ImportError:
+        psutil = None
+    if psutil is not None:
+        return int(psutil.virtual_memory().available)
+    try:
+        for line in Path("/proc/meminfo").read_text().splitlines():
+            if line.startswith("MemAvailable:"):
+                return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    try:
+        return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (ValueError, OSError, AttributeError):
+        return None
+
+
+def _cgroup_available() -> int | None:
+    base = Path("/sys/fs/cgroup")
+    try:
+        limit = (base / "memory.max").read_text().strip()
+        if limit == "max":
+            return None
+        return int(limit) - int((base / "memory.current").read_text().strip())
+    except (OSError, ValueError):
+        return None
+
+
+def check_rollouts(count: int, model, spec, what: str, device=None) -> int:
+    """Refuse a batch of ``count`` rollouts of ``spec`` that cannot fit on ``device`` (e.g.
+    ``bench --batch``): ConfigError naming ``what`` and the estimate. Returns the estimate."""
+    per = rollout_bytes(model, spec)
+    need = BASE_BYTES + int(count) * per
+    have, where = available_bytes(device)
+    if have is not None and need > have:
+        raise ConfigError(f"{what}: about {_size(need)} of memory ({count} rollouts x {_size(per)} each, "
+                          f"plus {_size(BASE_BYTES)}), more than the {_size(have)} of {where}")
+    return need
+
+
+def check_launch(setup, placement=None) -> int:
+    """Refuse, before anything is compiled, a launch whose estimated memory (:func:`launch_bytes`)
+    exceeds what its device has (:func:`available_bytes`). Returns the estimate (bytes).
+
+    Raises ConfigError naming the estimate, the key that sets the largest program and the limit.
+    """
+    need, key, rollouts = launch_bytes(setup)
+    device = placement.devices[0] if placement is not None else None
+    have, what = available_bytes(device)
+    if have is not None and need > have:
+        cfg = setup.cfg
+        value = cfg.learning.num_policies if key == "learning.num_policies" else cfg.sweep.baseline_fit_policies
+        raise ConfigError(
+            f"{key}={value}: this launch needs about {_size(need)} of memory ({rollouts} rollouts at once "
+            f"x {_size(rollout_bytes(setup.model, setup.spec))} each, plus {_size(BASE_BYTES)}), more than "
+            f"the {_size(have)} of {what}; lower {key}, the runs or trial.walking_steps")
+    return need

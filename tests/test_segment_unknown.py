@@ -1,0 +1,176 @@
+"""The ``unknown`` label (frames no repertoire module explains) and clips shorter than a cycle.
+
+The rule itself and the minimum-duration merge are checked on hand-made arrays; whole
+recordings use the procedural demonstrator (exact ground truth) and, where present, the shared
+real MSR Action3D clip a11_s05_e02 (0.93 s of tracked frames). CPU only.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mjx_imitation import demonstration, demonstrator as dm, mocap, playback, robot
+from mjx_imitation import segmentation as sg
+from mjx_imitation import segments as segments_mod
+from mjx_imitation.errors import ConfigError, RecordingTooShortError
+from mjx_imitation.mocap.recording import Recording
+from mjx_imitation.segmentation_core import BODY_LINKS
+from mjx_imitation.skeleton import JOINT_INDEX, LINK_NAMES
+
+DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "mocap"
+U = sg.UNKNOWN_INDEX
+
+
+@pytest.fixture(scope="module")
+def rep():
+    return sg.build_repertoire()
+
+
+def _rec(demo, path="demo") -> Recording:
+    n = len(demo.time)
+    return Recording(path=path, format="native", time=demo.time, joints=demo.joints,
+                     source_frame=np.arange(n), confidence=np.ones((n, 16)))  # fmt: skip
+
+
+# ------------------------------------------------------------------------------- the rule
+
+
+def test_body_links_are_trunk_and_legs():
+    assert [LINK_NAMES[i] for i in BODY_LINKS] == [
+        "HIP_CENTER->SPINE", "SPINE->SHOULDER_CENTER", "SHOULDER_CENTER->HEAD",
+        "HIP_LEFT->KNEE_LEFT", "KNEE_LEFT->ANKLE_LEFT", "HIP_RIGHT->KNEE_RIGHT",
+        "KNEE_RIGHT->ANKLE_RIGHT"]  # fmt: skip
+
+
+def test_unknown_frames_thresholds():
+    cfg = sg.SegmentationConfig(unknown_similarity=0.15, unknown_link_similarity=0.3)
+    links = np.ones((5, 11), np.float32)
+    links[2, 8] = 0.2  # a shank 78 deg from the module's: unknown
+    links[3, 6] = -1.0  # a forearm pointing the other way: arms are not checked
+    links[4, 0] = 0.3  # exactly at the threshold: still known
+    sim = np.array([0.1, 0.9, 0.9, 0.9, 0.9], np.float32)  # frame 0: not similar enough
+    got = np.asarray(sg.unknown_frames(sim, links, cfg))
+    np.testing.assert_array_equal(got, [True, False, True, False, False])
+    off = sg.SegmentationConfig(unknown_similarity=None, unknown_link_similarity=None)
+    assert not np.asarray(sg.unknown_frames(sim, links, off)).any()
+    nan = np.asarray(sg.unknown_frames(np.full(2, np.nan), np.full((2, 11), np.nan), cfg))
+    assert not nan.any()  # no vote is not unknown
+
+
+@pytest.mark.parametrize("field", ["unknown_similarity", "unknown_link_similarity"])
+def test_unknown_thresholds_are_checked(field):
+    with pytest.raises(ConfigError, match=f"SegmentationConfig.{field} must be None or a number"):
+        sg.SegmentationConfig(**{field: 1.5})
+    with pytest.raises(ConfigError, match=field):
+        sg.SegmentationConfig(**{field: "high"})
+
+
+def _merge(label, score, min_frames=3):
+    label = np.asarray(label)
+    return segments_mod._min_duration(label, np.asarray(score, float), label != -1, min_frames)
+
+
+def test_min_duration_merges_unknown_like_any_label():
+    # a short unknown run between two walk runs joins them
+    lab = [1, 1, 1, U, U, 1, 1, 1]
+    sc = [[0.0, 0.8]] * 8
+    np.testing.assert_array_equal(_merge(lab, sc), [1] * 8)
+    # a short module run inside an unknown stretch becomes unknown
+    np.testing.assert_array_equal(_merge([U, U, U, 0, U, U, U], [[0.8, 0.1]] * 7), [U] * 7)
+    # next to an unknown stretch and a module that may label it: the module takes it
+    lab = [U, U, U, 0, 0, 1, 1, 1]
+    np.testing.assert_array_equal(_merge(lab, [[0.5, 0.4]] * 8), [U, U, U, 1, 1, 1, 1, 1])
+    # ... but not a module barred there (NaN score): then the unknown stretch does
+    sc = np.array([[0.5, 0.4]] * 8)
+    sc[3:5, 1] = np.nan
+    np.testing.assert_array_equal(_merge(lab, sc), [U, U, U, U, U, 1, 1, 1])
+    # frames without a vote are no neighbour
+    np.testing.assert_array_equal(_merge([-1, -1, -1, U, -1, -1], [[0.5, 0.4]] * 6),
+                                  [-1, -1, -1, U, -1, -1])
+
+
+# --------------------------------------------------------------------------- recordings
+
+
+def test_lying_person_is_unknown(rep):
+    """A person lying on the back, arms and legs as when standing: every trunk and leg link is
+    ~90 deg from every module's upright one; labelled unknown, one unknown segment."""
+    demo = dm.demonstrate([dm.Segment("stand", 4.0)], seed=2)
+    j = demo.joints.copy()
+    hip = j[:, JOINT_INDEX["HIP_CENTER"]][:, None, :]
+    rel = j - hip
+    lying = np.stack([rel[..., 0], rel[..., 2], -rel[..., 1]], axis=-1) + hip  # head along +y
+    lying[..., 2] += 0.2
+    res = sg.segment_recording(_rec(dataclasses.replace(demo, joints=lying), "lying"), rep)
+    assert np.mean(res.label == sg.UNKNOWN) >= 0.95
+    assert [s.motion for s in res.segments] == [sg.UNKNOWN]
+    seg = res.segments[0]
+    assert seg.module == sg.UNKNOWN and seg.period is None and seg.phase is None
+    assert seg.to_json()["motion"] == "unknown"
+    # standing, the same person is no unknown at all
+    res = sg.segment_recording(_rec(demo), rep)
+    assert not np.any(res.label == sg.UNKNOWN)
+    # and with the rule off the lying person is forced into the repertoire, as before
+    off = sg.SegmentationConfig(unknown_similarity=None, unknown_link_similarity=None)
+    forced = sg.segment_recording(_rec(dataclasses.replace(demo, joints=lying), "lying"), rep, off)
+    assert not np.any(forced.label == sg.UNKNOWN)
+
+
+def test_the_training_demonstration_still_finds_its_walk(rep, tmp_path):
+    """The procedural demonstrator's recording that training folds (stand 2 s, walk 12 s at
+    P = 1.1 s, stand 2 s): no frame unknown, the walk found with its period."""
+    path = demonstration.procedural_recording(tmp_path / "demo.csv", seed=0)
+    rec = mocap.read(path)
+    res = sg.segment_recording(rec, rep)
+    assert not np.any(res.label == sg.UNKNOWN)
+    walks = [s for s in res.segments if s.motion == "walk"]
+    assert len(walks) == 1 and walks[0].end - walks[0].start > 10.0
+    assert walks[0].period == pytest.approx(1.1, rel=0.05)
+    model = robot.load_model()
+    demo = demonstration.from_recording(rec, playback.load_motion("walk", model))
+    assert demo.period_s == pytest.approx(1.1, rel=0.05)
+    assert demo.end_s - demo.start_s > 10.0
+
+
+def test_clip_shorter_than_a_cycle_is_labelled_without_a_period(rep):
+    """0.8 s of walking (less than the walk's 1 s cycle) is labelled, with period null."""
+    demo = dm.demonstrate([dm.Segment("walk", 3.0, period=1.1)], seed=4)
+    keep = (demo.time >= 1.0) & (demo.time <= 1.8)
+    n = int(keep.sum())
+    rec = Recording(path="short-walk", format="native", time=demo.time[keep],
+                    joints=demo.joints[keep], source_frame=np.arange(n),
+                    confidence=np.ones((n, 16)))  # fmt: skip
+    res = sg.segment_recording(rec, rep)
+    assert np.all(res.label != "")
+    assert res.segments and all(s.period is None and s.period_source is None
+                                for s in res.segments)
+    assert all(d["period"] is None for d in res.to_json()["segments"])
+
+
+def test_clip_under_a_voting_window_is_refused(rep):
+    demo = dm.demonstrate([dm.Segment("stand", 0.5)], seed=0)
+    keep = demo.time <= 0.4
+    n = int(keep.sum())
+    rec = Recording(path="tiny.csv", format="native", time=demo.time[keep],
+                    joints=demo.joints[keep], source_frame=np.arange(n),
+                    confidence=np.ones((n, 16)))  # fmt: skip
+    with pytest.raises(RecordingTooShortError,
+                       match=r"tiny.csv: too short to segment: 0.400 s of frames \(13 kept\), "
+                             r"needs at least 0.6 s \(30% of a 2 s window\)"):
+        sg.segment_recording(rec, rep)
+
+
+@pytest.mark.skipif(not (DATA / "msr_action3d" / "a11_s05_e02_skeleton3D.txt").exists(),
+                    reason="shared mocap data not present")
+def test_real_short_msr_clip_is_labelled(rep):
+    """MSR Action3D a11_s05_e02, a two-hand wave with 15 tracked frames over 0.93 s: labelled a
+    wave (either hand, as the benchmark counts a two-hand wave), no period."""
+    rec = mocap.read(DATA / "msr_action3d" / "a11_s05_e02_skeleton3D.txt")
+    assert rec.duration < 1.0
+    res = sg.segment_recording(rec, rep)
+    assert np.all(np.isin(res.label, ["wave_right", "wave_left"]))
+    assert all(s.period is None for s in res.segments)
