@@ -38,13 +38,16 @@ metrics.json schema (``SCHEMA_VERSION``):
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import hashlib
 import json
 import math
 import os
 import re
+import signal
 import sys
+import threading
 import warnings
 import zipfile
 from pathlib import Path
@@ -298,6 +301,27 @@ class RunLock:
         self.release()
 
 
+@contextlib.contextmanager
+def _signals_held(signums=(signal.SIGINT, signal.SIGTERM)):
+    """Hold SIGINT and SIGTERM for the block (in the main thread, where Python runs handlers),
+    then deliver each one that came to the handler that was in place before."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    pending = []
+    held = {}
+    for s in signums:
+        if signal.getsignal(s) is not None:  # None: a handler Python cannot put back
+            held[s] = signal.signal(s, lambda signum, frame: pending.append(signum))
+    try:
+        yield
+    finally:
+        for s, handler in held.items():
+            signal.signal(s, handler)
+        for s in dict.fromkeys(pending):
+            signal.raise_signal(s)
+
+
 def _drop_closed_loop_callbacks() -> None:
     """After orbax fails a restore, the tensorstore reads still in flight call back into orbax's
     closed asyncio loop, and each prints a RuntimeError('Event loop is closed') traceback through
@@ -372,14 +396,17 @@ class Checkpointer:
         return sorted(self.manager.all_steps())
 
     def save(self, step: int, tree) -> None:
-        self.manager.save(step, args=self._ocp.args.StandardSave(tree))
-        self.manager.wait_until_finished()
-        step_dir = self.directory / str(step)
-        if step_dir.is_dir():  # orbax's finished step (absent only for another step-name format)
-            digest = step_dir / DIGEST_FILE
-            tmp = digest.with_name(digest.name + ".tmp")
-            tmp.write_text(state_digest(as_numpy(tree)) + "\n")
-            os.replace(tmp, digest)
+        """Write checkpoint ``step`` and its state.sha256; Ctrl-C or SIGTERM arriving meanwhile is
+        held until both are written (an interrupted orbax save leaves a half-made step)."""
+        with _signals_held():
+            self.manager.save(step, args=self._ocp.args.StandardSave(tree))
+            self.manager.wait_until_finished()
+            step_dir = self.directory / str(step)
+            if step_dir.is_dir():  # orbax's finished step (absent only for another step-name format)
+                digest = step_dir / DIGEST_FILE
+                tmp = digest.with_name(digest.name + ".tmp")
+                tmp.write_text(state_digest(as_numpy(tree)) + "\n")
+                os.replace(tmp, digest)
 
     def restore(self, step: int, like):
         return self.manager.restore(step, args=self._ocp.args.StandardRestore(like))

@@ -294,6 +294,9 @@ def train(source=None, out_dir=None, *, overrides=(), resume: bool = False,
     """
     if out_dir is None:
         raise ConfigError("train: an output directory is required (--out DIR)")
+    from mjx_imitation import xla_cpu
+
+    xla_cpu.avoid_lapack_deadlock()  # idempotent; CPU lowerings only (docs/cpu_deadlock.md)
     cfg = config_lib.load(source, overrides)
     _check_demo(cfg)
     # The devices (jax.distributed first, when the environment asks): a ConfigError before compiling.

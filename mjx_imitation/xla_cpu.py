@@ -13,8 +13,9 @@ The fix, :func:`avoid_lapack_deadlock`: on CPU, a batched call whose batch would
 lowered instead as a loop (``lax.map``) over chunks small enough that jaxlib runs each inline, on
 the calling thread. Every matrix still goes through the same LAPACK routine with the same inputs,
 so results are bitwise those of the unchunked call; nothing else in XLA (thread pool, other kernels,
-GPU lowerings) changes. jaxlib 0.11.1 and later no longer split batches in open-source builds;
-there the loop is merely redundant.
+GPU lowerings) changes. Newer jaxlib open-source builds are reported to run these batches inline
+(jax-ml/jax#39383; not checked here, the package index here stops at 0.10.2): there the loop is
+merely redundant.
 
 Why not an environment setting: ``PJRT_NPROC=1`` gives the pool one thread so the kernels run
 inline, but it also takes XLA's own intra-op parallelism away, and the pool is never smaller than
@@ -105,6 +106,8 @@ def _chunked_rule(prim, original, cost):
 
     def rule(ctx, *operands, **params):
         avals = ctx.avals_in
+        if not all(isinstance(d, int) for a in avals for d in a.shape):
+            return original(ctx, *operands, **params)  # symbolic shapes (jax.export): left alone
         batch = math.prod(avals[0].shape[:-2])
         chunk = max(1, (_INLINE_FLOP - 1) // cost(avals, params))
         if batch <= chunk:

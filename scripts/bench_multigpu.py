@@ -126,6 +126,9 @@ def _efficiency(results: dict, weak: bool) -> None:
 
 
 def main() -> int:
+    from mjx_imitation import xla_cpu
+
+    xla_cpu.configure()  # the XLA:CPU LAPACK deadlock fix, before any JAX computation
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--config", default=str(ROOT / "configs" / "paper.yaml"))
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")

@@ -114,6 +114,9 @@ def log_rerun(recording: Path, run: Path) -> Path | None:
 
 
 def main() -> int:
+    from mjx_imitation import xla_cpu
+
+    xla_cpu.configure()  # the XLA:CPU LAPACK deadlock fix, before any JAX computation
     OUT.mkdir(parents=True, exist_ok=True)
     t0 = _step("1. The robot's repertoire (MuJoCo C), and the stock walk in MJX (compiles once)")
     results = play_repertoire()

@@ -9,7 +9,8 @@ metrics.json numbers (per_run, final, viapoints) as an uninterrupted run. Groups
 
 - kill: a tiny launch (1 run, M = 2, 4 updates, a checkpoint after each) killed by SIGKILL at 7
   moments (the demonstration, the compile, after updates 1-3, the final trial, the report), and
-  by SIGTERM and SIGINT at 3 (they must save: exit 143 / 130), then resumed;
+  by SIGTERM and SIGINT at 5 (the compile, after updates 1 and 3, inside two checkpoint saves;
+  they must save and exit 143 / 130 without a traceback), then resumed;
 - corrupt: the latest checkpoint's files deleted, zeroed, bit-flipped, cut short or replaced by
   another step's valid ones (7 kinds), then
   ``train --resume``, ``export`` and ``view`` (each must skip it with a one-line warning);
@@ -121,6 +122,8 @@ MOMENTS = [  # (name, stdout pattern, delay s)
 def kills(work: Path, reference: Path, quick: bool):
     plan = [(name, pat, d, signal.SIGKILL) for name, pat, d in MOMENTS]
     soft = [m for m in MOMENTS if m[0] in ("while compiling", "after update 1", "after update 3")]
+    soft += [("in the checkpoint save after update 2", r"\[learn +2/4\]", 0.02),
+             ("in the checkpoint save after update 3", r"\[learn +3/4\]", 0.1)]
     plan += [(name, pat, d, s) for s in (signal.SIGTERM, signal.SIGINT) for name, pat, d in soft]
     if quick:
         plan = plan[2:3] + plan[-1:]

@@ -138,6 +138,19 @@ def test_sigterm_saves_like_sigint_and_the_resumed_run_ends_the_same(finished, t
     assert learned(out) == learned(finished[0])
 
 
+def test_a_signal_during_a_checkpoint_save_waits_for_the_save():
+    got = []
+    previous = signal.signal(signal.SIGTERM, lambda signum, frame: got.append(("handled", signum)))
+    try:
+        with rundir._signals_held():
+            os.kill(os.getpid(), signal.SIGTERM)
+            time.sleep(0.05)
+            got.append("saved")
+        assert got == ["saved", ("handled", signal.SIGTERM)]
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
 # ------------------------------------------------------------------------------------------------
 # 2. a corrupt latest checkpoint is named and skipped
 

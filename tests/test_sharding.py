@@ -25,8 +25,9 @@ compiles it once per device, four in all:
 
 Several hosts are stood in for by two processes on this machine (2 fake CPU devices each, joined
 by jax.distributed.initialize() through JAX_COORDINATOR_ADDRESS / JAX_NUM_PROCESSES /
-JAX_PROCESS_ID, CPU collectives over gloo) running the same launch with devices=all: two more
-compilations in each process, both processes at once.
+JAX_PROCESS_ID, CPU collectives over gloo) running the same launch with devices=2, one device of
+each process (one compilation in each, both processes at once): every round's two chunks are
+computed one in each process and gathered to both.
 
 The config: configs/quick.yaml (3 w_S and the baseline, 2 runs each: R = 8, M = 6) with 3 learning
 updates, 2 walking steps and the baseline's fit at M = 6 (so fit and learning share the program).
@@ -259,7 +260,7 @@ def test_too_many_devices_is_a_config_error_before_compiling(child):
 
 
 def test_two_processes_match_one_bitwise(child, tmp_path):
-    """jax.distributed over 2 processes x 2 devices = 4 devices, each process holding 2 of them."""
+    """jax.distributed over 2 processes of 2 devices, devices=2: one device of each process."""
     import socket
 
     with socket.socket() as sock:
@@ -271,7 +272,7 @@ def test_two_processes_match_one_bitwise(child, tmp_path):
         env = _child_env(2)
         env.update(JAX_COORDINATOR_ADDRESS=f"localhost:{port}", JAX_NUM_PROCESSES="2", JAX_PROCESS_ID=str(pid))
         procs.append(subprocess.Popen(
-            [sys.executable, "-c", _PROCESS, str(run), _quick(), json.dumps(QUICK + ["devices=all"])],
+            [sys.executable, "-c", _PROCESS, str(run), _quick(), json.dumps(QUICK + ["devices=2"])],
             env=env, cwd=str(tmp_path), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True))
     outputs = []
     try:
@@ -283,7 +284,7 @@ def test_two_processes_match_one_bitwise(child, tmp_path):
                 proc.kill()
     for pid, (proc, (out, err)) in enumerate(zip(procs, outputs)):
         assert proc.returncode == 0, f"process {pid} failed (exit {proc.returncode}):\n{err[-4000:]}"
-        assert "DEVICES 4 x cpu:cpu over 2 processes" in out
+        assert "DEVICES 2 x cpu:cpu over 2 processes" in out
     from mjx_imitation import rundir
 
     restored = rundir.restore(run)

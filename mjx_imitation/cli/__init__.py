@@ -42,6 +42,9 @@ def main(argv=None) -> int:
     os.environ.setdefault("TF_CPP_MIN_LOG_LEVEL", "2")
     parser = build_parser()
     args = parser.parse_args(argv)
+    from mjx_imitation import xla_cpu
+
+    xla_cpu.configure()  # before any JAX computation: the XLA:CPU LAPACK deadlock fix
     try:
         return args.func(args)
     except MjxImitationError as err:

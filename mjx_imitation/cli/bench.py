@@ -18,7 +18,7 @@ def add_parser(subparsers):
         "playback at the same batch, and of mujoco.rollout on all host cores, on the stock walk. "
         "JSON: device, batch, mjx_step_sps, playback_sps, mujoco_c_sps.",
     )
-    p.add_argument("--batch", type=int, default=32, help="rollouts at once (default 32)")
+    p.add_argument("--batch", type=int, default=128, help="rollouts at once (default 128)")
     p.add_argument("--seconds", type=float, default=1.0, help="simulated seconds per rollout (default 1)")
     p.add_argument("--no-mujoco-c", action="store_true", help="skip the MuJoCo C measurement")
     p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
