@@ -149,7 +149,6 @@ def main() -> int:
     skipped = [n for n in counts if n > len(visible)]
     counts = [n for n in counts if n <= len(visible)]
     spec = rundir.Setup.of(cfg).spec
-    programs = train.Programs()  # the sweep's compiled update is reused by the timed updates
 
     def sizes(c):
         runs = sweep.Runs.of(c)
@@ -179,6 +178,8 @@ def main() -> int:
              "chunk_runs": chunk, "rounds_per_update": padded // (chunk * n), "padded_runs": padded - R,
              "physics_steps_per_update": steps_update, "sweep_physics_steps": steps_sweep}
         print(f"[{n} device(s)] {r['devices']}, {R} runs", file=sys.stderr, flush=True)
+        # Fresh per count, so each sweep compiles as `mjx-imitation train` does; its timed updates reuse it.
+        programs = train.Programs()
         if args.sweep:
             r.update(_sweep(cfg_n, n, programs, args.run_dir))
             r["sweep_sps"] = steps_sweep / r["sweep_wall_s"]

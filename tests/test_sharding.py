@@ -29,8 +29,8 @@ JAX_PROCESS_ID, CPU collectives over gloo) running the same launch with devices=
 each process (one compilation in each, both processes at once): every round's two chunks are
 computed one in each process and gathered to both.
 
-The config: configs/quick.yaml (3 w_S and the baseline, 2 runs each: R = 8, M = 6) with 3 learning
-updates, 2 walking steps and the baseline's fit at M = 6 (so fit and learning share the program).
+The config: configs/quick.yaml (3 w_S and the baseline, 2 runs each: R = 8) with 3 learning updates,
+2 walking steps and the baseline's fit at the learning M (so fit and learning share the program).
 """
 
 from __future__ import annotations
@@ -48,7 +48,10 @@ from mjx_imitation import devices
 from mjx_imitation.errors import ConfigError
 
 FAKE_DEVICES = 4
-QUICK = ["learning.num_updates=3", "trial.walking_steps=2", "sweep.baseline_fit_policies=6"]
+QUICK_YAML = PROJECT_ROOT / "configs" / "quick.yaml"
+# The baseline's fit at the learning phase's M, so that both phases share one program.
+QUICK = ["learning.num_updates=3", "trial.walking_steps=2", "learning.num_policies=6",
+         "sweep.baseline_fit_policies=6"]  # M = 6: 8 runs x 7 trials, a small program per device count
 
 _CHILD = r'''
 import json, sys, time
@@ -167,7 +170,7 @@ def _child_env(device_count: int) -> dict:
 
 
 def _quick() -> str:
-    return str(PROJECT_ROOT / "configs" / "quick.yaml")
+    return str(QUICK_YAML)
 
 
 @pytest.fixture(scope="module")
