@@ -23,9 +23,9 @@ import numpy as np
 import pytest
 
 from conftest import PROJECT_ROOT
-from mjx_imitation import cli, config, export, mocap, resources, rundir, train, viapoint_files, viapoints
+from mjx_imitation import cli, config, export, mocap, resources, rundir, train, viapoint_files
 from mjx_imitation.cli import _common
-from mjx_imitation.errors import ConfigError, InputFileError, InputWarning, OutputError
+from mjx_imitation.errors import ConfigError, InputFileError, InputWarning
 from mjx_imitation.skeleton import JOINT_NAMES
 
 QUICK = PROJECT_ROOT / "configs" / "quick.yaml"
