@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: install demo test bench clean
+.PHONY: install demo test test-slow bench clean
 
 install: $(STAMP)
 
@@ -24,8 +24,17 @@ $(STAMP): pyproject.toml
 demo: install
 	$(BIN)/python scripts/demo.py
 
+# Two pytest workers (CI has two cores). A test file stays on one worker, so its module fixtures are
+# built once; the files are handed out in the order tests/conftest.py gives them (longest first).
+TEST_WORKERS ?= 2
+PYTEST := JAX_PLATFORMS=cpu $(BIN)/python -m pytest -q -n $(TEST_WORKERS) --dist loadfile --no-loadscope-reorder
+
 test: install
-	JAX_PLATFORMS=cpu $(BIN)/python -m pytest -q
+	$(PYTEST) -m "not slow"
+
+# The tests marked slow (several processes compiling the same sweep: minutes on 2 cores).
+test-slow: install
+	$(PYTEST) -m slow
 
 bench: install
 	$(BIN)/mjx-imitation bench --batch 128 --seconds 1 --json out/bench_cpu.json

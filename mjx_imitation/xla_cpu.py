@@ -152,21 +152,33 @@ def lapack_deadlock_avoided() -> bool:
 # 9,100-9,400 physics steps/s with single-threaded Eigen against 6,500-7,400 with XLA's default,
 # bitwise the same results. MJX's matrix products are small; threading them only adds contention.
 _EIGEN_FLAG = "--xla_cpu_multi_thread_eigen=false"
+# Issue 13: on the GPU, XLA's scatter-adds and some reductions use atomics, so identical trials gave
+# distances 0.15858-0.15924 m in one paper run and a resumed run could not end as an uninterrupted
+# one. With this flag XLA:GPU picks deterministic kernels; XLA:CPU knows the flag and ignores it.
+# What it costs per update on one H100 is not measured yet (scripts/gpu_probe.py measures it; the
+# session's GPU time ran out); a user turns it off with XLA_FLAGS=--xla_gpu_deterministic_ops=false.
+_DETERMINISTIC_GPU_FLAG = "--xla_gpu_deterministic_ops=true"
 
 
 def configure() -> None:
-    """XLA:CPU set-up for a process that runs MJX batches: call once, first thing, at entry points.
+    """XLA set-up for a process that runs MJX batches: call once, first thing, at entry points.
 
     1. :func:`avoid_lapack_deadlock` (any batch on CPU, bitwise the same results).
     2. ``--xla_cpu_multi_thread_eigen=false`` appended to ``XLA_FLAGS`` unless the variable already
-       names that flag (the user's choice wins), because it is faster here (see above). XLA reads
-       the flag when its CPU backend starts, so this must run before the first computation; once a
-       backend is up the flag is left alone.
+       names that flag (the user's choice wins), because it is faster here (see above).
+    3. ``--xla_gpu_deterministic_ops=true`` likewise (the same answer on every GPU run; see above).
+
+    XLA reads the flags when a backend starts, so this must run before the first computation; once a
+    backend is up the flags are left alone.
     """
     avoid_lapack_deadlock()
+    if _backend_started():
+        return
     flags = os.environ.get("XLA_FLAGS", "")
-    if "--xla_cpu_multi_thread_eigen" not in flags and not _backend_started():
-        os.environ["XLA_FLAGS"] = f"{flags} {_EIGEN_FLAG}".strip()
+    for flag in (_EIGEN_FLAG, _DETERMINISTIC_GPU_FLAG):
+        if flag.split("=")[0] not in flags:
+            flags = f"{flags} {flag}".strip()
+    os.environ["XLA_FLAGS"] = flags
 
 
 def _backend_started() -> bool:

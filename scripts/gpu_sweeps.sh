@@ -4,8 +4,9 @@
 # STAGE is one of
 #   pilot      short launches of configs/improved.yaml at w_S = 1 (kohl_stone and significant
 #              rules, 10 updates, 5 runs): does the similarity rise?
-#   detprobe   2 updates of configs/paper.yaml with XLA's deterministic GPU ops: the cost per update,
-#              and whether identical trials (every run's update 0) give identical results
+#   detprobe   scripts/gpu_probe.py on configs/paper.yaml, with XLA's deterministic GPU ops (the
+#              default) and without: seconds per update for 8 chunks and 1, and whether identical
+#              trials (every run's update 0) and a repeated update give identical results
 #   paper      configs/paper.yaml (the paper's settings), resumed if runs/gpu/paper exists
 #   improved   configs/improved.yaml, resumed likewise
 # Each sweep runs until it is done or the call's BUDGET_S (seconds since the script started) is
@@ -38,8 +39,9 @@ for stage in "$@"; do
       launch pilot_sig $(( $(left) - 30 )) configs/improved.yaml "${common[@]}" \
           --set learning.step_rule=significant --set learning.eta_deg=1.0 ;;
     detprobe)
-      XLA_FLAGS="--xla_gpu_deterministic_ops=true" launch detprobe $(( $(left) - 30 )) configs/paper.yaml \
-          --set sweep.baseline=false --set learning.num_updates=2 --set checkpoint_every=2 ;;
+      timeout "$(( $(left) - 30 ))" python3 scripts/gpu_probe.py configs/paper.yaml 8,1 --out "$out/probe.jsonl"
+      XLA_FLAGS=--xla_gpu_deterministic_ops=false timeout "$(( $(left) - 30 ))" \
+          python3 scripts/gpu_probe.py configs/paper.yaml 8 --out "$out/probe.jsonl" ;;
     paper) launch paper $(( $(left) - 30 )) configs/paper.yaml ;;
     improved) launch improved $(( $(left) - 30 )) configs/improved.yaml ;;
   esac

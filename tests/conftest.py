@@ -1,9 +1,16 @@
 """Shared test setup: CPU only, quiet MJX import, paths to the shared real data."""
 
 import os
+import tempfile
 from pathlib import Path
 
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
+# Compilation is most of the suite's time on 2 cores (30-60 s per MJX program), and many tests build
+# the same program again: through a new jit wrapper, a new train.Programs, or in a subprocess (the
+# CLI, the wheel, the sharded runs). JAX's persistent cache gives each of those the executable that
+# was compiled first (the same HLO gives the same executable, so no result changes). One directory
+# per pytest session, inherited by the subprocesses; a user's own setting wins.
+os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", tempfile.mkdtemp(prefix="mjx-imitation-test-jax-cache-"))
 
 from mjx_imitation import xla_cpu  # noqa: E402
 
@@ -13,3 +20,15 @@ import mjx_imitation._mjx  # noqa: E402,F401  (import MJX once, quietly)
 
 PROJECT_ROOT = Path(__file__).resolve().parents[1]
 MOCAP_DIR = PROJECT_ROOT.parent / "shared" / "data" / "mocap"
+
+
+# The files whose tests take longest (minutes, mostly compiling in subprocesses), first: under
+# `make test` (pytest-xdist, a file per worker) they then run beside the many short files instead of
+# alone at the end. Only the order changes; every test still runs.
+_LONGEST_FIRST = ("test_sharding.py", "test_install.py", "test_train.py", "test_cli_play.py",
+                  "test_reliability.py", "test_cpu_batch.py", "test_playback.py", "test_segmentation.py")
+
+
+def pytest_collection_modifyitems(items):
+    rank = {name: i for i, name in enumerate(_LONGEST_FIRST)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))  # stable: order within a file kept

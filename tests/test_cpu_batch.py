@@ -208,22 +208,24 @@ _CONFIGURE_CHILD = textwrap.dedent(
     os.environ.pop("XLA_FLAGS", None)
     xla_cpu.configure()
     added = os.environ.get("XLA_FLAGS")
-    os.environ["XLA_FLAGS"] = "--xla_force_host_platform_device_count=2 --xla_cpu_multi_thread_eigen=true"
-    xla_cpu.configure()  # a second call: the user's choice of the flag stays
+    os.environ["XLA_FLAGS"] = ("--xla_force_host_platform_device_count=2 --xla_cpu_multi_thread_eigen=true"
+                               " --xla_gpu_deterministic_ops=false")
+    xla_cpu.configure()  # a second call: the user's choice of the flags stays
     kept = os.environ["XLA_FLAGS"]
     print(json.dumps({"added": added, "kept": kept, "in_force": xla_cpu.lapack_deadlock_avoided()}))
     """
 )
 
 
-def test_configure_applies_the_fix_and_leaves_a_users_eigen_flag():
+def test_configure_applies_the_fix_and_leaves_a_users_flags():
     env = dict(os.environ, JAX_PLATFORMS="cpu")
     proc = subprocess.run([sys.executable, "-c", _CONFIGURE_CHILD], capture_output=True, text=True, env=env,
                           timeout=300)
     assert proc.returncode == 0, proc.stderr[-4000:]
     out = json.loads(proc.stdout.splitlines()[-1])
     assert out == {
-        "added": "--xla_cpu_multi_thread_eigen=false",
-        "kept": "--xla_force_host_platform_device_count=2 --xla_cpu_multi_thread_eigen=true",
+        "added": "--xla_cpu_multi_thread_eigen=false --xla_gpu_deterministic_ops=true",
+        "kept": "--xla_force_host_platform_device_count=2 --xla_cpu_multi_thread_eigen=true"
+                " --xla_gpu_deterministic_ops=false",
         "in_force": True,
     }

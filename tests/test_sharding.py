@@ -262,6 +262,7 @@ def test_too_many_devices_is_a_config_error_before_compiling(child):
     assert child["cli_exit"] == 2 and not child["cli_dir_made"]
 
 
+@pytest.mark.slow  # 90 s more on 2 cores (two processes compiling at once): `make test-slow`
 def test_two_processes_match_one_bitwise(child, tmp_path):
     """jax.distributed over 2 processes of 2 devices, devices=2: one device of each process."""
     import socket

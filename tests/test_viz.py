@@ -272,7 +272,8 @@ def test_run_learning_curves_and_best_walks(tmp_path, run_dir):
     falls = [v[0] for v in read_component(out, f"{root}/curves/falls_per_trial/baseline",
                                           "Scalars:scalars")]
     cum = np.array(doc["per_run"]["cumulative_falls"])[[8, 9]]
-    np.testing.assert_allclose(falls, np.mean(cum / (np.arange(1, 4) * 6), axis=0), atol=1e-9)
+    M = doc["config"]["learning"]["num_policies"]  # perturbed trials per update
+    np.testing.assert_allclose(falls, np.mean(cum / (np.arange(1, 4) * M), axis=0), atol=1e-9)
     e_m = [v[0] for v in read_component(out, f"{root}/curves/e_m/w_S_0.0", "Scalars:scalars")]
     assert np.isfinite(e_m[1])  # run 0 null, run 1 finite: the mean over the finite one
     # best run per group: the highest final E_M (null counts as worst), as export picks

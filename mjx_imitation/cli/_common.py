@@ -14,7 +14,7 @@ import tempfile
 import warnings
 from pathlib import Path
 
-from mjx_imitation.errors import InputWarning, OutputError, UsageError
+from mjx_imitation.errors import ConfigError, InputWarning, OutputError, UsageError
 
 
 def quiet_imports() -> None:
@@ -68,7 +68,8 @@ def check_output_file(path, option: str, suffixes: tuple[str, ...] | None = None
     be written. Missing parents are fine (they are made when writing). Returns the path."""
     p = Path(path)
     if suffixes and p.suffix.lower() not in suffixes:
-        raise OutputError(f"{option} {p}: expected a file name ending in {' or '.join(suffixes)}")
+        # a wrong option value, not a place that cannot be written: the user's config is at fault
+        raise ConfigError(f"{option} {p}: expected a file name ending in {' or '.join(suffixes)}")
     if p.is_dir():
         raise OutputError(f"{option} {p}: is a directory (expected a file name)")
     if p.exists() and not p.is_file():
