@@ -12,14 +12,13 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import re
 import typing
 from pathlib import Path
 from typing import Any
 
 import yaml
 
-from mjx_imitation import robot, step_rules
+from mjx_imitation import resources, robot, step_rules
 from mjx_imitation.errors import ConfigError
 
 
@@ -307,28 +306,14 @@ def parse_override(text: str) -> tuple[list[str], Any]:
     return key.split("."), value
 
 
-class _ConfigLoader(yaml.SafeLoader):
-    """SafeLoader that refuses duplicate keys (the last one would win silently) and reads ``1e-3``
-    as a number (YAML 1.2), as the motion files' loader does."""
+class _ConfigLoader(resources.StrictYamlLoader):
+    """The motion files' strict loader (duplicate keys refused, ``1e-3`` a number), its message
+    naming the first occurrence's line; merge keys (``<<``) are left unflattened, so refused."""
 
-    def construct_mapping(self, node, deep=False):
-        if isinstance(node, yaml.MappingNode):
-            seen = {}
-            for key_node, _ in node.value:
-                key = self.construct_object(key_node, deep=deep)
-                try:
-                    if key in seen:
-                        raise yaml.constructor.ConstructorError(
-                            None, None, f"duplicate key {key!r} (also line {seen[key] + 1})", key_node.start_mark)
-                    seen[key] = key_node.start_mark.line
-                except TypeError:  # unhashable: the base class reports it
-                    pass
-        return super().construct_mapping(node, deep=deep)
+    flatten_merge_keys = False
 
-
-_ConfigLoader.add_implicit_resolver(
-    "tag:yaml.org,2002:float", re.compile(r"^[-+]?(?:[0-9][0-9_]*)(?:\.[0-9_]*)?[eE][-+]?[0-9]+$"),
-    list("-+0123456789"))
+    def duplicate_key_message(self, key, first):
+        return f"duplicate key {key!r} (also line {first.line + 1})"
 
 
 def _read_tree(path: Path) -> dict:

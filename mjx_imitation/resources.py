@@ -1,5 +1,6 @@
 """Resource bounds checked before any work starts: the memory a training launch will need against
-what its device has, and the size and kind of the files a user gives.
+what its device has, the size and kind of the files a user gives, and the strict YAML loader that
+reads them (config and via-point files alike).
 
 Memory of a launch. One update is one compiled program over a chunk of C = devices.chunk_size(R)
 runs, each run's M + 1 trials vmapped, so a device holds C x (M + 1) rollouts at once (the
@@ -18,8 +19,11 @@ Everything is computed from shapes (``jax.eval_shape``): nothing is allocated or
 from __future__ import annotations
 
 import os
+import re
 import stat
 from pathlib import Path
+
+import yaml
 
 from mjx_imitation.errors import ConfigError, InputFileError
 
@@ -59,6 +63,41 @@ def check_input_file(path, limit: int, what: str) -> None:
         raise InputFileError(path, f"is {kind}, not a {what} file")
     if st.st_size > limit:
         raise InputFileError(path, f"{st.st_size} bytes, over the {_size(limit)} a {what} file may have")
+
+
+class StrictYamlLoader(yaml.SafeLoader):
+    """SafeLoader that refuses duplicate keys (the last one would win silently) and reads ``1e-3``
+    as a float (as YAML 1.2 does). A subclass words the duplicate-key message
+    (:meth:`duplicate_key_message`) and may leave merge keys (``<<``) unflattened
+    (``flatten_merge_keys = False``: the base class then refuses ``<<`` as an unknown tag)."""
+
+    flatten_merge_keys = True
+
+    def duplicate_key_message(self, key, first: yaml.Mark) -> str:
+        """The message for ``key`` met again; ``first`` marks its first occurrence."""
+        return f"duplicate key {key!r}"
+
+    def construct_mapping(self, node, deep=False):
+        if isinstance(node, yaml.MappingNode):
+            if self.flatten_merge_keys:
+                self.flatten_mapping(node)
+            seen = {}
+            for key_node, _ in node.value:
+                key = self.construct_object(key_node, deep=deep)
+                try:
+                    first = seen.get(key)
+                except TypeError:
+                    continue  # unhashable key: the base class reports it
+                if first is not None:
+                    raise yaml.constructor.ConstructorError(
+                        None, None, self.duplicate_key_message(key, first), key_node.start_mark)
+                seen[key] = key_node.start_mark
+        return super().construct_mapping(node, deep=deep)
+
+
+StrictYamlLoader.add_implicit_resolver(
+    "tag:yaml.org,2002:float", re.compile(r"^[-+]?(?:[0-9][0-9_]*)(?:\.[0-9_]*)?[eE][-+]?[0-9]+$"),
+    list("-+0123456789"))
 
 
 # ----------------------------------------------------------------------------------------------

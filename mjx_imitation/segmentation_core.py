@@ -64,12 +64,11 @@ class SegmentArrays(NamedTuple):
     link_s: jax.Array
 
 
-def _smooth_postures(phi, m, sigma_frames: float):
-    if sigma_frames < 0.25:
+def _smooth_postures(phi, m, smooth_s: float, rate_hz: float):
+    half, k = sim._gaussian_kernel(smooth_s, rate_hz)  # the period search's kernel
+    if half == 0:  # sigma under a quarter frame
         return phi
-    half = int(math.ceil(3 * sigma_frames))
-    k = np.exp(-0.5 * (np.arange(-half, half + 1) / sigma_frames) ** 2)
-    k = jnp.asarray(k / k.sum(), phi.dtype)
+    k = jnp.asarray(k, phi.dtype)
     x = (phi * m[:, None, None]).reshape(phi.shape[0], -1)
     conv = jax.vmap(lambda col: jnp.convolve(col, k, mode="same"), in_axes=1, out_axes=1)
     out = conv(x).reshape(phi.shape)
@@ -210,20 +209,6 @@ def _moving_part(rep: Repertoire, floor: float):
     return jnp.where(jnp.any(mov, axis=1, keepdims=True), mov, True)
 
 
-def _parabola_frac(row, k, num):
-    """Sub-grid argmax on a circular grid of ``num`` values (as similarity.phase)."""
-    y0 = row[jnp.mod(k - 1, num)]
-    y1 = row[k]
-    y2 = row[jnp.mod(k + 1, num)]
-    den = y0 - 2.0 * y1 + y2
-    if num >= 3:
-        delta = jnp.where(den < 0, 0.5 * (y0 - y2) / jnp.where(den < 0, den, -1.0), 0.0)
-        delta = jnp.clip(delta, -0.5, 0.5)
-    else:
-        delta = jnp.zeros_like(y1)
-    return jnp.mod((k + delta) / num, 1.0)
-
-
 def _score_windows(phi_w, m_w, phi_pw, m_pw, rep: Repertoire, config: SegmentationConfig):
     """All windows at once: tau_m, and per module S, score, best human period and alpha, the
     robot frames the non-periodic modules' best cells align, and the per-link Eq. 2 terms at
@@ -303,7 +288,7 @@ def _score_windows(phi_w, m_w, phi_pw, m_pw, rep: Repertoire, config: Segmentati
         s_p = jnp.take_along_axis(cs, j[..., None], -1)[..., 0]
         rows = jnp.take_along_axis(s, kbest[:, :, None, None], 2)[:, :, 0, :]  # [K, Mp, A]
         ka = jnp.argmax(rows, axis=-1)
-        frac = jax.vmap(jax.vmap(lambda r, k: _parabola_frac(r, k, a)))(rows, ka)
+        frac = jax.vmap(jax.vmap(lambda r, k: sim._circular_parabola_frac(r, k, a)))(rows, ka)
         hp = big_p[None, :] / speeds[kbest]
         d_p = _activity_mismatch(sig_h[:, None, :], rep.cyc_sigma[None, :mp], config.activity_floor,
                                  config.activity_scales)
@@ -343,7 +328,7 @@ def _segment_arrays(link_postures, mask, repertoire, config):
         phi = jnp.concatenate([phi, jnp.broadcast_to(phi[-1:], (wp - t_len,) + phi.shape[1:])])
         m = jnp.concatenate([m, jnp.zeros((wp - t_len,), m.dtype)])
     total = phi.shape[0]
-    phi = _smooth_postures(phi, m, config.smooth_s * fs)
+    phi = _smooth_postures(phi, m, config.smooth_s, fs)
     n_win = max(1, -(-(total - w) // hop) + 1)
     starts = np.minimum(np.arange(n_win) * hop, total - w)
     frame_idx = starts[:, None] + np.arange(w)[None, :]  # [n_win, w] static

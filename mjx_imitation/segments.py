@@ -113,7 +113,7 @@ class SegmentationResult:
         }
 
 
-def _min_duration(label: np.ndarray, score: np.ndarray, valid: np.ndarray, min_frames: int):
+def _min_duration(label: np.ndarray, score: np.ndarray, min_frames: int):
     """Merge runs shorter than ``min_frames`` into a neighbour run.
 
     The neighbour module scoring higher over the run wins, provided that it may label at least
@@ -178,7 +178,7 @@ def build_result(path, time, source_frame, grid_time, out: dict, repertoire: Rep
     time = np.asarray(time)
     t_len = len(grid_time)
     min_frames = int(round(config.min_segment_s * config.rate_hz))
-    lab = _min_duration(out["label"], out["score"], out["valid"], min_frames)
+    lab = _min_duration(out["label"], out["score"], min_frames)
     names = repertoire.names
     # map back: each source frame -> the nearest resampled frame
     k = np.clip(np.round((time - grid_time[0]) * config.rate_hz).astype(int), 0,
@@ -208,8 +208,7 @@ def build_result(path, time, source_frame, grid_time, out: dict, repertoire: Rep
     one_cycle = len(time) > 0 and float(time[-1] - time[0]) >= config.min_cycle_s
     segments = []
     motion_idx = {m: j for j, m in enumerate(dict.fromkeys(motion_of + (UNKNOWN,)))}
-    f_motion_i = np.array([motion_idx[name_of(i, motion_of)] if i >= 0 or i == UNKNOWN_INDEX
-                           else -1 for i in f_lab_i], int)
+    f_motion_i = np.array([motion_idx[n] if n else -1 for n in f_label], int)  # '' = no vote
     for a, b in _runs(f_motion_i):  # one segment per run of one MOTION (any of its styles)
         if f_motion_i[a] < 0:
             continue

@@ -703,20 +703,28 @@ def phase(
 
     s = jax.vmap(s_at)(alphas)
     k = jnp.argmax(s)
-    y0 = s[jnp.mod(k - 1, num_alpha)]
-    y1 = s[k]
-    y2 = s[jnp.mod(k + 1, num_alpha)]
+    frac = _circular_parabola_frac(s, k, num_alpha)
+    frac = jnp.where(frac >= 1.0, 0.0, frac)
+    bad = ~jnp.isfinite(s[k])
+    frac = jnp.where(bad, jnp.nan, frac)
+    return Phase(frac * big_p, frac, s, alphas, jnp.max(s))
+
+
+def _circular_parabola_frac(row, k, num: int):
+    """Sub-grid argmax of ``row`` [num], a circular grid (``num`` is static): the parabola through
+    ``row`` at k - 1, k, k + 1 (wrapped), its vertex clipped to k +- 0.5 (k itself where the three
+    do not curve down, or for fewer than 3 cells), as a fraction (k + delta) / num in [0, 1]
+    (mod 1; rounding may give exactly 1.0: :func:`phase` maps it to 0)."""
+    y0 = row[jnp.mod(k - 1, num)]
+    y1 = row[k]
+    y2 = row[jnp.mod(k + 1, num)]
     den = y0 - 2.0 * y1 + y2
-    if num_alpha >= 3:
+    if num >= 3:
         delta = jnp.where(den < 0, 0.5 * (y0 - y2) / jnp.where(den < 0, den, -1.0), 0.0)
         delta = jnp.clip(delta, -0.5, 0.5)
     else:
-        delta = jnp.zeros((), dtype)
-    frac = jnp.mod((k.astype(dtype) + delta) / num_alpha, 1.0)
-    frac = jnp.where(frac >= 1.0, 0.0, frac)
-    bad = ~jnp.isfinite(y1)
-    frac = jnp.where(bad, jnp.nan, frac)
-    return Phase(frac * big_p, frac, s, alphas, jnp.max(s))
+        delta = jnp.zeros_like(y1)
+    return jnp.mod((k.astype(y1.dtype) + delta) / num, 1.0)
 
 
 # ----------------------------------------------------------------------------------------------

@@ -52,6 +52,7 @@ from typing import Any
 import numpy as np
 import yaml
 
+from mjx_imitation import resources
 from mjx_imitation.errors import InputFileError
 from mjx_imitation.viapoints import VELOCITY_RULES, ViaPointSet
 
@@ -62,34 +63,6 @@ _OPTIONAL_TOP_KEYS = ("time_unit", "metadata", "motion")  # allowed too; not lis
 TIME_UNITS: dict[str, float] = {"s": 1.0, "ms": 1000.0}  # time_unit -> file units per second
 _VIAPOINT_KEYS = ("time", "angles")
 _SUFFIXES = {".json": "json", ".yaml": "yaml", ".yml": "yaml"}
-
-
-class _YamlLoader(yaml.SafeLoader):
-    """SafeLoader that rejects duplicate keys and reads ``1e-3`` as a float (as YAML 1.2 does)."""
-
-    def construct_mapping(self, node, deep=False):
-        if isinstance(node, yaml.MappingNode):
-            self.flatten_mapping(node)
-            seen = set()
-            for key_node, _ in node.value:
-                key = self.construct_object(key_node, deep=deep)
-                try:
-                    duplicate = key in seen
-                except TypeError:
-                    continue  # unhashable key: the base class reports it
-                if duplicate:
-                    raise yaml.constructor.ConstructorError(
-                        None, None, f"duplicate key {key!r}", key_node.start_mark
-                    )
-                seen.add(key)
-        return super().construct_mapping(node, deep=deep)
-
-
-_YamlLoader.add_implicit_resolver(
-    "tag:yaml.org,2002:float",
-    re.compile(r"^[-+]?(?:[0-9][0-9_]*)(?:\.[0-9_]*)?[eE][-+]?[0-9]+$"),
-    list("-+0123456789"),
-)
 
 
 class _DuplicateJsonKey(Exception):
@@ -115,8 +88,6 @@ def _format_of(path: Path) -> str:
 
 
 def read_mapping(path: Path):
-    from mjx_imitation import resources
-
     fmt = _format_of(path)
     resources.check_input_file(path, resources.MOTION_FILE_MAX_BYTES, "via-point")
     try:
@@ -137,7 +108,7 @@ def read_mapping(path: Path):
         except _DuplicateJsonKey as e:
             raise InputFileError(path, f"invalid JSON: duplicate key {e.args[0]!r}") from None
     try:
-        return yaml.load(text, Loader=_YamlLoader)  # noqa: S506 (a SafeLoader subclass)
+        return yaml.load(text, Loader=resources.StrictYamlLoader)  # noqa: S506 (a SafeLoader subclass)
     except yaml.MarkedYAMLError as e:
         mark = e.problem_mark or e.context_mark
         problem = e.problem or e.context or "syntax error"
@@ -422,7 +393,7 @@ _YAML_PLAIN = re.compile(r"[A-Za-z_][A-Za-z0-9_.\-]*")
 
 
 def _yaml_str(s: str) -> str:
-    if _YAML_PLAIN.fullmatch(s) and yaml.load(s, Loader=_YamlLoader) == s:  # noqa: S506
+    if _YAML_PLAIN.fullmatch(s) and yaml.load(s, Loader=resources.StrictYamlLoader) == s:  # noqa: S506
         return s
     return json.dumps(s, ensure_ascii=False)
 

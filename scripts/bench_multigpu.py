@@ -33,6 +33,7 @@ On CPU it runs with fake devices:
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 import tempfile
@@ -54,19 +55,18 @@ from mjx_imitation import config, devices, rundir, sweep, train  # noqa: E402
 from mjx_imitation import demonstration as demo_lib  # noqa: E402
 
 
-def _setup(cfg):
-    setup = rundir.Setup.of(cfg)
+def _target(setup):
+    """The demonstrated walk as the target sequence of one trial (the same for every device count:
+    it depends on the demonstration, the motion and the trial, not on the runs)."""
+    cfg, spec = setup.cfg, setup.spec
     with tempfile.TemporaryDirectory() as tmp:
         demo = train.prepare_demonstration(cfg, Path(tmp), setup.walk, lambda m: None)
-    spec = setup.spec
-    target = demo_lib.target_sequence(demo.cycle, demo.robot_period_s, spec.num_control_steps, spec.control_dt)
-    return setup, target
+    return demo_lib.target_sequence(demo.cycle, demo.robot_period_s, spec.num_control_steps, spec.control_dt)
 
 
-def _time_updates(cfg, n, updates, programs, compiled_before):
+def _time_updates(setup, target, n, updates, programs, compiled_before):
     """Seconds per learning update on n devices, timed as train.train's loop runs one."""
-    setup, target = _setup(cfg)
-    runs, layout = setup.runs, setup.layout
+    cfg, runs, layout = setup.cfg, setup.runs, setup.layout
     placement = devices.placement_for(n)
     update = programs.update(setup, target, cfg.learning.num_policies, placement=placement)
     R = runs.count
@@ -148,10 +148,12 @@ def main() -> int:
     counts = [int(c) for c in args.counts.split(",") if c.strip()]
     skipped = [n for n in counts if n > len(visible)]
     counts = [n for n in counts if n <= len(visible)]
-    spec = rundir.Setup.of(cfg).spec
+    base = rundir.Setup.of(cfg)  # model, walk, layout, spec: the same for every n
+    spec = base.spec
+    target = None  # built once, at the first timed update (after the first sweep, as before)
 
-    def sizes(c):
-        runs = sweep.Runs.of(c)
+    def sizes(setup):
+        c, runs = setup.cfg, setup.runs
         R, M = runs.count, c.learning.num_policies
         nb = int(np.sum(runs.baseline))
         F = c.sweep.baseline_fit_updates if nb else 0
@@ -170,7 +172,9 @@ def main() -> int:
 
     for n in counts:
         cfg_n = config.load(cfg, {"sweep.runs_per_weight": cfg.sweep.runs_per_weight * n}) if args.weak else cfg
-        R, steps_update, steps_sweep = sizes(cfg_n)
+        # weak scaling changes only sweep.runs_per_weight: the runs, nothing else Setup.of builds
+        setup = dataclasses.replace(base, cfg=cfg_n, runs=sweep.Runs.of(cfg_n)) if args.weak else base
+        R, steps_update, steps_sweep = sizes(setup)
         placement = devices.placement_for(n)
         chunk = devices.chunk_size(R)  # runs per program call and device (the same for every n)
         padded = placement.padded(R, chunk) if placement else -(-R // chunk) * chunk
@@ -185,7 +189,9 @@ def main() -> int:
             r["sweep_sps"] = steps_sweep / r["sweep_wall_s"]
             print(f"  sweep {r['sweep_wall_s']:.1f} s", file=sys.stderr, flush=True)
         if args.updates > 0:
-            r.update(_time_updates(cfg_n, n, args.updates, programs, compiled_before=args.sweep))
+            if target is None:
+                target = _target(base)
+            r.update(_time_updates(setup, target, n, args.updates, programs, compiled_before=args.sweep))
             if r["update_s"]:
                 r["update_sps"] = steps_update / r["update_s"]
                 print(f"  update {r['update_s']:.3f} s = {r['update_sps']:,.0f} physics steps/s",

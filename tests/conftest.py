@@ -32,3 +32,31 @@ _LONGEST_FIRST = ("test_sharding.py", "test_install.py", "test_train.py", "test_
 def pytest_collection_modifyitems(items):
     rank = {name: i for i, name in enumerate(_LONGEST_FIRST)}
     items.sort(key=lambda item: rank.get(item.path.name, len(rank)))  # stable: order within a file kept
+
+
+# ----------------------------------------------------------------------------------------------
+# segmentation tests: the repertoire, demonstrator runs as recordings
+
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+
+
+@pytest.fixture(scope="session")
+def rep():
+    """The default segmentation repertoire (MuJoCo C playback of the via-point files, ~5 s)."""
+    from mjx_imitation import segmentation
+
+    return segmentation.build_repertoire()
+
+
+def demo_recording(demo, path="demo", keep=None):
+    """A demonstrator run (its frames where ``keep``, default all) as a native Recording: frames
+    numbered 0..n-1, full confidence."""
+    from mjx_imitation.mocap.recording import Recording
+
+    time, joints = demo.time, demo.joints
+    if keep is not None:
+        time, joints = time[keep], joints[keep]
+    n = len(time)
+    return Recording(path=path, format="native", time=time, joints=joints,
+                     source_frame=np.arange(n), confidence=np.ones((n, 16)))  # fmt: skip

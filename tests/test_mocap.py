@@ -3,18 +3,17 @@ format detection, resampling, mirroring and the exact messages for bad input."""
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 import pytest
 
+from conftest import MOCAP_DIR
 from mjx_imitation import mocap
 from mjx_imitation.errors import ConfigError, InputFileError
 from mjx_imitation.mocap import bvh, recording
 from mjx_imitation.skeleton import JOINT_INDEX, JOINT_NAMES
 
-DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "mocap"
-needs_data = pytest.mark.skipif(not DATA.is_dir(), reason=f"mocap data not found at {DATA}")
+needs_data = pytest.mark.skipif(not MOCAP_DIR.is_dir(),
+                                reason=f"mocap data not found at {MOCAP_DIR}")
 
 UTK = "utkinect/joints/joints_s01_e01.txt"
 MSR = "msr_action3d/a01_s01_e01_skeleton3D.txt"  # right-hand high wave, facing the sensor
@@ -68,8 +67,8 @@ def facing_camera(rec):
 
 @needs_data
 def test_utkinect_real_file():
-    rec = mocap.read(DATA / UTK, "utkinect")
-    raw = np.loadtxt(DATA / UTK)
+    rec = mocap.read(MOCAP_DIR / UTK, "utkinect")
+    raw = np.loadtxt(MOCAP_DIR / UTK)
     frames, first = np.unique(raw[:, 0], return_index=True)
     assert len(rec) == len(frames) == 545  # 560 lines, 15 repeated frame numbers dropped
     np.testing.assert_array_equal(rec.source_frame, frames.astype(int))
@@ -89,8 +88,8 @@ def test_utkinect_real_file():
 
 @needs_data
 def test_msr3d_real_file_and_right_hand_wave():
-    rec = mocap.read(DATA / MSR, "msr3d")
-    raw = np.loadtxt(DATA / MSR).reshape(-1, 20, 4)
+    rec = mocap.read(MOCAP_DIR / MSR, "msr3d")
+    raw = np.loadtxt(MOCAP_DIR / MSR).reshape(-1, 20, 4)
     assert len(rec) == raw.shape[0] == 54
     np.testing.assert_allclose(rec.time, np.arange(54) / 15.0)
     np.testing.assert_array_equal(rec.source_frame, np.arange(54))
@@ -108,8 +107,8 @@ def test_msr3d_real_file_and_right_hand_wave():
 
 @needs_data
 def test_msrc12_real_file():
-    rec = mocap.read(DATA / MSRC, "msrc12")
-    raw = np.loadtxt(DATA / MSRC)
+    rec = mocap.read(MOCAP_DIR / MSRC, "msrc12")
+    raw = np.loadtxt(MOCAP_DIR / MSRC)
     nonzero = np.flatnonzero(np.any(raw[:, 1:] != 0, axis=1))
     assert len(rec) == len(nonzero) == 1009  # 21 leading all-zero rows dropped
     np.testing.assert_array_equal(rec.source_frame, nonzero)  # row index counting zero rows
@@ -122,7 +121,7 @@ def test_msrc12_real_file():
 
 @needs_data
 def test_ntu_real_files():
-    rec = mocap.read(DATA / NTU, "ntu")
+    rec = mocap.read(MOCAP_DIR / NTU, "ntu")
     assert len(rec) == 100
     np.testing.assert_allclose(rec.time, np.arange(100) / 30.0)
     assert set(np.unique(rec.confidence)) <= {0.0, 0.5, 1.0}
@@ -130,12 +129,12 @@ def test_ntu_real_files():
     check_body(rec)
     assert facing_camera(rec) > 0.95
     # First joint line of frame 0: SpineBase (HIP_CENTER), camera frame -> z up.
-    lines = (DATA / NTU).read_text().splitlines()
+    lines = (MOCAP_DIR / NTU).read_text().splitlines()
     x, y, z = map(float, lines[4].split()[:3])
     np.testing.assert_allclose(rec.joints[0, J("HIP_CENTER")], [x, -z, y])
-    two = mocap.read(DATA / NTU2)
+    two = mocap.read(MOCAP_DIR / NTU2)
     assert len(two.metadata["bodies"]) == 2 and len(two) == 70
-    other = mocap.read(DATA / NTU2, body=1)
+    other = mocap.read(MOCAP_DIR / NTU2, body=1)
     assert other.metadata["body_id"] != two.metadata["body_id"]
     assert not np.allclose(other.joints, two.joints)
 
@@ -143,13 +142,13 @@ def test_ntu_real_files():
 @needs_data
 @pytest.mark.parametrize("name,unit,rate", [(BANDAI, "cm", 30.0), (CMU, "cmu", 120.0)])
 def test_bvh_real_files(name, unit, rate):
-    rec = mocap.read(DATA / name)
+    rec = mocap.read(MOCAP_DIR / name)
     assert rec.format == "bvh" and rec.metadata["units"] == unit
     assert rec.rate_hz == pytest.approx(rate, rel=1e-4)
     assert rec.time[0] == 0.0 and rec.source_frame[0] == 0
     check_body(rec)
     # Independent forward direction: the toes point forward (heel -> toe), y-up -> z-up.
-    b = bvh.parse(DATA / name)
+    b = bvh.parse(MOCAP_DIR / name)
     pos = np.einsum("ij,tkj->tki", recording.up_rotation("y"), b.world_positions())
     toe, ankle = (
         (("Toes_L", "Toes_R"), ("Foot_L", "Foot_R"))
@@ -164,7 +163,7 @@ def test_bvh_real_files(name, unit, rate):
 
 @needs_data
 def test_bandai_right_hand_wave_is_right():
-    rec = mocap.read(DATA / BANDAI)
+    rec = mocap.read(MOCAP_DIR / BANDAI)
     above = lambda n: np.mean(rec.joints[:, J(n), 2] > rec.joints[:, J("HEAD"), 2])  # noqa: E731
     assert above("WRIST_RIGHT") > 0.3 and above("WRIST_LEFT") == 0.0
 
@@ -173,7 +172,8 @@ def test_bandai_right_hand_wave_is_right():
 def test_read_whole_dataset_quickly():
     import time
 
-    files = [p for p in DATA.glob("*/**/*") if p.suffix in (".txt", ".csv", ".skeleton", ".bvh")]
+    files = [p for p in MOCAP_DIR.glob("*/**/*")
+             if p.suffix in (".txt", ".csv", ".skeleton", ".bvh")]
     files = [p for p in files if not p.name.startswith(("actionLabel", "MSRC_12"))]
     t0 = time.perf_counter()
     recs = [mocap.read(p) for p in files]
@@ -448,17 +448,17 @@ def test_native_csv_layout(tmp_path):
     ],
 )
 def test_auto_detection_real(tmp_path, name, fmt):
-    assert mocap.detect_format(DATA / name) == fmt
+    assert mocap.detect_format(MOCAP_DIR / name) == fmt
     # by content, not extension: the same bytes under a misleading name
     odd = tmp_path / "recording.dat"
-    odd.write_bytes((DATA / name).read_bytes())
+    odd.write_bytes((MOCAP_DIR / name).read_bytes())
     assert mocap.detect_format(odd) == fmt
     assert mocap.read(odd).format == fmt
 
 
 @needs_data
 def test_resample_keeps_source_map():
-    rec = mocap.read(DATA / UTK)  # irregular (gaps of 2-6 frame numbers)
+    rec = mocap.read(MOCAP_DIR / UTK)  # irregular (gaps of 2-6 frame numbers)
     rs = rec.resample(30.0)
     assert rs.time[0] == rec.time[0] and rs.time[-1] <= rec.time[-1] + 1e-9
     np.testing.assert_allclose(np.diff(rs.time), 1 / 30, atol=1e-9)
@@ -481,7 +481,7 @@ def test_resample_keeps_source_map():
 
 @needs_data
 def test_mirror():
-    rec = mocap.read(DATA / MSR)
+    rec = mocap.read(MOCAP_DIR / MSR)
     m = rec.mirrored()
     np.testing.assert_allclose(m.mirrored().joints, rec.joints, atol=1e-12)
     # The right-hand wave becomes a left-hand wave, and the hip frame stays put.

@@ -3,14 +3,13 @@
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
 import pytest
 
+from conftest import MOCAP_DIR
 from mjx_imitation import cli, demonstrator as dm
 
-DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "mocap"
-SHORT = DATA / "msr_action3d" / "a11_s05_e02_skeleton3D.txt"  # 15 tracked frames, 0.93 s
+SHORT = MOCAP_DIR / "msr_action3d" / "a11_s05_e02_skeleton3D.txt"  # 15 tracked frames, 0.93 s
 
 
 def test_batch_goes_on_past_a_bad_file(tmp_path, capsys):

@@ -7,6 +7,8 @@ centred label used to be clipped ("stand" became "and").
 
 from __future__ import annotations
 
+import zlib
+
 import numpy as np
 import pytest
 
@@ -53,8 +55,10 @@ def test_palette_is_one_colour_per_motion():
     assert palette.motion_rgb(sg.UNKNOWN) == palette.UNKNOWN_RGB
     r, g, b = palette.UNKNOWN_RGB
     assert r == g == b  # grey
-    # a motion of a user's via-point file: a stable colour, not the grey of unknown
-    assert palette.motion_rgb("kick") == palette.motion_rgb("kick") != palette.UNKNOWN_RGB
+    # a motion of a user's via-point file: a stable colour (one of the remaining ones, picked by
+    # the CRC-32 of its name: crc32(b"kick") % 8 = 5), not the grey of unknown
+    kick = palette._OTHER_RGB[zlib.crc32(b"kick") % len(palette._OTHER_RGB)]
+    assert palette.motion_rgb("kick") == kick == (255, 187, 120) != palette.UNKNOWN_RGB
     assert palette.motion_rgb_float("walk") == pytest.approx(tuple(c / 255 for c in
                                                                    palette.MOTION_RGB["walk"]))
     assert palette.motion_abbreviation("wave_right") == "WR"

@@ -8,32 +8,19 @@ real MSR Action3D clip a11_s05_e02 (0.93 s of tracked frames). CPU only.
 from __future__ import annotations
 
 import dataclasses
-from pathlib import Path
 
 import numpy as np
 import pytest
 
+from conftest import MOCAP_DIR, demo_recording
 from mjx_imitation import demonstration, demonstrator as dm, mocap, playback, robot
 from mjx_imitation import segmentation as sg
 from mjx_imitation import segments as segments_mod
 from mjx_imitation.errors import ConfigError, RecordingTooShortError
-from mjx_imitation.mocap.recording import Recording
 from mjx_imitation.segmentation_core import BODY_LINKS
 from mjx_imitation.skeleton import JOINT_INDEX, LINK_NAMES
 
-DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "mocap"
 U = sg.UNKNOWN_INDEX
-
-
-@pytest.fixture(scope="module")
-def rep():
-    return sg.build_repertoire()
-
-
-def _rec(demo, path="demo") -> Recording:
-    n = len(demo.time)
-    return Recording(path=path, format="native", time=demo.time, joints=demo.joints,
-                     source_frame=np.arange(n), confidence=np.ones((n, 16)))  # fmt: skip
 
 
 # ------------------------------------------------------------------------------- the rule
@@ -71,7 +58,7 @@ def test_unknown_thresholds_are_checked(field):
 
 def _merge(label, score, min_frames=3):
     label = np.asarray(label)
-    return segments_mod._min_duration(label, np.asarray(score, float), label != -1, min_frames)
+    return segments_mod._min_duration(label, np.asarray(score, float), min_frames)
 
 
 def test_min_duration_merges_unknown_like_any_label():
@@ -105,18 +92,19 @@ def test_lying_person_is_unknown(rep):
     rel = j - hip
     lying = np.stack([rel[..., 0], rel[..., 2], -rel[..., 1]], axis=-1) + hip  # head along +y
     lying[..., 2] += 0.2
-    res = sg.segment_recording(_rec(dataclasses.replace(demo, joints=lying), "lying"), rep)
+    lying_rec = demo_recording(dataclasses.replace(demo, joints=lying), "lying")
+    res = sg.segment_recording(lying_rec, rep)
     assert np.mean(res.label == sg.UNKNOWN) >= 0.95
     assert [s.motion for s in res.segments] == [sg.UNKNOWN]
     seg = res.segments[0]
     assert seg.module == sg.UNKNOWN and seg.period is None and seg.phase is None
     assert seg.to_json()["motion"] == "unknown"
     # standing, the same person is no unknown at all
-    res = sg.segment_recording(_rec(demo), rep)
+    res = sg.segment_recording(demo_recording(demo), rep)
     assert not np.any(res.label == sg.UNKNOWN)
     # and with the rule off the lying person is forced into the repertoire, as before
     off = sg.SegmentationConfig(unknown_similarity=None, unknown_link_similarity=None)
-    forced = sg.segment_recording(_rec(dataclasses.replace(demo, joints=lying), "lying"), rep, off)
+    forced = sg.segment_recording(lying_rec, rep, off)
     assert not np.any(forced.label == sg.UNKNOWN)
 
 
@@ -140,10 +128,7 @@ def test_clip_shorter_than_a_cycle_is_labelled_without_a_period(rep):
     """0.8 s of walking (less than the walk's 1 s cycle) is labelled, with period null."""
     demo = dm.demonstrate([dm.Segment("walk", 3.0, period=1.1)], seed=4)
     keep = (demo.time >= 1.0) & (demo.time <= 1.8)
-    n = int(keep.sum())
-    rec = Recording(path="short-walk", format="native", time=demo.time[keep],
-                    joints=demo.joints[keep], source_frame=np.arange(n),
-                    confidence=np.ones((n, 16)))  # fmt: skip
+    rec = demo_recording(demo, "short-walk", keep)
     res = sg.segment_recording(rec, rep)
     assert np.all(res.label != "")
     assert res.segments and all(s.period is None and s.period_source is None
@@ -154,22 +139,19 @@ def test_clip_shorter_than_a_cycle_is_labelled_without_a_period(rep):
 def test_clip_under_a_voting_window_is_refused(rep):
     demo = dm.demonstrate([dm.Segment("stand", 0.5)], seed=0)
     keep = demo.time <= 0.4
-    n = int(keep.sum())
-    rec = Recording(path="tiny.csv", format="native", time=demo.time[keep],
-                    joints=demo.joints[keep], source_frame=np.arange(n),
-                    confidence=np.ones((n, 16)))  # fmt: skip
+    rec = demo_recording(demo, "tiny.csv", keep)
     with pytest.raises(RecordingTooShortError,
                        match=r"tiny.csv: too short to segment: 0.400 s of frames \(13 kept\), "
                              r"needs at least 0.6 s \(30% of a 2 s window\)"):
         sg.segment_recording(rec, rep)
 
 
-@pytest.mark.skipif(not (DATA / "msr_action3d" / "a11_s05_e02_skeleton3D.txt").exists(),
+@pytest.mark.skipif(not (MOCAP_DIR / "msr_action3d" / "a11_s05_e02_skeleton3D.txt").exists(),
                     reason="shared mocap data not present")
 def test_real_short_msr_clip_is_labelled(rep):
     """MSR Action3D a11_s05_e02, a two-hand wave with 15 tracked frames over 0.93 s: labelled a
     wave (either hand, as the benchmark counts a two-hand wave), no period."""
-    rec = mocap.read(DATA / "msr_action3d" / "a11_s05_e02_skeleton3D.txt")
+    rec = mocap.read(MOCAP_DIR / "msr_action3d" / "a11_s05_e02_skeleton3D.txt")
     assert rec.duration < 1.0
     res = sg.segment_recording(rec, rep)
     assert np.all(np.isin(res.label, ["wave_right", "wave_left"]))

@@ -7,30 +7,16 @@ demonstrator gives recordings with exact ground truth. CPU only.
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from conftest import MOCAP_DIR, demo_recording
 from mjx_imitation import cli, demonstrator as dm, mocap, segmentation as sg, similarity as sim
 from mjx_imitation import segmentation_core as core
 from mjx_imitation.errors import RecordingTooShortError
-from mjx_imitation.mocap.recording import Recording
-
-DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "mocap"
-
-
-@pytest.fixture(scope="session")
-def rep():
-    return sg.build_repertoire()
-
-
-def _rec(demo, path="demo") -> Recording:
-    n = len(demo.time)
-    return Recording(path=path, format="native", time=demo.time, joints=demo.joints,
-                     source_frame=np.arange(n), confidence=np.ones((n, 16)))  # fmt: skip
 
 
 @pytest.fixture(scope="session")
@@ -94,7 +80,7 @@ def test_still_frames_keep_a_pose_that_only_a_periodic_module_has(rep):
 
 
 def test_default_script_accuracy_and_order(rep, default_demo):
-    res = sg.segment_recording(_rec(default_demo), rep)
+    res = sg.segment_recording(demo_recording(default_demo), rep)
     acc = np.mean(res.label == default_demo.label)
     assert acc >= 0.90, acc
     order = [s.motion for s in res.segments]
@@ -121,7 +107,7 @@ def test_default_script_accuracy_and_order(rep, default_demo):
 
 def test_speed_change_walk_period_tracked(rep):
     demo = dm.demonstrate(dm.speed_change_walk_script(), seed=1)
-    res = sg.segment_recording(_rec(demo), rep)
+    res = sg.segment_recording(demo_recording(demo), rep)
     assert np.mean(res.label == "walk") >= 0.98
     err = np.abs(res.period / demo.period - 1.0)
     assert np.all(np.isfinite(err))
@@ -134,7 +120,7 @@ def test_speed_change_walk_period_tracked(rep):
 
 def test_walk_at_45_degrees(rep):
     demo = dm.demonstrate([dm.Segment("walk", 8.0)], heading_deg=45.0, seed=2)
-    res = sg.segment_recording(_rec(demo), rep)
+    res = sg.segment_recording(demo_recording(demo), rep)
     assert np.mean(res.label == "walk") >= 0.95
 
 
@@ -183,7 +169,7 @@ def test_python_api_example_and_outer_jit_vmap(rep, tmp_path):
     assert rep.names[labels[20]] == "stand"
     # two recordings padded to one length, under an outer jit(vmap(...))
     demo2 = dm.demonstrate([dm.Segment("walk", 6.0)], seed=5)
-    phi2, mask2, _ = sg.human_link_postures(_rec(demo2))
+    phi2, mask2, _ = sg.human_link_postures(demo_recording(demo2))
     n = sg.bucket_length(max(len(phi), len(phi2)))
     p1, m1 = sg.pad_to(phi, mask, n)
     p2, m2 = sg.pad_to(phi2, mask2, n)
@@ -266,13 +252,13 @@ def test_bad_input_exit_2(rep, tmp_path, capsys, name, make, expect):
 def test_too_short_recording_raises(rep):
     demo = dm.demonstrate([dm.Segment("stand", 0.5)], seed=0)
     with pytest.raises(RecordingTooShortError, match="too short"):
-        sg.segment_recording(_rec(demo, "short.csv"), rep)
+        sg.segment_recording(demo_recording(demo, "short.csv"), rep)
 
 
-@pytest.mark.skipif(not (DATA / "utkinect" / "joints" / "joints_s01_e01.txt").exists(),
+@pytest.mark.skipif(not (MOCAP_DIR / "utkinect" / "joints" / "joints_s01_e01.txt").exists(),
                     reason="shared mocap data not present")
 def test_real_utkinect_walk(rep):
-    rec = mocap.read(DATA / "utkinect" / "joints" / "joints_s01_e01.txt")
+    rec = mocap.read(MOCAP_DIR / "utkinect" / "joints" / "joints_s01_e01.txt")
     res = sg.segment_recording(rec, rep)
     sel = (res.source_frame >= 252) & (res.source_frame <= 390)  # labels.csv: walk 252-390
     assert sel.sum() > 20
@@ -280,14 +266,15 @@ def test_real_utkinect_walk(rep):
 
 
 def _real(rel):
-    return pytest.mark.skipif(not (DATA / rel).exists(), reason="shared mocap data not present")
+    return pytest.mark.skipif(not (MOCAP_DIR / rel).exists(),
+                              reason="shared mocap data not present")
 
 
 @_real("msr_action3d/a02_s03_e01_skeleton3D.txt")
 def test_real_horizontal_arm_wave_is_a_wave_by_its_sweep_style(rep):
     """MSR Action3D a02 "horizontal arm wave" (right arm swept side to side in front): labelled
     wave_right through the wave_right_sweep module; mirrored, wave_left."""
-    rec = mocap.read(DATA / "msr_action3d" / "a02_s03_e01_skeleton3D.txt")
+    rec = mocap.read(MOCAP_DIR / "msr_action3d" / "a02_s03_e01_skeleton3D.txt")
     res = sg.segment_recording(rec, rep)
     assert np.mean(res.label == "wave_right") >= 0.8
     assert "wave_right_sweep" in set(res.module)
@@ -301,7 +288,8 @@ def test_real_horizontal_arm_wave_is_a_wave_by_its_sweep_style(rep):
 def test_real_wave_from_the_wrist_is_a_wave(rep):
     """Bandai Namco wave-right-hand (feminine): the forearm is held up and the hand waves from
     the wrist, which no link sees (still_margin keeps the wave's pose)."""
-    res = sg.segment_recording(mocap.read(DATA / "bvh" / "dataset-2_wave-right-hand_feminine_001.bvh"), rep)
+    rec = mocap.read(MOCAP_DIR / "bvh" / "dataset-2_wave-right-hand_feminine_001.bvh")
+    res = sg.segment_recording(rec, rep)
     sel = (res.source_frame >= 10) & (res.source_frame <= 204)  # extra_labels.csv
     assert np.mean(res.label[sel] == "wave_right") >= 0.8
 
@@ -310,5 +298,5 @@ def test_real_wave_from_the_wrist_is_a_wave(rep):
 def test_real_walk_with_big_arm_swing_is_a_walk(rep):
     """A walk whose arms swing far more than the robot's (activity_scales): still a walk, not an
     arm sweep."""
-    res = sg.segment_recording(mocap.read(DATA / "bvh" / "dataset-2_walk_active_001.bvh"), rep)
+    res = sg.segment_recording(mocap.read(MOCAP_DIR / "bvh" / "dataset-2_walk_active_001.bvh"), rep)
     assert np.mean(res.label == "walk") >= 0.9
