@@ -114,9 +114,8 @@ def _resolve_source(path: Path) -> tuple[Path, int | None]:
     if path.name == "checkpoints" and (path.parent / "config.yaml").is_file():
         return path.parent, None
     if path.parent.name == "checkpoints" and (path.parent.parent / "config.yaml").is_file():
-        if not path.name.isdigit():
-            raise InputFileError(path, "not a checkpoint (expected DIR/checkpoints/<step>)")
-        return path.parent.parent, int(path.name)
+        # a numeric name returned above
+        raise InputFileError(path, "not a checkpoint (expected DIR/checkpoints/<step>)")
     raise InputFileError(
         path, "not a training run directory (no config.yaml) nor one of its checkpoints "
         "(DIR/checkpoints/<step>)"
@@ -267,9 +266,9 @@ def select_run(ckpt: Checkpoint, selector: str | None = None) -> tuple[int, str]
             f"there is no E_M to choose a run by; name one with --run "
             f"(e.g. --run {run_label(runs, candidates[0])})"
         )
-    e_m = np.asarray(ckpt.metrics["e_m"], np.float64)[candidates]
-    e_m = np.where(np.isfinite(e_m), e_m, -np.inf)
-    best = candidates[int(np.argmax(e_m))]
+    from mjx_imitation import report
+
+    best = report.best_of(ckpt.metrics["e_m"], candidates)
     value = float(ckpt.metrics["e_m"][best])
     what = "all runs" if selector is None else f"the runs matching --run {selector}"
     return best, f"best final E_M ({value:.6g} m at update {ckpt.learn_updates}) of {what}"

@@ -98,7 +98,6 @@ def check_motion(
     joint_ranges_deg: Mapping[str, tuple],
     servo_map: ServoMap | None = None,
     step_ms: float = DEFAULT_CHECK_STEP_MS,
-    speed_limit_rad_s: float = robot.SERVO_MAX_SPEED_RAD_S,
 ) -> tuple[list[Violation], dict]:
     """Check the trajectory of a set of all J joints (JOINT_NAMES order) against the limits.
 
@@ -125,7 +124,7 @@ def check_motion(
     ts_ms = ts * 1000.0
     lo = np.array([joint_ranges_deg[n][0] for n in names])
     hi = np.array([joint_ranges_deg[n][1] for n in names])
-    limit = math.degrees(speed_limit_rad_s)
+    limit = math.degrees(robot.SERVO_MAX_SPEED_RAD_S)
 
     excess = np.maximum(deg - hi, lo - deg)
     violations = _excursions("joint range", names, ts_ms, deg, excess > LIMIT_TOLERANCE_DEG, excess, lo, hi)

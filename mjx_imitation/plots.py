@@ -46,12 +46,13 @@ def _fit_label(ax, renderer, text: str, x0: float, x1: float) -> str | None:
 
 def _label_timeline(ax, res, renderer) -> None:
     """Segments as coloured spans, each named where its name (or abbreviation) fits inside it."""
+    from mjx_imitation.segments import segment_ends
+
     segs = list(res.segments)
     # a segment runs from its first frame to the next frame (or the next segment's start), so
     # that adjacent segments meet
     dt = float(np.median(np.diff(res.time))) if len(res.time) > 1 else 0.0
-    ends = [min(s.end + dt, n.start) if n.start >= s.end else s.end + dt
-            for s, n in zip(segs, segs[1:])] + ([segs[-1].end + dt] if segs else [])
+    ends = segment_ends(segs, dt)
     for seg, end in zip(segs, ends):
         ax.axvspan(seg.start, end, color=palette.motion_rgb_float(seg.motion), alpha=0.8, lw=0)
     motions_shown = [s.motion for s in segs]

@@ -399,7 +399,6 @@ class RenderResult:
     trajectory: dict
     summary: dict
     render_seconds: float
-    wall_seconds: float
 
 
 class _FrameRecorder:
@@ -461,7 +460,6 @@ def render_viaset(
     """
     from mjx_imitation import playback, rollout
 
-    t_start = time.perf_counter()
     settings = settings or RenderSettings()
     stride = settings.stride(1.0 / spec.control_dt)
     steps = frame_steps(spec.num_control_steps, stride)
@@ -487,7 +485,6 @@ def render_viaset(
         mp4=out, png=png_path, frames=frames, fps=settings.fps, key_times=key_times,
         trajectory=traj, summary=playback.summarize(viaset, traj, spec, "mujoco"),
         render_seconds=recorder.seconds,
-        wall_seconds=time.perf_counter() - t_start,
     )
 
 

@@ -42,8 +42,8 @@ import numpy as np
 from mjx_imitation import rundir
 
 __all__ = ["Curve", "CURVES", "FIGURES", "Claim", "Group", "Analysis", "curve", "band",
-           "t_interval", "welch", "best_runs", "analyse", "robustness_of", "draw_figures",
-           "render_markdown", "write_report"]
+           "t_interval", "welch", "best_of", "best_runs", "analyse", "robustness_of",
+           "draw_figures", "render_markdown", "write_report"]
 
 
 class Curve(NamedTuple):
@@ -210,21 +210,29 @@ def curve(doc: dict, key: str) -> tuple[np.ndarray, np.ndarray]:
     return x, values
 
 
+def best_of(e_m, candidates: list[int]) -> int:
+    """The run of ``candidates`` (indices into ``e_m``, at least one) with the highest E_M: NaN
+    (and any other non-finite value) counts as worst, ties go to the first candidate. The rule of
+    :func:`best_runs` and of ``export``'s default run."""
+    values = np.asarray(e_m, np.float64)[candidates]
+    values = np.where(np.isfinite(values), values, -np.inf)
+    return candidates[int(np.argmax(values))]
+
+
 def best_runs(doc: dict) -> dict[str, int]:
-    """The best run of each group: the highest final E_M, as ``export`` chooses (NaN counts as
-    worst, ties go to the first run). While the run has no final trial: the highest E_M of the
-    last measured update (the group's first run before any update)."""
+    """The best run of each group: the highest final E_M, as ``export`` chooses (:func:`best_of`:
+    NaN counts as worst, ties go to the first run). While the run has no final trial: the highest
+    E_M of the last measured update (the group's first run before any update)."""
     if doc.get("final") is not None:
         e_m = _final(doc, "e_m")
     else:
         rows = _rows(doc, "e_m")
         e_m = rows[:, -1] if rows.shape[1] else np.zeros(len(doc["runs"]))
-    e_m = np.where(np.isfinite(e_m), e_m, -np.inf)
     out = {}
     for g in doc["groups"]:
         idx = [i for i, r in enumerate(doc["runs"]) if r["group"] == g]
         if idx:
-            out[g] = idx[int(np.argmax(e_m[idx]))]
+            out[g] = best_of(e_m, idx)
     return out
 
 

@@ -11,7 +11,8 @@ The servo speed limit depends only on the previous command and the new target, n
 simulated state, so the command sequence is computed once, before the physics scan, and the very
 same sequence drives MuJoCo C in :func:`play_mujoco` (the reference the MJX path is tested
 against). The MuJoCo C step loop itself is :func:`mujoco_frames`, a generator of per-step frames
-that ``play_mujoco`` records and other callers (rendering, viewers) read as the robot moves.
+that ``play_mujoco`` records and other callers (rendering, viewers) read as the robot moves; its
+commands come from :func:`mujoco_commands`.
 
 Batching: :func:`rollout` is written for ONE via-point set and ONE model; the batched versions are
 made where they are needed with ``jax.vmap`` (:func:`batched_rollout` over via-point sets, and
@@ -129,6 +130,12 @@ def commands_for(viaset: viapoints.ViaPointSet, spec: RolloutSpec) -> tuple[jax.
     """(initial joint angles [J], commands [T, J]) for one via-point set."""
     start = viapoints.sample(viaset, jnp.zeros((1,)))[0]
     return start, servo_commands(servo_targets(viaset, spec), start, spec.max_servo_step)
+
+
+def mujoco_commands(viaset: viapoints.ViaPointSet, spec: RolloutSpec) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`commands_for` jitted and fetched to the host: (start [J], commands [T, J]) as numpy
+    arrays, for a MuJoCo C playback (:func:`mujoco_frames`)."""
+    return jax.device_get(jax.jit(commands_for, static_argnums=1)(viaset, spec))
 
 
 # ----------------------------------------------------------------------------- model variants
@@ -334,7 +341,7 @@ def play_mujoco(
     the states after each control step).
     """
     statics = RobotStatics.of(model)
-    start, commands = jax.device_get(jax.jit(commands_for, static_argnums=1)(viaset, spec))
+    start, commands = mujoco_commands(viaset, spec)
     tb = statics.torso_body
     T = spec.num_control_steps
     out = {

@@ -17,7 +17,7 @@ import numpy as np
 from mjx_imitation.repertoire import Repertoire
 from mjx_imitation.segmentation_config import UNKNOWN, UNKNOWN_INDEX, SegmentationConfig
 
-__all__ = ["Segment", "SegmentationResult", "build_result"]
+__all__ = ["Segment", "SegmentationResult", "build_result", "segment_ends"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -51,6 +51,17 @@ class Segment:
 
     def to_json(self) -> dict:
         return dataclasses.asdict(self)
+
+
+def segment_ends(segments, frame_dt: float) -> list[float]:
+    """Where each segment's span ends on a time axis (a plot's bar, a replay): one frame
+    (``frame_dt``) past its last frame, or at the next segment's start if that is sooner, so that
+    adjacent segments meet. A segment that the next one overlaps (the next starts before this
+    one's last frame) keeps its end + ``frame_dt``."""
+    segs = list(segments)
+    ends = [min(s.end + frame_dt, n.start) if n.start >= s.end else s.end + frame_dt
+            for s, n in zip(segs, segs[1:])]
+    return ends + ([segs[-1].end + frame_dt] if segs else [])
 
 
 @dataclasses.dataclass(frozen=True, eq=False)

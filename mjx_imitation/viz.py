@@ -126,24 +126,35 @@ def has_display() -> bool:
     return True
 
 
-def open_stream(save: str | Path | None = None, spawn: bool = False,
-                application_id: str = "mjx_imitation"):
-    """A new :class:`rerun.RecordingStream` writing to ``save`` (.rrd) and/or a spawned viewer.
-
-    Raises ConfigError when neither is asked for, or when ``spawn`` is asked without a display.
-    """
-    rr = _rr()
+def _check_sinks(save: str | Path | None, spawn: bool) -> Path | None:
+    """Refuse what :func:`open_stream` cannot open: no sink at all, ``spawn`` without a display, a
+    ``save`` that is not a .rrd file name or is a directory (ConfigError). Returns ``save`` as a
+    Path (None stays None)."""
     if save is None and not spawn:
         raise ConfigError("view: give --save FILE.rrd (or --spawn to open the viewer on a display)")
     if spawn and not has_display():
         raise ConfigError("view: --spawn needs a display (no DISPLAY or WAYLAND_DISPLAY here); "
                           "use --save FILE.rrd and open it with `rerun FILE.rrd` elsewhere")
+    if save is None:
+        return None
+    save = Path(save)
+    if save.suffix.lower() != ".rrd":
+        raise ConfigError(f"view: --save expects a .rrd file name, got {str(save)!r}")
+    if save.is_dir():
+        raise ConfigError(f"view: --save {save} is a directory")
+    return save
+
+
+def open_stream(save: str | Path | None = None, spawn: bool = False,
+                application_id: str = "mjx_imitation"):
+    """A new :class:`rerun.RecordingStream` writing to ``save`` (.rrd) and/or a spawned viewer.
+
+    rerun writes ``save`` as it logs (:func:`save` writes a temporary beside its output instead).
+    Raises ConfigError when neither is asked for, or when ``spawn`` is asked without a display.
+    """
+    rr = _rr()
+    save = _check_sinks(save, spawn)
     if save is not None:
-        save = Path(save)
-        if save.suffix != ".rrd":
-            raise ConfigError(f"view: --save expects a .rrd file name, got {str(save)!r}")
-        if save.is_dir():
-            raise ConfigError(f"view: --save {save} is a directory")
         save.parent.mkdir(parents=True, exist_ok=True)
     rec = rr.RecordingStream(application_id)
     sinks = []
@@ -279,12 +290,11 @@ def _geom_archetype(geom: dict):
 
 
 def _commands(viaset, spec):
-    """(start [J], commands [T, J]) rad of a via-point set, as numpy (``rollout.commands_for``)."""
-    import jax
-
+    """(start [J], commands [T, J]) rad of a via-point set, as float64 numpy
+    (``rollout.mujoco_commands``)."""
     from mjx_imitation import rollout
 
-    start, cmds = jax.device_get(jax.jit(rollout.commands_for, static_argnums=1)(viaset, spec))
+    start, cmds = rollout.mujoco_commands(viaset, spec)
     return np.asarray(start, np.float64), np.asarray(cmds, np.float64)
 
 
@@ -573,6 +583,7 @@ def _log_truth(rec, root: str, path: Path, summary: dict) -> None:
 
 def _log_recording_robot(rec, root, t, joints, segs, scale, offset_m, physics) -> None:
     from mjx_imitation import playback, robot as robot_lib, rollout
+    from mjx_imitation.segments import segment_ends
 
     rr = _rr()
     physics = physics or robot_lib.PhysicsConfig()
@@ -588,8 +599,7 @@ def _log_recording_robot(rec, root, t, joints, segs, scale, offset_m, physics) -
     # a segment plays from its first frame to one frame past its last (or to the next segment's
     # start, if sooner); over a stretch without a label the robot holds its last pose
     frame_dt = float(np.median(np.diff(t))) if len(t) > 1 else dt
-    ends = [min(segs[i + 1].start, segs[i].end + frame_dt) for i in range(len(segs) - 1)]
-    ends.append(segs[-1].end + frame_dt)
+    ends = segment_ends(segs, frame_dt)
     # one servo-command sequence per motion, for its longest segment (commands are causal, so
     # a shorter segment plays a prefix): one compilation per motion, not per segment
     longest: dict[str, float] = {}
@@ -727,8 +737,9 @@ def _log_run_walks(rec, root, run_dir, doc, groups, scale, lane_m, seconds, summ
     theta = np.asarray(run.state["theta"])
     layout = setup.layout
     measured = final["per_run"] if final is not None and u == final["update"] else None
+    best = report.best_runs(doc)
     for gi, g in enumerate(groups):
-        r = report.best_runs(doc).get(g)
+        r = best.get(g)
         if r is None:
             continue
         viaset = dataclasses.replace(layout.base, angles=layout.angles_of(theta[r]),
@@ -838,8 +849,10 @@ def save(inputs, out: str | Path | None = None, *, spawn: bool = False, blueprin
     """Log recordings and/or run directories into one rerun recording: ``out`` (.rrd) and/or a
     spawned viewer. Returns ``{"rrd": out, "spawned": bool, "inputs": [summary, ...]}``.
 
-    ``robot_scale`` None uses 5 for recordings and 1 for runs; ``segmentation`` is passed to
-    :func:`log_recording` (None: compute; False: skeleton only).
+    ``out`` is written whole or not at all: rerun writes into a temporary .rrd beside it, renamed
+    to ``out`` once the stream is closed and removed on any error or interrupt, so no partial
+    recording is left under that name. ``robot_scale`` None uses 5 for recordings and 1 for runs;
+    ``segmentation`` is passed to :func:`log_recording` (None: compute; False: skeleton only).
     """
     if isinstance(inputs, (str, Path)):
         inputs = [inputs]
@@ -859,31 +872,41 @@ def save(inputs, out: str | Path | None = None, *, spawn: bool = False, blueprin
         _check_scale(robot_scale)
     if segmentation not in (None, False) and sum(not p.is_dir() for p in paths) > 1:
         raise ConfigError("viz.save: a precomputed segmentation fits one recording, not several")
-    rec = open_stream(out, spawn)
+    _rr()  # as open_stream: a missing rerun-sdk is said before the outputs are checked
+    final = _check_sinks(out, spawn)
+    partial = None if final is None else final.with_name(f".{final.stem}.{os.getpid()}.partial.rrd")
     summaries = []
     repertoire = None
     try:
-        for p, name in zip(paths, _unique_names(paths)):
-            if progress:
-                progress(f"logging {p}")
-            if p.is_dir():
-                scale = DEFAULT_RUN_ROBOT_SCALE if robot_scale is None else robot_scale
-                s = log_run(p, rec, name=name, robot=robot, seconds=seconds, robot_scale=scale)
-            else:
-                seg = segmentation
-                if seg is None and repertoire is None:
-                    from mjx_imitation import segmentation as seg_lib
+        rec = open_stream(partial, spawn)
+        try:
+            for p, name in zip(paths, _unique_names(paths)):
+                if progress:
+                    progress(f"logging {p}")
+                if p.is_dir():
+                    scale = DEFAULT_RUN_ROBOT_SCALE if robot_scale is None else robot_scale
+                    s = log_run(p, rec, name=name, robot=robot, seconds=seconds, robot_scale=scale)
+                else:
+                    seg = segmentation
+                    if seg is None and repertoire is None:
+                        from mjx_imitation import segmentation as seg_lib
 
-                    repertoire = seg_lib.build_repertoire()
-                scale = DEFAULT_RECORDING_ROBOT_SCALE if robot_scale is None else robot_scale
-                s = log_recording(
-                    p, rec, name=name, format=format, segmentation=seg, repertoire=repertoire,
-                    robot=robot, robot_offset_m=robot_offset_m, robot_scale=scale)
-            summaries.append(s)
-        if blueprint:
-            rec.send_blueprint(_blueprint(summaries))
-    finally:
-        close_stream(rec)
+                        repertoire = seg_lib.build_repertoire()
+                    scale = DEFAULT_RECORDING_ROBOT_SCALE if robot_scale is None else robot_scale
+                    s = log_recording(
+                        p, rec, name=name, format=format, segmentation=seg, repertoire=repertoire,
+                        robot=robot, robot_offset_m=robot_offset_m, robot_scale=scale)
+                summaries.append(s)
+            if blueprint:
+                rec.send_blueprint(_blueprint(summaries))
+        finally:
+            close_stream(rec)
+        if partial is not None:
+            os.replace(partial, final)  # the recording is complete: under its name at last
+    except BaseException:
+        if partial is not None:
+            partial.unlink(missing_ok=True)
+        raise
     return {"rrd": None if out is None else str(out), "spawned": bool(spawn), "inputs": summaries}
 
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import sys
 
-from mjx_imitation.cli._common import add_physics_args, physics_from_args, write_json
+from mjx_imitation.cli._common import add_physics_args, check_output_file, physics_from_args, write_json
 from mjx_imitation.errors import UsageError
 
 NAME = "bench"
@@ -33,6 +33,8 @@ def run(args) -> int:
 
     if args.batch < 1:
         raise UsageError(f"--batch must be >= 1, got {args.batch}")
+    if args.json and args.json != "-":
+        check_output_file(args.json, "--json")  # before the measurement, not after it
     progress = (lambda msg: print(msg, file=sys.stderr)) if not args.quiet else (lambda msg: None)
     result = bench.run(
         batch=args.batch,

@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
+from mjx_imitation.cli._common import output_errors
+
 NAME = "report"
 
 
@@ -20,6 +24,7 @@ def add_parser(subparsers):
 def run(args) -> int:
     from mjx_imitation import report
 
-    path = report.write_report(args.dir)
+    with output_errors(str(Path(args.dir) / "report.md")):
+        path = report.write_report(args.dir)
     print(f"wrote {path}")
     return 0

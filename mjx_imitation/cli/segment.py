@@ -8,10 +8,16 @@ from pathlib import Path
 
 from mjx_imitation.cli._common import (check_output_dir, check_output_file, output_errors, plural,
                                        write_json, write_text_atomic)
-from mjx_imitation.errors import InputFileError, MjxImitationError, OutputError, UsageError
+from mjx_imitation.errors import InputFileError, MjxImitationError, UsageError
 
 NAME = "segment"
-FORMATS = ("auto", "utkinect", "msr3d", "msrc12", "ntu", "bvh", "native")
+
+
+def format_choices() -> tuple[str, ...]:
+    """--format's choices (segment, view): auto (by content), then every reader's format."""
+    from mjx_imitation.mocap.auto import FORMATS
+
+    return ("auto", *FORMATS)
 
 
 def add_parser(subparsers):
@@ -32,7 +38,7 @@ def add_parser(subparsers):
         "then 2.",
     )
     p.add_argument("files", nargs="+", metavar="FILE", help="recording(s)")
-    p.add_argument("--format", default="auto", choices=FORMATS,
+    p.add_argument("--format", default="auto", choices=format_choices(),
                    help="file format (default: detected from the content)")
     p.add_argument("--json", metavar="OUT", help="also write the JSON to this file")
     p.add_argument("--out-dir", metavar="DIR", help="write DIR/<file stem>.json for each input")
@@ -76,8 +82,6 @@ def run(args) -> int:
     for i, f in enumerate(files):
         try:
             res = _segment_one(f, args.format, repertoire, config)
-        except OutputError:
-            raise
         except MjxImitationError as err:
             if len(files) == 1:
                 raise

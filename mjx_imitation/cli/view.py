@@ -4,12 +4,10 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import sys
-from pathlib import Path
 
 from mjx_imitation.cli._common import check_output_file, output_errors
-from mjx_imitation.cli.segment import FORMATS
+from mjx_imitation.cli.segment import format_choices
 from mjx_imitation.errors import ConfigError
 
 NAME = "view"
@@ -38,7 +36,7 @@ def add_parser(subparsers):
     p.add_argument("--save", metavar="FILE.rrd", help="write the rerun recording to this file")
     p.add_argument("--spawn", action="store_true",
                    help="also open the rerun viewer (needs a display)")
-    p.add_argument("--format", default="auto", choices=FORMATS,
+    p.add_argument("--format", default="auto", choices=format_choices(),
                    help="recording file format (default: detected from the content)")
     p.add_argument("--robot-scale", type=float, default=None,
                    help="draw the robot this many times its size (default 5 beside a recording, "
@@ -62,11 +60,7 @@ def run(args) -> int:
     """Log the inputs, print a JSON summary; user errors raise."""
     from mjx_imitation import viz
 
-    if args.save is None and not args.spawn:
-        raise ConfigError("view: give --save FILE.rrd (or --spawn to open the viewer on a display)")
-    if args.spawn and not viz.has_display():
-        raise ConfigError("view: --spawn needs a display (no DISPLAY or WAYLAND_DISPLAY here); "
-                          "use --save FILE.rrd and open it with `rerun FILE.rrd` elsewhere")
+    # no --save nor --spawn, --spawn without a display: viz.save refuses them (viz.open_stream)
     if args.robot_scale is not None:
         viz._check_scale(args.robot_scale)
     if not (math.isfinite(args.robot_offset)):
@@ -74,27 +68,14 @@ def run(args) -> int:
     if args.seconds is not None and not args.seconds > 0:
         raise ConfigError(f"view: --seconds must be > 0, got {args.seconds}")
     progress = None if args.quiet else (lambda msg: print(msg, file=sys.stderr, flush=True))
-    save = partial = None
-    if args.save is not None:
-        save = check_output_file(args.save, "--save", (".rrd",))
-        # rerun writes as it logs: into a temporary .rrd beside it, renamed once complete, so a
-        # failed or interrupted view leaves no partial recording under the name asked for.
-        partial = save.with_name(f".{save.stem}.{os.getpid()}.partial.rrd")
-    try:
-        with output_errors(str(save) if save else "--save"):
-            result = viz.save(
-                args.inputs, partial, spawn=args.spawn, blueprint=not args.no_blueprint,
-                format=args.format, robot=not args.no_robot, robot_scale=args.robot_scale,
-                robot_offset_m=args.robot_offset, seconds=args.seconds,
-                segmentation=False if args.no_segmentation else None, progress=progress,
-            )
-            if partial is not None:
-                os.replace(partial, save)
-    except BaseException:
-        if partial is not None:
-            Path(partial).unlink(missing_ok=True)
-        raise
-    if save is not None:
-        result["rrd"] = str(save)
+    save = None if args.save is None else check_output_file(args.save, "--save", (".rrd",))
+    # viz.save writes the .rrd whole or not at all (a temporary beside it, renamed once complete)
+    with output_errors(str(save) if save else "--save"):
+        result = viz.save(
+            args.inputs, save, spawn=args.spawn, blueprint=not args.no_blueprint,
+            format=args.format, robot=not args.no_robot, robot_scale=args.robot_scale,
+            robot_offset_m=args.robot_offset, seconds=args.seconds,
+            segmentation=False if args.no_segmentation else None, progress=progress,
+        )
     print(json.dumps(result, indent=2))
     return 0
