@@ -21,6 +21,7 @@ pytest.importorskip("rerun")
 
 from mjx_imitation import demonstrator as dm  # noqa: E402
 from mjx_imitation import mocap, playback, robot, skeleton, viz  # noqa: E402
+from mjx_imitation import viz_geometry, viz_log, viz_recording, viz_run  # noqa: E402
 from mjx_imitation import segmentation as sg  # noqa: E402
 from mjx_imitation.cli import view as view_cli  # noqa: E402
 from mjx_imitation.errors import ConfigError, InputFileError, MjxImitationError  # noqa: E402
@@ -363,7 +364,7 @@ def test_view_help(capsys):
 
 
 def test_view_cli_saves(tmp_path, demo_file, demo_seg, monkeypatch, capsys):
-    monkeypatch.setattr(viz, "_segment", lambda recording, repertoire=None: demo_seg)
+    monkeypatch.setattr(viz_recording, "_segment", lambda recording, repertoire=None: demo_seg)
     monkeypatch.setattr(sg, "build_repertoire", lambda *a, **k: None)
     out = tmp_path / "cli.rrd"
     args = view_parser().parse_args(["view", str(demo_file), "--save", str(out), "--no-robot",
@@ -414,12 +415,13 @@ def test_view_through_cli_main_if_wired(tmp_path, demo_file, capsys):
 
 
 def test_rerun_imported_only_inside_functions():
-    tree = ast.parse(Path(viz.__file__).read_text())
-    for node in tree.body:  # module level only
-        if isinstance(node, ast.Import):
-            assert not any(a.name.split(".")[0] == "rerun" for a in node.names)
-        if isinstance(node, ast.ImportFrom):
-            assert (node.module or "").split(".")[0] != "rerun"
+    for module in (viz, viz_geometry, viz_log, viz_recording, viz_run):
+        tree = ast.parse(Path(module.__file__).read_text())
+        for node in tree.body:  # module level only
+            if isinstance(node, ast.Import):
+                assert not any(a.name.split(".")[0] == "rerun" for a in node.names)
+            if isinstance(node, ast.ImportFrom):
+                assert (node.module or "").split(".")[0] != "rerun"
 
 
 def test_missing_rerun_is_a_user_error(monkeypatch):
