@@ -109,12 +109,17 @@ def fold(phi: np.ndarray, phase: np.ndarray, bins: int) -> np.ndarray:
 
 
 def from_recording(recording, walk: viapoints.ViaPointSet, physics: robot.PhysicsConfig | None = None,
-                   segmentation_config=None) -> WalkDemonstration:
-    """Segment a recording, take its longest walking segment, and fold it onto the robot cycle."""
+                   segmentation_config=None, repertoire=None) -> WalkDemonstration:
+    """Segment a recording, take its longest walking segment, and fold it onto the robot cycle.
+
+    ``repertoire``: the segmentation repertoire (``segmentation.build_repertoire()``), for a caller
+    that holds one; None builds one for this call.
+    """
     from mjx_imitation import segmentation, similarity
 
     config = segmentation_config or segmentation.SegmentationConfig()
-    result = segmentation.segment_recording(recording, segmentation.build_repertoire(), config)
+    repertoire = repertoire if repertoire is not None else segmentation.build_repertoire()
+    result = segmentation.segment_recording(recording, repertoire, config)
     walks = [s for s in result.segments if s.motion == walk.name]
     if not walks:
         found = ", ".join(sorted({s.motion for s in result.segments})) or "nothing"

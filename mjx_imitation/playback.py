@@ -8,7 +8,6 @@ file stem or given as a path to any via-point file.
 from __future__ import annotations
 
 import math
-from functools import lru_cache
 from pathlib import Path
 
 import jax
@@ -83,17 +82,37 @@ def steps_taken(viaset: viapoints.ViaPointSet, seconds: float) -> int | None:
     return int(math.floor(seconds / step_s + 1e-9))
 
 
-@lru_cache(maxsize=8)
-def _mjx_setup(physics: robot.PhysicsConfig):
-    model = robot.load_model(physics)
-    return model, mjx.put_model(model), rollout.RobotStatics.of(model)
+class Programs:
+    """The robot models and jitted MJX rollouts that :func:`play` uses, kept for the life of this
+    object.
 
+    Plays that share a Programs (a script or a test playing several files) reuse the model of a
+    physics config and the compiled rollout of a (physics, rollout shape) instead of tracing and
+    compiling it again; :func:`play` without one makes them for that call only.
+    """
 
-@lru_cache(maxsize=8)
-def jitted_rollout(physics: robot.PhysicsConfig, spec: rollout.RolloutSpec):
-    """The jitted single rollout for a physics config and a static rollout shape (cached)."""
-    _, mx, statics = _mjx_setup(physics)
-    return jax.jit(lambda v: rollout.rollout(mx, statics, v, spec))
+    def __init__(self):
+        self._models: dict = {}
+        self._mjx: dict = {}
+        self._rollouts: dict = {}
+
+    def model(self, physics: robot.PhysicsConfig):
+        """The robot compiled with ``physics`` (an MjModel shared by this object: do not modify)."""
+        if physics not in self._models:
+            self._models[physics] = robot.load_model(physics)
+        return self._models[physics]
+
+    def jitted_rollout(self, physics: robot.PhysicsConfig, spec: rollout.RolloutSpec):
+        """The jitted single rollout (via-point set -> Trajectory) for a physics config and a
+        static rollout shape."""
+        key = (physics, spec)
+        if key not in self._rollouts:
+            if physics not in self._mjx:
+                model = self.model(physics)
+                self._mjx[physics] = (mjx.put_model(model), rollout.RobotStatics.of(model))
+            mx, statics = self._mjx[physics]
+            self._rollouts[key] = jax.jit(lambda v: rollout.rollout(mx, statics, v, spec))
+        return self._rollouts[key]
 
 
 def play(
@@ -103,20 +122,25 @@ def play(
     seconds: float | None = None,
     engine: str = "mjx",
     physics: robot.PhysicsConfig | None = None,
+    programs: Programs | None = None,
 ) -> dict:
     """Play a motion once and summarise it (the ``play`` command's JSON).
+
+    ``programs``: the models and compiled rollouts to reuse (:class:`Programs`), for a caller that
+    plays several times; None makes them for this call.
 
     Returns a dict with ``motion, engine, sim_seconds, distance_m, heading_deg, fell, steps``
     (steps: walking steps taken before the end or the fall, None for motions that are not walks),
     plus ``fall_time_s`` (None if it did not fall), ``max_heading_drift_deg`` and ``lateral_m``.
     """
     physics = physics or robot.PhysicsConfig()
-    model, _, _ = _mjx_setup(physics)
+    programs = programs if programs is not None else Programs()
+    model = programs.model(physics)
     viaset = load_motion(motion, model)
     sim_seconds = seconds if seconds is not None else default_seconds(viaset, steps)
     spec = rollout.RolloutSpec.from_seconds(sim_seconds, physics)
     if engine == "mjx":
-        traj = jax.device_get(jitted_rollout(physics, spec)(viaset))
+        traj = jax.device_get(programs.jitted_rollout(physics, spec)(viaset))
         traj = {k: np.asarray(v) for k, v in traj._asdict().items()}
     elif engine == "mujoco":
         traj = rollout.play_mujoco(model, viaset, spec)

@@ -11,7 +11,6 @@ jit.
 from __future__ import annotations
 
 import dataclasses
-import functools
 from typing import Any, Sequence
 
 import jax
@@ -105,8 +104,8 @@ def _pad_stack(seqs: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
     return out, np.asarray([len(s) for s in seqs] or [1], np.int32)
 
 
-@functools.lru_cache(maxsize=4)
-def _build_cached(names: tuple[str, ...], cycles: int) -> Repertoire:
+def _record(names: tuple[str, ...], cycles: int) -> Repertoire:
+    """Play every module's via-point file in MuJoCo C and stack the link postures."""
     from mjx_imitation import playback, robot, rollout
 
     physics = robot.PhysicsConfig()
@@ -167,7 +166,11 @@ def build_repertoire(names: Sequence[str] | None = None, *, cycles: int = 3) -> 
     only ``names``. Each motion is played with MuJoCo C (``rollout.play_mujoco``, 50 Hz control
     steps) from its first via-point's stance; a loop motion plays ``cycles`` cycles and its LAST
     cycle (steady state) is the module, with its period P; a non-periodic motion plays once to its
-    last via-point and the whole of it is the module. Cached per (names, cycles): build once.
+    last via-point and the whole of it is the module.
+
+    Built afresh on every call (the first build in a process takes seconds, mostly JAX compiling
+    the posture computation; later ones about 0.3 s): build it once and pass the Repertoire to
+    every call that segments.
     """
     from mjx_imitation import playback
 
@@ -176,4 +179,4 @@ def build_repertoire(names: Sequence[str] | None = None, *, cycles: int = 3) -> 
         raise ConfigError("the repertoire is empty: no via-point files")
     if cycles < 2:
         raise ConfigError("cycles must be >= 2 (the first cycle starts from rest)")
-    return _build_cached(names, int(cycles))
+    return _record(names, int(cycles))

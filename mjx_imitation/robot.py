@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from functools import lru_cache
 from pathlib import Path
 
 import jax.numpy as jnp
@@ -138,9 +137,13 @@ class PhysicsConfig:
         return self.physics_steps_per_control * self.timestep
 
 
-@lru_cache(maxsize=16)
-def _load_cached(xml_path: str, physics: PhysicsConfig) -> mujoco.MjModel:
-    model = mujoco.MjModel.from_xml_path(xml_path)
+def load_model(physics: PhysicsConfig | None = None, xml_path: str | Path = ROBOT_XML) -> mujoco.MjModel:
+    """Compile the robot with the given physics settings: a fresh model the caller may modify.
+
+    Compiled afresh on every call (about 1 ms): a caller that needs the model again keeps it.
+    """
+    physics = physics or PhysicsConfig()
+    model = mujoco.MjModel.from_xml_path(str(xml_path))
     model.opt.timestep = physics.timestep
     model.opt.iterations = physics.iterations
     model.opt.ls_iterations = physics.ls_iterations
@@ -148,19 +151,6 @@ def _load_cached(xml_path: str, physics: PhysicsConfig) -> mujoco.MjModel:
     model.actuator_gainprm[:, 0] *= physics.gain_scale
     model.actuator_biasprm[:, 1:3] *= physics.gain_scale
     return model
-
-
-def load_model(physics: PhysicsConfig | None = None, xml_path: str | Path = ROBOT_XML) -> mujoco.MjModel:
-    """Compile the robot with the given physics settings (a fresh copy the caller may modify)."""
-    physics = physics or PhysicsConfig()
-    cached = _load_cached(str(xml_path), physics)
-    return _copy_model(cached)
-
-
-def _copy_model(model: mujoco.MjModel) -> mujoco.MjModel:
-    import copy
-
-    return copy.copy(model)
 
 
 def site_ids(model: mujoco.MjModel) -> np.ndarray:

@@ -157,7 +157,9 @@ def segment_recording(recording, repertoire: Repertoire | None = None,
     builds the segments (:func:`mjx_imitation.segments.build_result`). A clip shorter than one
     cycle (``config.min_cycle_s``) is labelled, with no period. Raises RecordingTooShortError
     (naming the file) when no window holds ``config.min_window_valid`` of its frames valid
-    (a clip under 0.6 s at the defaults, or one that is all tracking gaps).
+    (a clip under 0.6 s at the defaults, or one that is all tracking gaps). ``repertoire``: from
+    :func:`build_repertoire`, built once by a caller that segments several recordings; None
+    builds one for this call.
     """
     config = config or SegmentationConfig()
     repertoire = repertoire if repertoire is not None else build_repertoire()

@@ -40,14 +40,16 @@ def _step(title: str) -> float:
 
 def play_repertoire() -> list[dict]:
     results = []
+    programs = playback.Programs()  # one robot model for every play
     for name in playback.repertoire_names():
-        r = playback.play(name, seconds=10.0 if name == "stand" else None, engine="mujoco")
+        r = playback.play(name, seconds=10.0 if name == "stand" else None, engine="mujoco",
+                          programs=programs)
         results.append(r)
         steps = f", {r['steps']} steps" if r["steps"] is not None else ""
         fell = f"FELL at {r['fall_time_s']:.2f} s" if r["fell"] else "did not fall"
         print(f"  {name:<16} {r['sim_seconds']:5.1f} s: moved {r['distance_m']:+.3f} m, heading "
               f"{r['heading_deg']:+5.1f} deg{steps}, {fell}")
-    r = playback.play("walk", steps=10, engine="mjx")
+    r = playback.play("walk", steps=10, engine="mjx", programs=programs)
     results.append(r)
     print(f"  {'walk (MJX)':<16} {r['sim_seconds']:5.1f} s: walked {r['distance_m']:.3f} m in {r['steps']} steps, "
           f"heading {r['heading_deg']:+.1f} deg, {'FELL' if r['fell'] else 'did not fall'}")

@@ -51,7 +51,7 @@ def test_physics_config_written_into_model():
     np.testing.assert_allclose(m.geom_friction[:, 0], 1.2 * base.geom_friction[:, 0])
     np.testing.assert_allclose(m.actuator_gainprm[:, 0], 0.8 * base.actuator_gainprm[:, 0])
     assert phys.physics_steps_per_control == 5
-    # load_model returns a private copy: changing it does not change the cache.
+    # load_model returns a fresh model: changing it does not change the next one.
     m.opt.timestep = 0.01
     assert robot.load_model(phys).opt.timestep == 0.004
 

@@ -119,7 +119,7 @@ def test_the_training_demonstration_still_finds_its_walk(rep, tmp_path):
     assert len(walks) == 1 and walks[0].end - walks[0].start > 10.0
     assert walks[0].period == pytest.approx(1.1, rel=0.05)
     model = robot.load_model()
-    demo = demonstration.from_recording(rec, playback.load_motion("walk", model))
+    demo = demonstration.from_recording(rec, playback.load_motion("walk", model), repertoire=rep)
     assert demo.period_s == pytest.approx(1.1, rel=0.05)
     assert demo.end_s - demo.start_s > 10.0
 

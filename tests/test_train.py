@@ -148,11 +148,12 @@ def test_exported_walk_plays_as_measured(uninterrupted, tmp_path, engine, tolera
     within 5 mm over the trial)."""
     out, _ = uninterrupted
     doc = rundir.read_metrics(out)
+    programs = playback.Programs()  # the two files play one compiled rollout
     for index, selector in enumerate(["w_S=0.0,seed=0", "w_S=1.0,seed=0"]):
         path = tmp_path / f"run{index}.json"
         summary = export.export(out, path, run=selector)
         assert summary["update"] == doc["final"]["update"] and summary["metrics_source"] == "metrics.json final"
         assert summary["distance_m"] == pytest.approx(doc["final"]["per_run"]["distance"][index], abs=1e-6)
-        played = playback.play(path, steps=1, engine=engine)
+        played = playback.play(path, steps=1, engine=engine, programs=programs)
         assert played["distance_m"] == pytest.approx(doc["final"]["per_run"]["distance"][index], abs=tolerance_m)
         assert played["fell"] == bool(doc["final"]["per_run"]["fell"][index])
