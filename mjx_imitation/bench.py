@@ -20,7 +20,7 @@ import mujoco
 import numpy as np
 from mjx_imitation._mjx import mjx
 
-from mjx_imitation import playback, robot, rollout, viapoints, xla_cpu
+from mjx_imitation import playback, resources, robot, rollout, viapoints, xla_cpu
 
 
 def _time(fn, *args, repeats: int = 2):
@@ -39,15 +39,20 @@ def run(batch: int = 128, seconds: float = 1.0, physics: robot.PhysicsConfig | N
         mujoco_c: bool = True, progress=print) -> dict:
     """Measure the three throughputs; returns the ``bench`` JSON dict.
 
-    On CPU, a batch of 50 or more needs :func:`mjx_imitation.xla_cpu.configure` to have run first
-    (the command line does it): without it jaxlib's batched Cholesky can deadlock XLA's thread
-    pool (docs/cpu_deadlock.md). ``lapack_split_avoided`` in the result says whether it had.
+    On CPU, a batch of 50 or more needs :func:`mjx_imitation.xla_cpu.avoid_lapack_deadlock`, or
+    jaxlib's batched Cholesky can deadlock XLA's thread pool (docs/cpu_deadlock.md): it is called
+    first, as ``train.train`` does (idempotent; ``lapack_split_avoided`` in the result says it is in
+    force). The rest of :func:`mjx_imitation.xla_cpu.configure` (the XLA flag) is the command
+    line's. A batch whose estimated memory exceeds the device's is refused before compiling
+    (ConfigError: :func:`mjx_imitation.resources.check_rollouts`).
     """
+    xla_cpu.avoid_lapack_deadlock()  # idempotent; CPU lowerings only
     physics = physics or robot.PhysicsConfig()
     model = robot.load_model(physics)
+    spec = rollout.RolloutSpec.from_seconds(seconds, physics)
+    resources.check_rollouts(batch, model, spec, f"bench --batch {batch}")
     mx = mjx.put_model(model)
     statics = rollout.RobotStatics.of(model)
-    spec = rollout.RolloutSpec.from_seconds(seconds, physics)
     walk = playback.load_motion("walk", model)
     # Perturb each set a little, as the trainer does, so nothing can be shared across the batch.
     rng = np.random.default_rng(0)

@@ -147,11 +147,6 @@ class TrainConfig:
     def to_dict(self) -> dict:
         return _to_plain(self)
 
-    @property
-    def num_runs(self) -> int:
-        controls = len(self.sweep.controls)
-        return self.sweep.runs_per_weight * (len(self.sweep.w_s) + int(self.sweep.baseline) + controls)
-
 
 def _to_plain(obj):
     if dataclasses.is_dataclass(obj):
@@ -233,7 +228,7 @@ def validate(cfg: TrainConfig) -> TrainConfig:
         (L.step_rule in step_rules.NAMES,
          f"learning.step_rule: expected one of {', '.join(map(repr, step_rules.NAMES))}, "
          f"got {L.step_rule!r}"),
-        (math.isfinite(L.significance_z) and L.significance_z >= 0,
+        (L.significance_z >= 0,  # finite: _coerce refuses inf and nan
          f"learning.significance_z: must be a finite number >= 0, got {L.significance_z}"),
         (len(S.w_s) >= 1 or S.baseline, "sweep.w_s: give at least one weight (or baseline: true)"),
         (S.runs_per_weight >= 1, f"sweep.runs_per_weight: must be >= 1, got {S.runs_per_weight}"),
@@ -286,7 +281,7 @@ def _validate_evaluation(cfg: TrainConfig) -> None:
             raise ConfigError(f"sweep.controls[{i}]: a control's w_S must be a number in (0, 1], got {w!r}")
     if len(set(S.controls)) != len(S.controls):
         raise ConfigError(f"sweep.controls: a w_S is listed twice: {list(S.controls)}")
-    if not (S.baseline_fit_eta_deg >= 0 and S.baseline_fit_eta_deg < float("inf")):
+    if not S.baseline_fit_eta_deg >= 0:  # finite: _coerce refuses inf and nan
         raise ConfigError(f"sweep.baseline_fit_eta_deg: must be >= 0 (0 = learning.eta_deg), "
                           f"got {S.baseline_fit_eta_deg}")
 

@@ -143,11 +143,6 @@ class Placement:
     def size(self) -> int:
         return len(self.devices)
 
-    @property
-    def key(self) -> tuple:
-        """Identifies the device set."""
-        return tuple(_device_key(d) for d in self.devices)
-
     def padded(self, runs: int, chunk: int = 1) -> int:
         """Runs rounded up to whole rounds: a multiple of chunk x the device count."""
         width = chunk * self.size
@@ -285,10 +280,6 @@ def describe(placement: Placement | None) -> str:
     kinds = sorted({f"{d.platform}:{d.device_kind}" for d in devs})
     procs = len({d.process_index for d in devs})
     return f"{len(devs)} x {', '.join(kinds)}" + (f" over {procs} processes" if procs > 1 else "")
-
-
-def count(placement: Placement | None) -> int:
-    return 1 if placement is None else placement.size
 
 
 def is_primary() -> bool:

@@ -34,7 +34,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from mjx_imitation import rollout
+from mjx_imitation import rollout, similarity
 
 SIMILARITY_KINDS = ("posture", "motion")
 SIMILARITY_FRAMES = ("before_fall", "all")
@@ -73,11 +73,13 @@ class EvaluationParams(NamedTuple):
 def posture_similarity(robot_phi, target_phi, weights):
     """Eq. 2 with frame weights [T] (0/1): mean over counted frames of (1/N) sum_i h_i . r_i.
 
-    robot_phi, target_phi: [T, N, 3] unit link postures. 0 when no frame is counted.
+    robot_phi, target_phi: [T, N, 3] unit link postures. 0 when no frame is counted (where
+    Eq. 2 of :mod:`similarity` gives NaN). The un-jitted building block of
+    :func:`similarity.similarity`, so an eager caller (imitation_bound) gets the same bits as
+    before; under jit the two agree.
     """
-    per_frame = jnp.sum(robot_phi * target_phi, axis=(1, 2)) / robot_phi.shape[1]
-    count = jnp.sum(weights)
-    return jnp.where(count > 0, jnp.sum(per_frame * weights) / jnp.maximum(count, 1.0), 0.0)
+    s = similarity._masked_similarity(target_phi, robot_phi, weights)
+    return jnp.where(jnp.sum(weights) > 0, s, 0.0)
 
 
 def motion_similarity(robot_phi, target_phi, weights):

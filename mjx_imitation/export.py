@@ -26,7 +26,7 @@ from mjx_imitation.export_checks import (  # noqa: F401  (re-exported: the expor
     DEFAULT_CHECK_STEP_MS, Violation, format_ms, check_motion, refusal_message,
 )
 from mjx_imitation.export_files import (  # noqa: F401
-    FORMAT, TRAJECTORY, _csv_text, _json_text, _jsonable, _ms, _write_atomic, read_csv,
+    FORMAT, TRAJECTORY, _csv_text, _json_text, _jsonable, _ms, read_csv,
 )
 from mjx_imitation.servo_map import DEFAULT_SERVO_MAP, ServoMap, _plain_number, load_servo_map  # noqa: F401
 
@@ -131,13 +131,7 @@ def load_checkpoint(source) -> Checkpoint:
     rd = rundir.RunDir(run_dir)
     if not rd.checkpoint_dir.is_dir():
         raise ConfigError(f"{run_dir}: no checkpoint yet")
-    with rd.checkpointer() as manager:
-        steps = manager.all_steps()
-    if step is not None and step not in steps:
-        raise InputFileError(
-            source, f"no such checkpoint (the run's checkpoints: {', '.join(map(str, steps)) or 'none'})"
-        )
-    run = rundir.restore(run_dir, step)
+    run = rundir.restore(run_dir, step)  # a step not there: "DIR/checkpoints/<step>: no such checkpoint ..."
     setup, tree = run.setup, run.state
     F = setup.fit_updates
     fit_done, learn_done = min(run.step, F), max(0, run.step - F)
@@ -373,7 +367,7 @@ def export(
     if violations:
         raise ExportRefusedError(refusal_message(str(source), label, violations, step_ms), violations)
 
-    from mjx_imitation import playback, robustness
+    from mjx_imitation import playback, robustness, rundir
 
     seconds = playback.default_seconds(ckpt.layout.base, ckpt.cfg.trial.walking_steps)
     grid = robustness.viaset_grid_falls(ckpt.cfg.physics, viaset, seconds)
@@ -392,7 +386,8 @@ def export(
         text = _json_text(viaset, deg, times_ms, period_ms, metadata)
     else:
         text = _csv_text(viaset, deg, times_ms, period_ms, units, servo_info, metadata)
-    _write_atomic(out, text)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    rundir.write_text_atomic(out, text)  # whole or not at all: no partial <out>.tmp left behind
     speeds = checks["max_speed_deg_s"]
     fastest = max(speeds, key=speeds.get)
     e_m = None if ckpt.metrics is None else _jsonable(float(ckpt.metrics["e_m"][index]))

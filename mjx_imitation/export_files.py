@@ -88,17 +88,6 @@ def _dump(x, indent: int = 0, inline: bool = False) -> str:
     return "[\n" + body + "\n" + " " * indent + "]"
 
 
-def _write_atomic(path: Path, text: str) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    try:
-        tmp.write_text(text, encoding="utf-8")
-        tmp.replace(path)
-    except BaseException:  # a full disk or an interrupt: no partial <out>.tmp left behind
-        tmp.unlink(missing_ok=True)
-        raise
-
-
 def _json_text(viaset, deg, times_ms, period_ms, metadata) -> str:
     doc: dict[str, Any] = {"name": viaset.name, "time_unit": "ms", "loop": viaset.loop}
     if viaset.loop:

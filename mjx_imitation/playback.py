@@ -149,11 +149,21 @@ def play(
     return summarize(viaset, traj, spec, engine)
 
 
+def fall_end(fell) -> tuple[bool, int]:
+    """Whether a trajectory fell, and the step its distance is read at.
+
+    fell: [T] bool (rollout.Trajectory.fell). The step is the first fallen one, else the last
+    (T - 1): the distance at the fall, since sliding after a fall does not count.
+    """
+    fell_steps = np.flatnonzero(fell)
+    if fell_steps.size:
+        return True, int(fell_steps[0])
+    return False, len(fell) - 1
+
+
 def summarize(viaset, traj: dict, spec: rollout.RolloutSpec, engine: str) -> dict:
     """The play JSON from a trajectory (dict of numpy arrays as in rollout.Trajectory)."""
-    fell_steps = np.flatnonzero(traj["fell"])
-    fell = bool(fell_steps.size)
-    end = int(fell_steps[0]) if fell else spec.num_control_steps - 1
+    fell, end = fall_end(traj["fell"])
     fall_time = (end + 1) * spec.control_dt if fell else None
     heading0 = 0.0  # the robot is set down facing +x
     heading = np.degrees(np.unwrap(traj["heading"][: end + 1]) - heading0)

@@ -1380,7 +1380,5 @@ def write_report(run_dir, *, robustness: bool | Callable = True) -> Path:
             a.reachable = reachable_of(out)
     draw_figures(a, out)
     path = out / REPORT_FILE
-    tmp = out / (REPORT_FILE + ".tmp")
-    tmp.write_text(render_markdown(a))
-    tmp.replace(path)
+    rundir.write_text_atomic(path, render_markdown(a))
     return path

@@ -16,7 +16,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from mjx_imitation import robot, rollout
+from mjx_imitation import playback, robot, rollout
 
 DEFAULT_SCALES = (0.8, 1.0, 1.2)
 
@@ -51,10 +51,9 @@ def viaset_grid_falls(physics: robot.PhysicsConfig, viaset, seconds: float,
             model = robot.load_model(scaled)
             spec = rollout.RolloutSpec.from_seconds(seconds, scaled)
             traj = rollout.play_mujoco(model, viaset, spec)
-            fallen = np.asarray(traj["fell"])
-            end = int(np.argmax(fallen)) if fallen[-1] else len(fallen) - 1
+            fallen, end = playback.fall_end(traj["fell"])
             fr.append(float(f)); ga.append(float(g))
-            fell.append(bool(fallen[-1])); dist.append(float(traj["distance"][end]))
+            fell.append(fallen); dist.append(float(traj["distance"][end]))
     fell_arr = np.asarray(fell)
     return GridResult(np.asarray(fr), np.asarray(ga), fell_arr, np.asarray(dist), float(fell_arr.mean()))
 

@@ -64,7 +64,6 @@ DEMONSTRATION_FILE = "demonstration.npz"
 CHECKPOINT_DIR = "checkpoints"
 DIGEST_FILE = "state.sha256"  # in checkpoints/<step>/, beside orbax's files
 LOCK_FILE = ".lock"
-FIT_PHASE, LEARN_PHASE = 0, 1
 
 
 class RunDirError(InputFileError):
@@ -198,19 +197,30 @@ def finite_or_null(x):
     return x
 
 
-def write_json_atomic(path, obj, indent=None) -> None:
-    """Write JSON so a reader never sees half a file: a temporary beside it, then a rename.
+def write_text_atomic(path, text: str) -> None:
+    """Write ``text`` (UTF-8) so a reader never sees half a file: the temporary ``<name>.tmp``
+    beside it, flushed to disk (fsync), then renamed over ``path``.
 
-    Non-finite floats become null. The temporary is removed if writing fails.
+    The temporary is removed if writing fails (an OSError, re-raised, or an interrupt); nothing
+    is made but the file. The one atomic writer: metrics.json, state.sha256, the report, export's
+    files and the command line's outputs (``cli._common.write_text_atomic``) all go through it.
     """
     path = Path(path)
     tmp = path.with_name(path.name + ".tmp")
     try:
-        tmp.write_text(json.dumps(finite_or_null(obj), allow_nan=False, indent=indent) + "\n")
+        with open(tmp, "w", encoding="utf-8") as f:
+            f.write(text)
+            f.flush()
+            os.fsync(f.fileno())
         os.replace(tmp, path)
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise
+
+
+def write_json_atomic(path, obj) -> None:
+    """Write JSON atomically (:func:`write_text_atomic`); non-finite floats become null."""
+    write_text_atomic(path, json.dumps(finite_or_null(obj), allow_nan=False) + "\n")
 
 
 class RunDir:
@@ -403,10 +413,7 @@ class Checkpointer:
             self.manager.wait_until_finished()
             step_dir = self.directory / str(step)
             if step_dir.is_dir():  # orbax's finished step (absent only for another step-name format)
-                digest = step_dir / DIGEST_FILE
-                tmp = digest.with_name(digest.name + ".tmp")
-                tmp.write_text(state_digest(as_numpy(tree)) + "\n")
-                os.replace(tmp, digest)
+                write_text_atomic(step_dir / DIGEST_FILE, state_digest(as_numpy(tree)) + "\n")
 
     def restore(self, step: int, like):
         return self.manager.restore(step, args=self._ocp.args.StandardRestore(like))
@@ -636,7 +643,6 @@ def read_metrics(path) -> dict:
 class RestoredRun:
     """A run directory restored: setup, the state of one checkpoint and its step."""
 
-    directory: RunDir
     setup: Setup
     state: dict
     step: int
@@ -662,19 +668,25 @@ def restore(path, step: int | None = None) -> RestoredRun:
     """Restore a run directory's checkpoint with its config, in one call.
 
     step None: the newest intact checkpoint (a corrupt newer one is skipped with an InputWarning
-    naming it); a given step that is corrupt is a :class:`CorruptCheckpointError`.
+    naming it); a given step that is corrupt is a :class:`CorruptCheckpointError`, one that is not
+    there a :class:`RunDirError` naming ``DIR/checkpoints/<step>`` and the steps there are. No
+    checkpoint at all (step None) is a RunDirError "no checkpoint yet". A read makes nothing (no
+    ``DIR/checkpoints`` where there was none).
     """
     rd = RunDir(path)
     setup = Setup.of(rd.read_config())
-    with rd.checkpointer() as ckpt:
-        available = ckpt.all_steps()
-        if not available:
-            raise RunDirError(rd.path, "no checkpoint yet")
-        if step is None:
-            chosen, tree, _ = ckpt.restore_latest_intact(empty_state(setup))
-        else:
+    # orbax's manager makes its directory: it is opened only where there is one.
+    there = rd.checkpoint_dir.is_dir()
+    with rd.checkpointer() if there else contextlib.nullcontext() as ckpt:
+        available = ckpt.all_steps() if there else []
+        if step is not None:
             chosen = int(step)
             if chosen not in available:
-                raise RunDirError(rd.checkpoint_dir, f"no checkpoint {chosen} (have: {', '.join(map(str, available))})")
+                raise RunDirError(rd.checkpoint_dir / str(chosen), "no such checkpoint (the run's "
+                                  f"checkpoints: {', '.join(map(str, available)) or 'none'})")
             tree = ckpt.restore_intact(chosen, empty_state(setup))
-    return RestoredRun(rd, setup, tree, chosen)
+        elif not available:
+            raise RunDirError(rd.path, "no checkpoint yet")
+        else:
+            chosen, tree, _ = ckpt.restore_latest_intact(empty_state(setup))
+    return RestoredRun(setup, tree, chosen)

@@ -9,7 +9,7 @@ R x (M + 1) rollouts in one call.
 Names: :class:`ParameterLayout` maps the flat Kohl & Stone vector theta [P] to via-point angles;
 :class:`Runs` describes the runs; :func:`make_update` builds the jitted update.
 
-Several devices (``devices: N|all``): ``make_update(..., placement=...)`` spreads the run axis over
+Several devices (``devices: N|all``): ``update.on(placement)`` spreads the run axis over
 them (:mod:`mjx_imitation.devices`). On any number of devices the runs go in fixed-size chunks
 through one compiled vmap over C runs, every run's M + 1 trials on one device, so the results do
 not depend on the device count.
@@ -232,9 +232,12 @@ class RunState(NamedTuple):
     cumulative_falls: jax.Array
 
 
+FIT_PHASE, LEARN_PHASE = 0, 1  # run_keys' phase: the baseline's fit, the learning updates
+
+
 def run_keys(seed: int, runs: Runs, phase: int, update: int):
     """[R] PRNG keys for one update: a pure function of (seed, run, phase, update index), so a
-    resumed run draws exactly what the uninterrupted one would."""
+    resumed run draws exactly what the uninterrupted one would. phase: FIT_PHASE or LEARN_PHASE."""
     base = jax.random.PRNGKey(seed)
     per_run = jax.vmap(lambda r: jax.random.fold_in(jax.random.fold_in(base, r), phase))(
         jnp.arange(runs.count)
@@ -276,22 +279,20 @@ def control_similarity(results: evaluation.TrialResult, frames: str):
 
 
 def make_update(mx, statics, layout: ParameterLayout, spec: rollout.RolloutSpec, target_phi,
-                cfg: TrainConfig, num_policies: int | None = None, *, eta_deg: float | None = None,
-                placement=None):
+                cfg: TrainConfig, num_policies: int | None = None, *, eta_deg: float | None = None):
     """Build ``update(state, run_params, keys[R]) -> (state, UpdateMetrics)``.
 
     run_params: a :class:`RunParams` of [R] arrays (Runs.learning_params / Runs.fit_params).
     num_policies: M (default cfg.learning.num_policies; the baseline's fit uses its own).
     eta_deg: the step (default cfg.learning.eta_deg; the baseline's fit may use its own).
-    placement: a :class:`mjx_imitation.devices.Placement` to shard the runs over several devices
-      (None, the default: one device).
     The update takes host or device arrays with any number of runs R and returns numpy arrays with
     the R runs. The runs go in chunks of C = devices.chunk_size(R) through one jitted vmap over C
     runs (every run's M + 1 trials on one device, no cross-device reduction), compiled for each
     device as a one-device program: one chunk after another on one device, n side by side on n
     devices, R padded to whole rounds with copies of the last run. So the results do not depend on
-    the device count, bit for bit. ``update.on(placement)`` is the same update on other devices,
-    sharing the compiled programs.
+    the device count, bit for bit. The update runs on the default device;
+    ``update.on(placement)`` (a :class:`mjx_imitation.devices.Placement`) is the same update on
+    other devices, sharing the compiled programs.
 
     The metrics' current-trial fields are of ``state.theta`` as passed in (before the step); the
     returned state holds the stepped parameters.
@@ -354,7 +355,7 @@ def make_update(mx, statics, layout: ParameterLayout, spec: rollout.RolloutSpec,
 
     # Over the C runs of one chunk: one jitted program, compiled per device, through which every run
     # goes on one device or many, so its arithmetic does not depend on the device count.
-    return _bound_update(devices.ChunkProgram(jax.vmap(run_update)), placement)
+    return _bound_update(devices.ChunkProgram(jax.vmap(run_update)), None)
 
 
 def _bound_update(program, placement):
@@ -366,6 +367,5 @@ def _bound_update(program, placement):
         return RunState(theta, cumulative), metrics
 
     update.program = program
-    update.placement = placement
     update.on = lambda other: _bound_update(program, other)
     return update

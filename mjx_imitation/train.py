@@ -36,8 +36,6 @@ from mjx_imitation import devices, resources, rollout, rundir, sweep
 from mjx_imitation._mjx import mjx
 from mjx_imitation.errors import ConfigError, OutputError
 
-FIT_PHASE, LEARN_PHASE = rundir.FIT_PHASE, rundir.LEARN_PHASE
-
 
 class Programs:
     """Compiled update programs, kept for the life of this object.
@@ -234,14 +232,14 @@ class _Loop:
         t0 = time.perf_counter()
         new = jax.tree_util.tree_map(np.copy, tree)
         if step < F:
-            phase, u, runs = FIT_PHASE, step, self.fit_runs
-            keys = sweep.run_keys(cfg.seed, runs, FIT_PHASE, u)
+            phase, u, runs = sweep.FIT_PHASE, step, self.fit_runs
+            keys = sweep.run_keys(cfg.seed, runs, sweep.FIT_PHASE, u)
             metrics = _apply_update(self.fit_update, new, "fit_", u, self.fit_params, keys)
             if u == F - 1:  # the fitted via-points are where the baseline's learning starts
                 new["theta"][self.base_rows] = new["fit_theta"]
         else:
-            phase, u, runs = LEARN_PHASE, step - F, setup.runs
-            keys = sweep.run_keys(cfg.seed, runs, LEARN_PHASE, u)
+            phase, u, runs = sweep.LEARN_PHASE, step - F, setup.runs
+            keys = sweep.run_keys(cfg.seed, runs, sweep.LEARN_PHASE, u)
             metrics = _apply_update(self.update, new, "", u, self.learn_params, keys)
         new["step"] = np.asarray(step + 1, np.int32)
         learned = step + 1 - F  # learning updates done after this one
@@ -250,12 +248,12 @@ class _Loop:
         if step + 1 == F + U:
             self._final_trial(new)
         dt = time.perf_counter() - t0
-        name = "fit" if phase == FIT_PHASE else "learn"
+        name = "fit" if phase == sweep.FIT_PHASE else "learn"
         if name not in self.timing["first_update_s"]:
             self.timing["first_update_s"][name] = dt
         else:
             self.timing["update_s"].append(dt)
-        info = _progress_info(phase, u, F if phase == FIT_PHASE else U, dt, metrics, runs)
+        info = _progress_info(phase, u, F if phase == sweep.FIT_PHASE else U, dt, metrics, runs)
         return new, info
 
     def _final_trial(self, tree: dict) -> None:
@@ -263,7 +261,7 @@ class _Loop:
         same compiled program measures every update's via-points, so `final` is measured exactly
         as `per_run` is)."""
         cfg = self.setup.cfg
-        keys = sweep.run_keys(cfg.seed, self.setup.runs, LEARN_PHASE, cfg.learning.num_updates)
+        keys = sweep.run_keys(cfg.seed, self.setup.runs, sweep.LEARN_PHASE, cfg.learning.num_updates)
         state = sweep.RunState(jnp.asarray(tree["theta"]), jnp.asarray(tree["cumulative_falls"]))
         _, metrics = self.update(state, self.learn_params, keys)
         for f in sweep.TRIAL_FIELDS:
@@ -398,7 +396,7 @@ def _progress_info(phase, u, of, seconds, metrics, runs: sweep.Runs) -> dict:
         "distance_m": metrics.distance, "similarity": metrics.similarity, "e_m": metrics.e_m,
         "fell": metrics.fell, "cumulative_falls": metrics.cumulative_falls,
     }
-    return {"phase": "fit" if phase == FIT_PHASE else "learn", "update": u + 1, "of": of,
+    return {"phase": "fit" if phase == sweep.FIT_PHASE else "learn", "update": u + 1, "of": of,
             "evaluated_update": u, "seconds": seconds, "groups": _group_means(m, runs)}
 
 
@@ -420,10 +418,3 @@ def _final_line(doc: dict, runs: sweep.Runs) -> str:
     if len(parts) > 4:
         parts = parts[:2] + ["..."] + parts[-2:]
     return f"[final] via-points of update {doc['final']['update']}:  " + " | ".join(parts)
-
-
-def load_run(out_dir):
-    """(config, layout, runs, state tree) of a run directory's latest checkpoint
-    (:func:`mjx_imitation.rundir.restore` gives the whole restored run)."""
-    run = rundir.restore(out_dir)
-    return run.cfg, run.setup.layout, run.setup.runs, run.state

@@ -76,7 +76,7 @@ def _time_updates(setup, target, n, updates, programs, compiled_before):
 
     def one(u):
         nonlocal theta, falls
-        keys = sweep.run_keys(cfg.seed, runs, train.LEARN_PHASE, u)
+        keys = sweep.run_keys(cfg.seed, runs, sweep.LEARN_PHASE, u)
         st, metrics = update(sweep.RunState(jnp.asarray(theta), jnp.asarray(falls)), params, keys)
         theta, falls = np.asarray(st.theta), np.asarray(st.cumulative_falls)
         for f in sweep.UpdateMetrics._fields:

@@ -89,12 +89,12 @@ def main() -> int:
     print(f"{R} runs x {M + 1} trials = {batch} rollouts of {spec.physics_steps} physics steps per update")
 
     t0 = time.perf_counter()
-    state, metrics = update(state, params, sweep.run_keys(cfg.seed, runs, 1, 0))
+    state, metrics = update(state, params, sweep.run_keys(cfg.seed, runs, sweep.LEARN_PHASE, 0))
     jax.block_until_ready(metrics)
     compile_s = time.perf_counter() - t0
     print(f"compile + first update: {compile_s:.1f} s")
     times = []
-    keys = [jax.block_until_ready(sweep.run_keys(cfg.seed, runs, 1, u)) for u in range(1, args.updates + 1)]
+    keys = [jax.block_until_ready(sweep.run_keys(cfg.seed, runs, sweep.LEARN_PHASE, u)) for u in range(1, args.updates + 1)]
     for u in range(1, args.updates + 1):
         t0 = time.perf_counter()
         state, metrics = update(state, params, keys[u - 1])

@@ -22,7 +22,7 @@ import numpy as np
 import pytest
 
 from mjx_imitation import config as config_lib
-from mjx_imitation import export, playback, robot, rollout, rundir, train, viapoint_files, viapoints
+from mjx_imitation import export, playback, robot, rollout, rundir, viapoint_files, viapoints
 from mjx_imitation.cli import export as export_cli
 from mjx_imitation.errors import ConfigError, InputFileError, MjxImitationError
 
@@ -519,7 +519,8 @@ def test_real_run_directory_round_trip(tmp_path):
     src = Path(os.environ["MJX_IMITATION_EXPORT_RUN"])
     out = tmp_path / "real.json"
     summary = export.export(src, out)
-    cfg, layout, runs, tree = train.load_run(src)
+    run = rundir.restore(src)
+    layout, runs, tree = run.setup.layout, run.setup.runs, run.state
     index = json.loads(out.read_text())["metadata"]["provenance"]["run"]["index"]
     assert summary["run"] == export.run_label(runs, index)
     ck = _checkpoint_set(layout, tree["theta"][index])

@@ -429,7 +429,7 @@ def test_bad_output_paths_are_one_line_before_the_work(tmp_path, capsys, command
 
 WRITE_PAST_A_LIMIT = """
 import resource, signal, sys
-from mjx_imitation import export
+from mjx_imitation import rundir
 from mjx_imitation.cli import _common
 from mjx_imitation.errors import OutputError
 signal.signal(signal.SIGXFSZ, signal.SIG_IGN)  # so a write past the limit fails with EFBIG
@@ -439,7 +439,7 @@ try:
 except OutputError as err:
     print(err)
 try:
-    export._write_atomic(__import__("pathlib").Path(sys.argv[1]) / "walk.json", "z" * 1000)
+    rundir.write_text_atomic(__import__("pathlib").Path(sys.argv[1]) / "walk.json", "z" * 1000)
 except OSError as err:
     print(type(err).__name__, err.strerror)
 """

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from conftest import PROJECT_ROOT
-from mjx_imitation import config, export, playback, rundir, train
+from mjx_imitation import config, export, playback, rundir, sweep, train
 from mjx_imitation.errors import ConfigError
 
 TINY = [
@@ -55,7 +55,7 @@ def test_config_files_load_and_paper_is_the_paper():
     assert paper.trial.walking_steps == 10 and paper.sweep.runs_per_weight == 5
     assert paper.sweep.w_s == tuple(round(0.1 * i, 1) for i in range(11))
     assert paper.sweep.baseline_fit_updates * paper.sweep.baseline_fit_policies == 10_000
-    assert paper.num_runs == 60
+    assert sweep.Runs.of(paper).count == 60
     config.load(QUICK)
 
 
@@ -115,7 +115,8 @@ def test_same_seed_same_result_and_resume_after_a_kill(uninterrupted, tmp_path):
 
 def test_load_run_restores_the_latest_checkpoint(uninterrupted):
     out, _ = uninterrupted
-    cfg, layout, runs, state = train.load_run(out)
+    run = rundir.restore(out)
+    layout, runs, state = run.setup.layout, run.setup.runs, run.state
     assert int(state["step"]) == 3 and state["theta"].shape == (runs.count, layout.size)
     assert np.all(state["theta"] >= layout.lower - 1e-6) and np.all(state["theta"] <= layout.upper + 1e-6)
 

@@ -105,22 +105,16 @@ def output_errors(what: str):
 
 
 def write_text_atomic(path, text: str) -> None:
-    """Write ``text`` to ``path`` whole or not at all: a temporary beside it, then a rename (the
-    temporary is removed on failure). Parents are made. An OSError becomes an OutputError."""
+    """:func:`mjx_imitation.rundir.write_text_atomic` (whole or not at all, no temporary left on
+    failure), parents made first; an OSError becomes an OutputError naming ``path``."""
+    from mjx_imitation import rundir
+
     path = Path(path)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        with open(tmp, "w", encoding="utf-8") as f:
-            f.write(text)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException as err:
-        tmp.unlink(missing_ok=True)
-        if isinstance(err, OSError):
-            raise OutputError(f"{path}: cannot write: {err.strerror or err}") from None
-        raise
+        rundir.write_text_atomic(path, text)
+    except OSError as err:
+        raise OutputError(f"{path}: cannot write: {err.strerror or err}") from None
 
 
 def write_json(obj, path: str | None) -> None:
