@@ -223,6 +223,40 @@ def load(
 
 
 def _parse(path: Path, data, joint_names, ranges, pose) -> ViaPointSet:
+    """The via-point set that the mapping ``data`` read from ``path`` describes (format: module
+    docstring), checked step by step in the order the format lists its keys; the first problem
+    raises InputFileError."""
+    _check_top_level(path, data)
+    name, motion = _name_and_motion(path, data)
+    per_second = _time_unit(path, data)
+    _check_metadata(path, data)
+    loop, period = _loop_and_period(path, data)
+    rule = _velocity_rule(path, data)
+    steps = _steps_per_cycle(path, data)
+    joints, columns = _joint_columns(path, data["joints"], joint_names)
+    _check_unlisted_defaults(path, joint_names, pose, ranges, set(joints))
+    vps = _viapoint_list(path, data["viapoints"])
+    times, angles_deg = _viapoint_rows(path, vps, joints, columns, ranges, pose)
+    if loop:
+        _check_period_after_last(path, period, times)
+    if per_second != 1.0:  # division (not * 1e-3): exact for times written as seconds * 1000
+        times = times / per_second
+        period = None if period is None else period / per_second
+    return ViaPointSet(
+        times=times,
+        angles=np.deg2rad(angles_deg),
+        period=period,
+        loop=loop,
+        velocity_rule=rule,
+        name=name,
+        steps_per_cycle=steps,
+        motion=None if motion in (None, name) else motion,
+    )
+
+
+def _check_top_level(path: Path, data) -> None:
+    """Checks that ``data`` is a non-empty mapping whose keys are all known and that it has the
+    two required keys, ``joints`` and ``viapoints``."""
     if data is None:
         raise InputFileError(path, "empty file (expected a mapping with joints and viapoints)")
     if not isinstance(data, Mapping):
@@ -232,6 +266,10 @@ def _parse(path: Path, data, joint_names, ranges, pose) -> ViaPointSet:
         if key not in data:
             raise InputFileError(path, f"missing field {key!r}")
 
+
+def _name_and_motion(path: Path, data: Mapping) -> tuple[str, str | None]:
+    """Checks ``name`` (default: the file's stem) and the optional ``motion`` are non-empty
+    strings; returns ``(name, motion)``, motion None when absent."""
     name = data.get("name", path.stem)
     if not isinstance(name, str) or not name:
         raise InputFileError(path, f"expected a non-empty string, got {type_name(name)}", "name")
@@ -240,21 +278,33 @@ def _parse(path: Path, data, joint_names, ranges, pose) -> ViaPointSet:
         raise InputFileError(
             path, f"expected a non-empty string, got {type_name(motion)}", "motion"
         )
+    return name, motion
 
+
+def _time_unit(path: Path, data: Mapping) -> float:
+    """Checks ``time_unit`` (default ``s``) is one of :data:`TIME_UNITS`; returns its file units
+    per second."""
     unit = data.get("time_unit", "s")
     if not (isinstance(unit, str) and unit in TIME_UNITS):
         shown = repr(unit) if isinstance(unit, str) else type_name(unit)
         raise InputFileError(path, f"unknown unit {shown} (expected 's' or 'ms')", "time_unit")
-    per_second = TIME_UNITS[unit]
+    return TIME_UNITS[unit]
 
+
+def _check_metadata(path: Path, data: Mapping) -> None:
+    """Checks the optional ``metadata`` is a mapping (its contents are not interpreted)."""
     metadata = data.get("metadata", {})
     if not isinstance(metadata, Mapping):
         raise InputFileError(path, f"expected a mapping, got {type_name(metadata)}", "metadata")
 
+
+def _loop_and_period(path: Path, data: Mapping) -> tuple[bool, float | None]:
+    """Checks ``loop`` (default false) is a boolean and ``period`` is a finite number given
+    exactly when loop is true; returns ``(loop, period)``, period None when not looping (in file
+    time units; that it exceeds the last time is checked after the via-points)."""
     loop = data.get("loop", False)
     if not isinstance(loop, bool):
         raise InputFileError(path, f"expected true or false, got {type_name(loop)}", "loop")
-
     period = None
     if loop:
         if "period" not in data:
@@ -262,20 +312,34 @@ def _parse(path: Path, data, joint_names, ranges, pose) -> ViaPointSet:
         period = number(path, "period", data["period"])
     elif "period" in data:
         raise InputFileError(path, "only allowed when loop is true", "period")
+    return loop, period
 
+
+def _velocity_rule(path: Path, data: Mapping) -> str:
+    """Checks ``velocity_rule`` (default ``neighbours``) is one of VELOCITY_RULES; returns it."""
     rule = data.get("velocity_rule", "neighbours")
     if rule not in VELOCITY_RULES:
         shown = repr(rule) if isinstance(rule, str) else type_name(rule)
         raise InputFileError(
             path, f"unknown rule {shown} (expected 'neighbours' or 'zero')", "velocity_rule"
         )
+    return rule
 
+
+def _steps_per_cycle(path: Path, data: Mapping) -> int | None:
+    """Checks the optional ``steps_per_cycle`` is a positive integer (not a boolean); returns it,
+    or None when absent."""
     steps = data.get("steps_per_cycle")
     if steps is not None and (isinstance(steps, bool) or not isinstance(steps, int) or steps < 1):
         shown = repr(steps) if isinstance(steps, (int, float, str)) else type_name(steps)
         raise InputFileError(path, f"expected a positive integer, got {shown}", "steps_per_cycle")
+    return steps
 
-    joints = data["joints"]
+
+def _joint_columns(path: Path, joints, joint_names) -> tuple[list, list[int]]:
+    """Checks ``joints`` is a list of distinct names of the model's joints (an unknown name gets
+    a did-you-mean hint); returns ``(joints, columns)``: the list itself and, for each entry, its
+    column in ``joint_names`` order."""
     if not isinstance(joints, list):
         raise InputFileError(
             path, f"expected a list of joint names, got {type_name(joints)}", "joints"
@@ -297,9 +361,12 @@ def _parse(path: Path, data, joint_names, ranges, pose) -> ViaPointSet:
             )
         first_seen[jn] = c
         columns.append(index[jn])
+    return joints, columns
 
-    # Joints the file leaves to the default pose must have it inside their range.
-    listed = set(first_seen)
+
+def _check_unlisted_defaults(path: Path, joint_names, pose, ranges, listed: set) -> None:
+    """Checks that every range-checked joint the file does not list (so left at the default
+    pose) has its default inside its range; the error names ``joints``."""
     for n, v in zip(joint_names, pose, strict=True):
         if n not in listed and n in ranges:
             lo, hi = ranges[n]
@@ -311,82 +378,100 @@ def _parse(path: Path, data, joint_names, ranges, pose) -> ViaPointSet:
                     "joints",
                 )
 
-    vps = data["viapoints"]
+
+def _viapoint_list(path: Path, vps) -> list:
+    """Checks ``viapoints`` is a non-empty list; returns it."""
     if not isinstance(vps, list):
         raise InputFileError(
             path, f"expected a list of via-points, got {type_name(vps)}", "viapoints"
         )
     if not vps:
         raise InputFileError(path, "empty list (at least one via-point is needed)", "viapoints")
+    return vps
 
-    num_cols = len(columns)
+
+def _viapoint_rows(path: Path, vps: list, joints: list, columns, ranges, pose):
+    """Checks each via-point in turn (keys, then time, then angles); returns ``(times[K],
+    angles_deg[K, J])`` as float64 arrays in file time units and degrees, the joints the file
+    does not list at ``pose``."""
     times = np.empty(len(vps))
     angles_deg = np.tile(pose, (len(vps), 1))
     for k, vp in enumerate(vps):
         where = f"viapoints[{k}]"
-        if not isinstance(vp, Mapping):
-            raise InputFileError(
-                path, f"expected a mapping with 'time' and 'angles', got {type_name(vp)}", where
-            )
-        check_keys(path, where, vp, _VIAPOINT_KEYS)
-        for key in _VIAPOINT_KEYS:
-            if key not in vp:
-                raise InputFileError(path, f"missing field {key!r}", where)
-        t = number(path, f"{where}.time", vp["time"])
-        if t < 0:
-            raise InputFileError(path, f"{format_number(t)} is negative (times are >= 0)", f"{where}.time")
-        if k > 0 and not t > times[k - 1]:
-            raise InputFileError(
-                path,
-                f"{format_number(t)} is not after viapoints[{k - 1}].time {format_number(times[k - 1])} "
-                "(times must increase strictly)",
-                f"{where}.time",
-            )
-        times[k] = t
-        row = vp["angles"]
-        if not isinstance(row, list):
-            raise InputFileError(
-                path, f"expected a list of angles, got {type_name(row)}", f"{where}.angles"
-            )
-        if len(row) != num_cols:
-            raise InputFileError(
-                path,
-                f"expected {num_cols} values (one per entry of joints), got {len(row)}",
-                f"{where}.angles",
-            )
-        for c, x in enumerate(row):
-            jn = joints[c]
-            awhere = f"{where}.angles[{c}] ({jn})"
-            v = number(path, awhere, x, "an angle in degrees")
-            if jn in ranges:
-                lo, hi = ranges[jn]
-                if not lo <= v <= hi:
-                    raise InputFileError(
-                        path, f"{format_number(v)} deg outside joint range [{format_number(lo)}, {format_number(hi)}]", awhere
-                    )
-            angles_deg[k, columns[c]] = v
+        _check_viapoint_keys(path, where, vp)
+        times[k] = _viapoint_time(path, where, vp["time"], times[:k])
+        row = _viapoint_angles(path, where, vp["angles"], joints, ranges)
+        for c, v in zip(columns, row, strict=True):
+            angles_deg[k, c] = v
+    return times, angles_deg
 
-    if loop and not period > times[-1]:
+
+def _check_viapoint_keys(path: Path, where: str, vp) -> None:
+    """Checks via-point ``vp`` is a mapping with exactly the keys ``time`` and ``angles``."""
+    if not isinstance(vp, Mapping):
+        raise InputFileError(
+            path, f"expected a mapping with 'time' and 'angles', got {type_name(vp)}", where
+        )
+    check_keys(path, where, vp, _VIAPOINT_KEYS)
+    for key in _VIAPOINT_KEYS:
+        if key not in vp:
+            raise InputFileError(path, f"missing field {key!r}", where)
+
+
+def _viapoint_time(path: Path, where: str, x, earlier: np.ndarray) -> float:
+    """Checks a via-point's time is a finite number, >= 0 and after the last of the ``earlier``
+    via-points' times; returns it as a float."""
+    t = number(path, f"{where}.time", x)
+    if t < 0:
+        raise InputFileError(path, f"{format_number(t)} is negative (times are >= 0)", f"{where}.time")
+    k = len(earlier)
+    if k > 0 and not t > earlier[k - 1]:
+        raise InputFileError(
+            path,
+            f"{format_number(t)} is not after viapoints[{k - 1}].time {format_number(earlier[k - 1])} "
+            "(times must increase strictly)",
+            f"{where}.time",
+        )
+    return t
+
+
+def _viapoint_angles(path: Path, where: str, row, joints: list, ranges) -> list[float]:
+    """Checks a via-point's angles are a list of one finite number per entry of ``joints``, each
+    inside its joint's range where one is given; returns them as floats (degrees)."""
+    if not isinstance(row, list):
+        raise InputFileError(
+            path, f"expected a list of angles, got {type_name(row)}", f"{where}.angles"
+        )
+    if len(row) != len(joints):
+        raise InputFileError(
+            path,
+            f"expected {len(joints)} values (one per entry of joints), got {len(row)}",
+            f"{where}.angles",
+        )
+    values = []
+    for c, x in enumerate(row):
+        jn = joints[c]
+        awhere = f"{where}.angles[{c}] ({jn})"
+        v = number(path, awhere, x, "an angle in degrees")
+        if jn in ranges:
+            lo, hi = ranges[jn]
+            if not lo <= v <= hi:
+                raise InputFileError(
+                    path, f"{format_number(v)} deg outside joint range [{format_number(lo)}, {format_number(hi)}]", awhere
+                )
+        values.append(v)
+    return values
+
+
+def _check_period_after_last(path: Path, period: float, times: np.ndarray) -> None:
+    """Checks a loop's ``period`` exceeds the last via-point's time (both in file time units)."""
+    if not period > times[-1]:
         raise InputFileError(
             path,
             f"{format_number(period)} must exceed the last via-point time "
-            f"{format_number(times[-1])} (viapoints[{len(vps) - 1}].time)",
+            f"{format_number(times[-1])} (viapoints[{len(times) - 1}].time)",
             "period",
         )
-
-    if per_second != 1.0:  # division (not * 1e-3): exact for times written as seconds * 1000
-        times = times / per_second
-        period = None if period is None else period / per_second
-    return ViaPointSet(
-        times=times,
-        angles=np.deg2rad(angles_deg),
-        period=period,
-        loop=loop,
-        velocity_rule=rule,
-        name=name,
-        steps_per_cycle=steps,
-        motion=None if motion in (None, name) else motion,
-    )
 
 
 _YAML_PLAIN = re.compile(r"[A-Za-z_][A-Za-z0-9_.\-]*")
