@@ -78,14 +78,14 @@ def main(argv=None) -> None:
         start = sweep.RunState(theta0, np.zeros(R, np.int32))
         state, times, first = start, [], None
         for u in range(args.updates):
-            keys = sweep.run_keys(cfg.seed, runs, 1, u)
+            keys = sweep.run_keys(cfg.seed, runs, sweep.LEARN_PHASE, u)
             t0 = time.perf_counter()
             state, m = update(state, params, keys)
             jax.block_until_ready(m)
             times.append(time.perf_counter() - t0)
             if u == 0:
                 first = (jax.tree.map(np.asarray, state), jax.tree.map(np.asarray, m))
-        again = update(start, params, sweep.run_keys(cfg.seed, runs, 1, 0))
+        again = update(start, params, sweep.run_keys(cfg.seed, runs, sweep.LEARN_PHASE, 0))
         again = jax.tree.map(np.asarray, again)
         same = all(np.array_equal(a, b, equal_nan=True) for a, b in
                    zip(jax.tree.leaves(first), jax.tree.leaves(again)))
