@@ -225,14 +225,18 @@ def _check_static(loop, period, rule):
         raise ValueError("loop=True needs a period")
 
 
-def _velocities(times, angles, loop, period, rule):
-    """Un-jitted body of :func:`viapoint_velocities`."""
+def _checked_arrays(times, angles, loop, period, rule):
+    """The static arguments checked, and times [K] / angles [K, J] in their common float dtype."""
     _check_static(loop, period, rule)
     times = jnp.asarray(times)
     angles = jnp.asarray(angles)
     dtype = jnp.result_type(times.dtype, angles.dtype)
-    times = times.astype(dtype)
-    angles = angles.astype(dtype)
+    return times.astype(dtype), angles.astype(dtype), dtype
+
+
+def _velocities(times, angles, loop, period, rule):
+    """Un-jitted body of :func:`viapoint_velocities`."""
+    times, angles, dtype = _checked_arrays(times, angles, loop, period, rule)
     num = times.shape[0]
     if rule == "zero":
         return jnp.zeros_like(angles)
@@ -334,12 +338,7 @@ def _segment_ends(times, angles, vel, loop, period, i):
 
 def _evaluate(times, angles, t, loop, period, rule):
     """Un-jitted body of :func:`evaluate_arrays`."""
-    _check_static(loop, period, rule)
-    times = jnp.asarray(times)
-    angles = jnp.asarray(angles)
-    dtype = jnp.result_type(times.dtype, angles.dtype)
-    times = times.astype(dtype)
-    angles = angles.astype(dtype)
+    times, angles, dtype = _checked_arrays(times, angles, loop, period, rule)
     t = jnp.asarray(t, dtype)
     num = times.shape[0]
     vel = _velocities(times, angles, loop, period, rule)

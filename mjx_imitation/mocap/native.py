@@ -35,7 +35,8 @@ from pathlib import Path
 import numpy as np
 
 from mjx_imitation.errors import InputFileError
-from mjx_imitation.mocap.recording import Recording, _parse_up, default_up, finish, read_text
+from mjx_imitation.mocap.recording import (Recording, _parse_up, default_up, finish, number_or_none,
+                                           read_text)
 from mjx_imitation.skeleton import JOINT_NAMES, NUM_JOINTS
 
 HEADER: tuple[str, ...] = ("time",) + tuple(f"{n}_{a}" for n in JOINT_NAMES for a in "xyz")
@@ -160,10 +161,7 @@ def _read_csv(path: Path, up_axis) -> Recording:
                     path, f"expected {NCOLS} numbers ({WHAT}), got {len(toks)}", ln
                 )
             for k, t in enumerate(toks):
-                try:
-                    v = float(t)
-                except ValueError:
-                    v = None
+                v = number_or_none(t)
                 if v is None or not np.isfinite(v):
                     raise InputFileError(
                         path,

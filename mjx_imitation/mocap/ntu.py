@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from mjx_imitation.errors import InputFileError
-from mjx_imitation.mocap.recording import Recording, default_up, finish, read_text
+from mjx_imitation.mocap.recording import Recording, default_up, finish, number_or_none, read_text
 from mjx_imitation.skeleton import JOINT_NAMES
 
 FRAME_RATE_HZ = 30.0
@@ -137,10 +137,7 @@ def _numbers(cur: _Cursor, n: int, what: str, fields: str) -> tuple[list[float],
     out = []
     names = fields.split()
     for k, t in enumerate(toks):
-        try:
-            v = float(t)
-        except ValueError:
-            v = None
+        v = number_or_none(t)
         if v is None or not np.isfinite(v):
             raise InputFileError(
                 cur.path, f"expected a number in column {k + 1} ({names[k]}), got {t!r}", ln

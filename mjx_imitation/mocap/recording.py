@@ -322,6 +322,15 @@ def read_text(path) -> str:
         ) from None
 
 
+def number_or_none(tok: str) -> float | None:
+    """``float(tok)``, or None where the text is not a number (the readers' error paths say which
+    column was not a number, or not a finite one)."""
+    try:
+        return float(tok)
+    except ValueError:
+        return None
+
+
 def _describe_token(tok: str) -> str:
     return repr(tok if len(tok) <= 40 else tok[:37] + "...")
 
@@ -369,10 +378,7 @@ def _locate_table_error(path, lines, ncols, what, first_line, column_names):
                 path, f"expected {ncols} numbers ({what}), got {len(toks)}", lineno
             )
         for k, tok in enumerate(toks):
-            try:
-                v = float(tok)
-            except ValueError:
-                v = None
+            v = number_or_none(tok)
             if v is None or not np.isfinite(v):
                 name = f" ({column_names(k)})" if column_names is not None else ""
                 kind = "a number" if v is None else "a finite number"
