@@ -131,12 +131,19 @@ class DemoConfig:
 
 @dataclasses.dataclass(frozen=True)
 class TrainConfig:
-    """Everything a training run needs; written to DIR/config.yaml as resolved."""
+    """Everything a training run needs; written to DIR/config.yaml as resolved.
+
+    chunks: how many chunks the runs are cut into, each a one-device program of ceil(R / chunks)
+      runs (devices.ChunkProgram); 8 (the default) gives bitwise the same results on 1 to 8
+      devices; 1 is one batch of every run, the widest batch a single GPU can take, whose results
+      differ in the last bits from other chunk counts. Part of what a run computes, like seed.
+    """
 
     seed: int = 0
     motion: str = "walk"
     checkpoint_every: int = 10
     devices: Any = 1
+    chunks: int = 8  # = devices.CHUNKS (config is read before jax is imported)
     physics: robot.PhysicsConfig = dataclasses.field(default_factory=robot.PhysicsConfig)
     trial: TrialConfig = dataclasses.field(default_factory=TrialConfig)
     learning: LearningConfig = dataclasses.field(default_factory=LearningConfig)
@@ -240,6 +247,7 @@ def validate(cfg: TrainConfig) -> TrainConfig:
         (E.fall_penalty >= 0, f"evaluation.fall_penalty: must be >= 0, got {E.fall_penalty}"),
         (E.fall_penalty_m >= 0, f"evaluation.fall_penalty_m: must be >= 0, got {E.fall_penalty_m}"),
         (cfg.checkpoint_every >= 1, f"checkpoint_every: must be >= 1, got {cfg.checkpoint_every}"),
+        (cfg.chunks >= 1, f"chunks: must be >= 1, got {cfg.chunks}"),
     ]
     for ok, message in checks:
         if not ok:

@@ -54,10 +54,11 @@ DISTRIBUTED_ENV = "MJX_IMITATION_DISTRIBUTED"
 _JAX_ENV = ("JAX_COORDINATOR_ADDRESS", "JAX_NUM_PROCESSES", "JAX_PROCESS_ID")
 _OFF = ("0", "false", "no", "off")
 
-# The run axis is cut into this many chunks (the device count the chunks are laid out for: up to 8
-# devices, every device gets work; more devices only add rounds of padding). Changing it changes the
-# chunk size, hence the kernels, hence the last bits of every sweep's results: it is part of what a
-# run computes, like the config, and is not derived from the devices present.
+# The run axis is cut into this many chunks by default (the device count the chunks are laid out
+# for: up to 8 devices, every device gets work; more devices only add rounds of padding). Changing it
+# changes the chunk size, hence the kernels, hence the last bits of every sweep's results: it is
+# part of what a run computes (the config's `chunks`, whose default this is), not derived from the
+# devices present.
 CHUNKS = 8
 
 

@@ -286,7 +286,7 @@ def make_update(mx, statics, layout: ParameterLayout, spec: rollout.RolloutSpec,
     num_policies: M (default cfg.learning.num_policies; the baseline's fit uses its own).
     eta_deg: the step (default cfg.learning.eta_deg; the baseline's fit may use its own).
     The update takes host or device arrays with any number of runs R and returns numpy arrays with
-    the R runs. The runs go in chunks of C = devices.chunk_size(R) through one jitted vmap over C
+    the R runs. The runs go in chunks of C = devices.chunk_size(R, cfg.chunks) through one jitted vmap over C
     runs (every run's M + 1 trials on one device, no cross-device reduction), compiled for each
     device as a one-device program: one chunk after another on one device, n side by side on n
     devices, R padded to whole rounds with copies of the last run. So the results do not depend on
@@ -355,7 +355,7 @@ def make_update(mx, statics, layout: ParameterLayout, spec: rollout.RolloutSpec,
 
     # Over the C runs of one chunk: one jitted program, compiled per device, through which every run
     # goes on one device or many, so its arithmetic does not depend on the device count.
-    return _bound_update(devices.ChunkProgram(jax.vmap(run_update)), None)
+    return _bound_update(devices.ChunkProgram(jax.vmap(run_update), chunks=cfg.chunks), None)
 
 
 def _bound_update(program, placement):

@@ -56,8 +56,8 @@ class Programs:
                placement=None):
         cfg = setup.cfg
         target_np = np.asarray(target)
-        key = (cfg.physics, cfg.motion, setup.spec, cfg.learning, cfg.evaluation, setup.layout.names,
-               num_policies, eta_deg, target_np.shape, target_np.tobytes())
+        key = (cfg.physics, cfg.motion, setup.spec, cfg.learning, cfg.evaluation, cfg.chunks,
+               setup.layout.names, num_policies, eta_deg, target_np.shape, target_np.tobytes())
         if key not in self._programs:
             mx = mjx.put_model(setup.model, device=devices.model_device())  # None: one process
             statics = rollout.RobotStatics.of(setup.model)

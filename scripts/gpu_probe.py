@@ -3,7 +3,7 @@ deterministic (issue 13).
 
     python scripts/gpu_probe.py CONFIG CHUNKS[,CHUNKS...] [--updates N] [--out FILE] [--set k=v ...]
 
-For each chunk count (``devices.CHUNKS``; 1 = all R runs in one call, the program before issue 13)
+For each chunk count (the config's ``chunks``; 1 = all R runs in one call, the program before issue 13)
 it compiles the update, runs N updates from the stock via-points and prints one JSON line:
 compile-and-first-update seconds, the later updates' seconds, physics steps per second, and two
 determinism checks:
@@ -21,6 +21,7 @@ what it measured.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 import tempfile
@@ -73,8 +74,9 @@ def main(argv=None) -> None:
           "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())})
     theta0 = np.tile(setup.layout.theta0().astype(np.float32), (R, 1))
     for chunks in [int(c) for c in args.chunks.split(",")]:
-        devices.CHUNKS = chunks
-        update = train.Programs().update(setup, target, M)
+        # the same setup with another chunk count (a config key: it is part of what a run computes)
+        chunked = dataclasses.replace(setup, cfg=dataclasses.replace(cfg, chunks=chunks))
+        update = train.Programs().update(chunked, target, M)
         start = sweep.RunState(theta0, np.zeros(R, np.int32))
         state, times, first = start, [], None
         for u in range(args.updates):
@@ -91,7 +93,7 @@ def main(argv=None) -> None:
                    zip(jax.tree.leaves(first), jax.tree.leaves(again)))
         d0 = np.asarray(first[1].distance)[learners]
         later = times[1:] or times
-        emit({"chunks": chunks, "chunk_runs": devices.chunk_size(R), "first_update_s": round(times[0], 2),
+        emit({"chunks": chunks, "chunk_runs": devices.chunk_size(R, chunks), "first_update_s": round(times[0], 2),
               "update_s": [round(t, 3) for t in times[1:]], "median_update_s": round(float(np.median(later)), 3),
               "physics_steps_per_s": round(R * (M + 1) * spec.physics_steps / float(np.median(later))),
               "update0_distance_spread_m": float(d0.max() - d0.min()),

@@ -45,6 +45,7 @@ import pytest
 
 from conftest import PROJECT_ROOT
 from mjx_imitation import devices
+from mjx_imitation.config import TrainConfig
 from mjx_imitation.errors import ConfigError
 
 FAKE_DEVICES = 4
@@ -320,7 +321,7 @@ def test_bad_device_settings(bad):
 
 
 def test_chunk_size_depends_on_the_runs_only():
-    assert devices.CHUNKS == 8
+    assert devices.CHUNKS == 8 == TrainConfig().chunks  # the config's default is the module's
     assert [devices.chunk_size(r) for r in (1, 2, 5, 8, 9, 60)] == [1, 1, 1, 1, 2, 8]
     assert [devices.chunk_size(r, chunks=3) for r in (1, 3, 4, 7)] == [1, 1, 2, 3]
 
@@ -370,3 +371,17 @@ def test_distributed_bad_env_is_a_config_error():
     env = {"JAX_COORDINATOR_ADDRESS": "localhost:1", "JAX_NUM_PROCESSES": "two", "JAX_PROCESS_ID": "0"}
     with pytest.raises(ConfigError, match="JAX_NUM_PROCESSES: expected an integer, got 'two'"):
         devices.initialize_distributed(env)
+
+
+def test_chunks_is_a_config_key_the_program_follows():
+    """`chunks` reaches the ChunkProgram and keys the compiled programs (nothing is compiled here)."""
+    from mjx_imitation import config, rundir, train
+
+    programs = train.Programs()
+    got = {}
+    for chunks in (8, 1, 3):
+        setup = rundir.Setup.of(config.load(QUICK_YAML, [f"chunks={chunks}"]))
+        target = np.zeros((setup.spec.num_control_steps, 11, 3), np.float32)  # traced only when called
+        got[chunks] = programs.update(setup, target, 4).program.chunks
+    assert got == {8: 8, 1: 1, 3: 3} and len(programs) == 3
+    assert [devices.chunk_size(60, c) for c in (8, 1, 3)] == [8, 60, 20]

@@ -27,6 +27,7 @@ PROGRAMS = train.Programs()
     [
         ("learning.num_polices=3", "learning.num_polices: unknown key (known: num_policies"),
         ("learning.num_policies=1", "learning.num_policies: M must be >= 2, got 1"),
+        ("chunks=0", "chunks: must be >= 1, got 0"),
         ("learning.num_policies=many", "learning.num_policies: expected an integer, got 'many'"),
         ("sweep.w_s=[0.0, 1.5]", "sweep.w_s[1]: w_S must be a number in [0, 1], got 1.5"),
         ("learning.epsilon_deg=0", "learning.epsilon_deg: epsilon must be > 0, got 0.0"),
