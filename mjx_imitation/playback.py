@@ -8,7 +8,9 @@ file stem or given as a path to any via-point file.
 from __future__ import annotations
 
 import math
+import time
 from pathlib import Path
+from typing import Callable
 
 import jax
 import numpy as np
@@ -95,6 +97,7 @@ class Programs:
         self._models: dict = {}
         self._mjx: dict = {}
         self._rollouts: dict = {}
+        self._ran: set = set()  # (physics, spec, via-point shapes) whose rollout has compiled
 
     def model(self, physics: robot.PhysicsConfig):
         """The robot compiled with ``physics`` (an MjModel shared by this object: do not modify)."""
@@ -114,6 +117,23 @@ class Programs:
             self._rollouts[key] = jax.jit(lambda v: rollout.rollout(mx, statics, v, spec))
         return self._rollouts[key]
 
+    def run_rollout(self, physics: robot.PhysicsConfig, spec: rollout.RolloutSpec, viaset,
+                    progress: Callable[[str], None] | None = None):
+        """The MJX rollout of ``viaset`` (:meth:`jitted_rollout`). When it compiles (the first run
+        of this physics, rollout shape and via-point shapes), ``progress`` (if given) hears one
+        line before and one after the compilation, with its time."""
+        fn = self.jitted_rollout(physics, spec)
+        shapes = tuple((np.shape(a), np.asarray(a).dtype.str) for a in jax.tree_util.tree_leaves(viaset))
+        key = (physics, spec, jax.tree_util.tree_structure(viaset), shapes)
+        if key not in self._ran and progress is not None:
+            progress("compiling the MJX rollout (about a minute on CPU) ...")
+            t0 = time.perf_counter()
+            fn.lower(viaset).compile()  # cached: the call below runs it without compiling again
+            progress(f"compiled in {time.perf_counter() - t0:.1f} s")
+        traj = fn(viaset)
+        self._ran.add(key)
+        return traj
+
 
 def play(
     motion: str | Path,
@@ -123,11 +143,14 @@ def play(
     engine: str = "mjx",
     physics: robot.PhysicsConfig | None = None,
     programs: Programs | None = None,
+    progress: Callable[[str], None] | None = None,
 ) -> dict:
     """Play a motion once and summarise it (the ``play`` command's JSON).
 
     ``programs``: the models and compiled rollouts to reuse (:class:`Programs`), for a caller that
     plays several times; None makes them for this call.
+    ``progress``: told, in one line each, when the MJX rollout starts compiling and how long it
+    took (None: nothing is said; the mujoco engine compiles nothing).
 
     Returns a dict with ``motion, engine, sim_seconds, distance_m, heading_deg, fell, steps``
     (steps: walking steps taken before the end or the fall, None for motions that are not walks),
@@ -140,7 +163,7 @@ def play(
     sim_seconds = seconds if seconds is not None else default_seconds(viaset, steps)
     spec = rollout.RolloutSpec.from_seconds(sim_seconds, physics)
     if engine == "mjx":
-        traj = jax.device_get(programs.jitted_rollout(physics, spec)(viaset))
+        traj = jax.device_get(programs.run_rollout(physics, spec, viaset, progress))
         traj = {k: np.asarray(v) for k, v in traj._asdict().items()}
     elif engine == "mujoco":
         traj = rollout.play_mujoco(model, viaset, spec)

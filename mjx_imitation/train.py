@@ -5,9 +5,11 @@ walking cycle, tau_m and alpha_m), builds the batched update of :mod:`mjx_imitat
 and steps it: first the conventional baseline's fit (its runs only), then the learning phase for
 every run, then one more trial of the final via-points (``final`` in metrics.json), so what is
 checkpointed, exported and reported is what was measured. One jitted call per update, a
-``progress_fn`` callback after each, an orbax checkpoint every ``checkpoint_every`` updates
-(orbax writes into a temporary directory and renames it when complete, so a run killed at any
-moment leaves only restorable checkpoints), and metrics.json rewritten with every checkpoint.
+``progress_fn`` callback and a ``log`` line after each (with the ETA; before the first update of a
+phase, a line saying what compiles, and after it how long that took), an orbax checkpoint every
+``checkpoint_every`` updates (orbax writes into a temporary directory and renames it when
+complete, so a run killed at any moment leaves only restorable checkpoints), and metrics.json
+rewritten with every checkpoint.
 The run directory's files and their schema belong to :mod:`mjx_imitation.rundir`.
 
 Determinism: the PRNG key of every update is a pure function of (seed, run, phase, update index)
@@ -21,6 +23,7 @@ import contextlib
 import os
 import shutil
 import signal
+import sys
 import threading
 import time
 from pathlib import Path
@@ -203,6 +206,17 @@ def _default_progress(msg: str) -> None:
     print(msg, flush=True)
 
 
+# What a quiet launch still says (quiet_log): its warnings and where an interrupted run stopped.
+_ALWAYS_SHOWN = ("warning:", "interrupted at checkpoint")
+
+
+def quiet_log(msg: str) -> None:
+    """A ``log`` for :func:`train` that drops the progress lines and prints only warnings and the
+    interrupt notice, on stderr (``mjx-imitation train --quiet``)."""
+    if msg.startswith(_ALWAYS_SHOWN):
+        print(msg, file=sys.stderr, flush=True)
+
+
 def _plural(n: int, word: str) -> str:
     return f"{n} {word}" if n == 1 else f"{n} {word}s"
 
@@ -220,6 +234,35 @@ class _Loop:
         self.fit_params = self.fit_runs.fit_params(cfg)
         self.history = setup.history_updates()
         self.timing = {"first_update_s": {}, "update_s": [], "devices": devices.describe(placement)}
+        # This launch's update times after the first of each phase (which includes its compilation):
+        # what the ETAs are made of.
+        self.later_s: dict[str, list[float]] = {"fit": [], "learn": []}
+        self._compiles: dict[str, int] = {}  # compilations of a phase's program before its first update
+
+    def _phase_of(self, step: int) -> str:
+        return "fit" if step < self.setup.fit_updates else "learn"
+
+    def _program(self, name: str):
+        return self.fit_update if name == "fit" else self.update
+
+    def compile_notice(self, step: int) -> str | None:
+        """The line to show before update ``step`` when it will compile its phase's program (the
+        first update of the phase in this launch, its program not compiled yet), else None."""
+        name = self._phase_of(step)
+        if name in self.timing["first_update_s"]:
+            return None
+        compiled = _compilations(self._program(name))
+        self._compiles[name] = compiled
+        if compiled:  # already compiled by an earlier launch sharing the Programs
+            return None
+        setup, cfg = self.setup, self.setup.cfg
+        if name == "fit":
+            what, runs, trials = "the baseline's fit update", self.fit_runs.count, cfg.sweep.baseline_fit_policies + 1
+        else:
+            what, runs, trials = "the learning update", setup.runs.count, cfg.learning.num_policies + 1
+        hint = "0.5-3 min on CPU, " if jax.default_backend() == "cpu" else ""
+        return (f"compiling {what} ({_plural(runs, 'run')} x {_plural(trials, 'trial')} of "
+                f"{_plural(cfg.trial.walking_steps, 'step')}; {hint}once per launch) ...")
 
     def step(self, tree: dict, step: int) -> tuple[dict, dict]:
         """Update ``step`` (0-based, over fit then learning), written into a copy of ``tree``.
@@ -249,12 +292,47 @@ class _Loop:
             self._final_trial(new)
         dt = time.perf_counter() - t0
         name = "fit" if phase == sweep.FIT_PHASE else "learn"
-        if name not in self.timing["first_update_s"]:
+        first = name not in self.timing["first_update_s"]
+        if first:
             self.timing["first_update_s"][name] = dt
         else:
             self.timing["update_s"].append(dt)
+            self.later_s[name].append(dt)
         info = _progress_info(phase, u, F if phase == sweep.FIT_PHASE else U, dt, metrics, runs)
+        before = self._compiles.get(name)
+        info["compiled"] = bool(first and before is not None
+                                and _compilations(self._program(name)) > before)
+        info["phase_eta_s"], info["launch_eta_s"] = self._etas(name, u + 1)
         return new, info
+
+    def _etas(self, name: str, done: int) -> tuple[float | None, float | None]:
+        """Seconds left in the phase and in the launch after ``done`` updates of phase ``name``,
+        from the mean of this launch's updates after the first of each phase (which include no
+        compilation); None where nothing was measured yet. The final trial counts as one more
+        learning update (it runs the same program). The learning phase, not yet begun during the
+        fit, is estimated from the fit's seconds per trial and its compilation time (a rough guess:
+        the launch ETA of a fit line is marked '~')."""
+        cfg, F, U = self.setup.cfg, self.setup.fit_updates, self.setup.cfg.learning.num_updates
+
+        def learn_units(done_learning: int) -> int:  # learning updates left, plus the final trial
+            return U - done_learning + 1 if done_learning < U else 0
+
+        if name == "learn":
+            later = self.later_s["learn"]
+            if not later:
+                return None, None
+            left = learn_units(done) * float(np.mean(later))
+            return left, left
+        later = self.later_s["fit"]
+        if not later:
+            return None, None
+        mean = float(np.mean(later))
+        phase_left = (F - done) * mean
+        fit_trials = self.fit_runs.count * (cfg.sweep.baseline_fit_policies + 1)
+        learn_trials = self.setup.runs.count * (cfg.learning.num_policies + 1)
+        learn_update = mean * learn_trials / max(fit_trials, 1)
+        compile_s = 0.0 if _compilations(self.update) else max(self.timing["first_update_s"]["fit"] - mean, 0.0)
+        return phase_left, phase_left + learn_units(0) * learn_update + (compile_s if U else 0.0)
 
     def _final_trial(self, tree: dict) -> None:
         """The final via-points' own trial: the update program once more, its step discarded (the
@@ -285,8 +363,12 @@ def train(source=None, out_dir=None, *, overrides=(), resume: bool = False,
       overrides: ``["learning.num_policies=10", ...]`` or ``{"learning.num_policies": 10}``.
       resume: continue the run in out_dir from its latest checkpoint.
       progress_fn: called after every update with a dict (phase, update, of, evaluated_update,
-        seconds, groups -> means of the evaluated via-points' distance, falls, E_M, S_m).
-      log: where text progress goes.
+        seconds, groups -> means of the evaluated via-points' distance, falls, E_M, S_m;
+        compiled: whether this update compiled its phase's program; phase_eta_s, launch_eta_s:
+        seconds left, None until an update after the phase's first has been timed).
+      log: where text progress goes, one line per call: the header, a compile notice before the
+        first update of each phase and its time after it, one line per update (with the ETA),
+        the final trial (:func:`quiet_log`: only warnings; ``lambda m: None``: nothing).
       programs: a :class:`Programs` to share compiled updates between launches (default: new).
     The report is not written here: ``mjx-imitation train`` and ``report.write_report`` do it.
     """
@@ -345,8 +427,13 @@ def _run(setup: rundir.Setup, run_dir: rundir.RunDir, resuming: bool, placement,
 
     try:
         while step < total:
+            notice = loop.compile_notice(step)
+            if notice:
+                log(notice)
             new, info = loop.step(state_tree, step)
             state_tree, step = new, step + 1
+            if info["compiled"]:
+                log(_compiled_line(info))
             log(_progress_line(info))
             if progress_fn is not None:
                 progress_fn(info)
@@ -400,9 +487,45 @@ def _progress_info(phase, u, of, seconds, metrics, runs: sweep.Runs) -> dict:
             "evaluated_update": u, "seconds": seconds, "groups": _group_means(m, runs)}
 
 
+def _compilations(update) -> int:
+    """How many programs an update (sweep.make_update's) has compiled so far (0: none yet)."""
+    program = getattr(update, "program", None)
+    return len(program) if program is not None else 0
+
+
+def format_duration(seconds: float) -> str:
+    """``4.2 s``, ``42 s``, ``3m 15s``, ``1h 05m``: a duration as a progress line shows it."""
+    if seconds < 9.95:
+        return f"{max(seconds, 0.0):.1f} s"
+    s = int(round(seconds))
+    if s < 60:
+        return f"{s} s"
+    if s < 3600:
+        return f"{s // 60}m {s % 60:02d}s"
+    return f"{s // 3600}h {s % 3600 // 60:02d}m"
+
+
+def _eta_text(info: dict) -> str:
+    """``ETA 3m 15s`` (learning: the rest of the launch), ``ETA fit 12 s, launch ~3m 10s`` (the
+    baseline's fit: the launch's rest is a guess), or "" (nothing measured yet, or nothing left)."""
+    phase_s, launch_s = info.get("phase_eta_s"), info.get("launch_eta_s")
+    if launch_s is None or launch_s <= 0:
+        return ""
+    if info["phase"] == "learn":
+        return f"ETA {format_duration(launch_s)}"
+    fit = f"fit {format_duration(phase_s)}, " if phase_s else ""
+    return f"ETA {fit}launch ~{format_duration(launch_s)}"
+
+
+def _compiled_line(info: dict) -> str:
+    what = "the baseline's fit update" if info["phase"] == "fit" else "the learning update"
+    return f"compiled {what}: compile + update {info['update']} took {info['seconds']:.2f} s"
+
+
 def _progress_line(info: dict) -> str:
+    eta = _eta_text(info)
     head = (f"[{info['phase']} {info['update']:>3}/{info['of']}] {info['seconds']:6.2f} s"
-            f"  via-points of update {info['evaluated_update']}:")
+            + (f"  {eta}" if eta else "") + f"  via-points of update {info['evaluated_update']}:")
     parts = [f"{g}: D {v['distance_m']:.3f} S {v['similarity']:.3f} falls {v['cumulative_falls']:.0f}"
              for g, v in info["groups"].items()]
     if len(parts) > 4:

@@ -118,3 +118,27 @@ def test_package_data_lives_in_the_package():
     if (PROJECT_ROOT / "mjx_imitation") == pkg:
         assert (PROJECT_ROOT / "assets").resolve() == (pkg / "assets").resolve()
         assert (PROJECT_ROOT / "configs" / "quick.yaml").resolve() == (pkg / "configs" / "quick.yaml").resolve()
+
+
+@pytest.mark.parametrize("quiet", [False, True])
+def test_train_quiet_drops_the_progress_lines(tmp_path, monkeypatch, capsys, quiet):
+    from mjx_imitation import train
+
+    def fake_train(source, out, *, overrides=(), resume=False, log=train._default_progress, **kw):
+        log("compiling the learning update (2 runs x 4 trials of 1 step; once per launch) ...")
+        log("[learn   2/3]   1.00 s  ETA 2 s  via-points of update 1:  w_S=0.0: D 0.010 S 0.500 falls 0")
+        log("warning: something to know")
+        return {}
+
+    monkeypatch.setattr(train, "train", fake_train)
+    out = tmp_path / "run"
+    argv = ["train", "quick", "--out", str(out), "--no-report"] + (["--quiet"] if quiet else [])
+    assert cli.main(argv) == 0
+    captured = capsys.readouterr()
+    assert captured.out.endswith(f"run directory: {out} (metrics.json, checkpoints/)\n")
+    if quiet:
+        assert captured.out == f"run directory: {out} (metrics.json, checkpoints/)\n"
+        assert captured.err == "warning: something to know\n"  # warnings (and errors) still shown
+    else:
+        assert "compiling the learning update" in captured.out and "ETA 2 s" in captured.out
+        assert "warning: something to know" in captured.out

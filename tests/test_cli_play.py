@@ -80,3 +80,29 @@ def test_bench_reports_all_three_throughputs():
         assert key in result
     assert result["batch"] == 2
     assert result["mjx_step_sps"] > 0 and result["playback_sps"] > 0 and result["mujoco_c_sps"] > 0
+
+
+def test_play_quiet_says_nothing_on_stderr():
+    proc = _run("play", "walk", "--engine", "mujoco", "--steps", "1", "--quiet")
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stderr == ""
+    assert json.loads(proc.stdout)["engine"] == "mujoco"
+
+
+def test_mjx_rollout_compile_notice_once(monkeypatch):
+    import jax
+    import jax.numpy as jnp
+
+    from mjx_imitation import playback
+
+    programs = playback.Programs()
+    monkeypatch.setattr(programs, "jitted_rollout", lambda physics, spec: jax.jit(lambda v: {"x": v["a"] * 2}))
+    heard = []
+    out = programs.run_rollout("physics", "spec", {"a": jnp.ones(3)}, heard.append)
+    assert out["x"].tolist() == [2.0, 2.0, 2.0]
+    assert heard[0] == "compiling the MJX rollout (about a minute on CPU) ..."
+    assert len(heard) == 2 and heard[1].startswith("compiled in ") and heard[1].endswith(" s")
+    programs.run_rollout("physics", "spec", {"a": jnp.zeros(3)}, heard.append)  # compiled: silent
+    assert len(heard) == 2
+    programs.run_rollout("physics", "spec", {"a": jnp.zeros(4)}, heard.append)  # another shape compiles
+    assert len(heard) == 4

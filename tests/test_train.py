@@ -6,6 +6,7 @@ again by ``play`` and must give what the run's ``final`` trial states (measured 
 """
 
 import json
+import re
 
 import numpy as np
 import pytest
@@ -67,11 +68,80 @@ def test_overrides_parse_yaml_values():
     assert cfg2.learning.eta_deg == 0.25
 
 
+LOGS: dict[str, list[str]] = {}  # what each module-scoped launch logged
+
+
 @pytest.fixture(scope="module")
 def uninterrupted(tmp_path_factory):
     out = tmp_path_factory.mktemp("train") / "a"
-    metrics = train.train(QUICK, out, overrides=TINY, programs=PROGRAMS, log=lambda m: None)
+    LOGS["uninterrupted"] = lines = []
+    metrics = train.train(QUICK, out, overrides=TINY, programs=PROGRAMS, log=lines.append)
     return out, metrics
+
+
+def test_log_says_what_compiles_and_when_it_ends(uninterrupted):
+    lines = LOGS["uninterrupted"]
+    compiling = [i for i, line in enumerate(lines) if line.startswith("compiling ")]
+    assert len(compiling) == 1, lines  # no baseline: the learning update only
+    assert lines[compiling[0]].startswith(
+        "compiling the learning update (2 runs x 4 trials of 1 step; 0.5-3 min on CPU, once per launch) ...")
+    learn = [i for i, line in enumerate(lines) if line.startswith("[learn")]
+    assert [lines[i][:12] for i in learn] == ["[learn   1/3", "[learn   2/3", "[learn   3/3"]
+    assert compiling[0] < learn[0]
+    assert re.fullmatch(r"compiled the learning update: compile \+ update 1 took \d+\.\d\d s",
+                        lines[learn[0] - 1])
+    # The ETA comes from the updates after the first (no compilation in them): none on update 1,
+    # the rest (one update and the final trial) after update 2, nothing left after update 3.
+    assert "ETA" not in lines[learn[0]] and "ETA" not in lines[learn[2]]
+    assert re.match(r"\[learn   2/3\] +\d+\.\d\d s  ETA \d+(\.\d)? s  via-points of update 1:  w_S=0\.0: D ",
+                    lines[learn[1]]), lines[learn[1]]
+    assert lines[-1].startswith("[final] via-points of update 3:")
+    assert not any("\r" in line for line in lines)  # lines for a log, never an in-place bar
+
+
+def test_progress_line_and_eta_format():
+    assert [train.format_duration(s) for s in (0, 4.24, 9.96, 42.4, 59.6, 195, 3600 + 5 * 60 + 7)] == [
+        "0.0 s", "4.2 s", "10 s", "42 s", "1m 00s", "3m 15s", "1h 05m"]
+    groups = {"w_S=0.6": {"distance_m": 0.1234, "similarity": 0.5, "cumulative_falls": 2.0}}
+    info = {"phase": "learn", "update": 3, "of": 12, "evaluated_update": 2, "seconds": 21.7,
+            "groups": groups, "phase_eta_s": 195.0, "launch_eta_s": 195.0}
+    assert train._progress_line(info) == (
+        "[learn   3/12]  21.70 s  ETA 3m 15s  via-points of update 2:  w_S=0.6: D 0.123 S 0.500 falls 2")
+    fit = dict(info, phase="fit", update=1, of=4, phase_eta_s=None, launch_eta_s=None)
+    assert train._progress_line(fit).startswith("[fit   1/4]  21.70 s  via-points of update 2:")
+    fit.update(update=2, phase_eta_s=43.4, launch_eta_s=400.0)
+    assert "  ETA fit 43 s, launch ~6m 40s  via-points" in train._progress_line(fit)
+    fit.update(update=4, phase_eta_s=0.0)
+    assert "  ETA launch ~6m 40s  via-points" in train._progress_line(fit)
+    done = dict(info, update=12, phase_eta_s=0.0, launch_eta_s=0.0)
+    assert "ETA" not in train._progress_line(done)
+
+
+def test_fit_eta_counts_the_learning_phase_still_to_come():
+    class Update:  # an update of sweep.make_update's shape: .program counts its compilations
+        program = []
+
+    setup = rundir.Setup.of(config.load(QUICK))  # 8 runs x 16 trials; fit: 2 runs x 17, 2 updates
+    loop = train._Loop(setup, None, None, Update(), Update(), None)
+    assert loop.compile_notice(0).startswith("compiling the baseline's fit update (2 runs x 17 trials of 4 steps")
+    assert loop._etas("fit", 1) == (None, None)
+    loop.timing["first_update_s"]["fit"] = 40.0  # compile + update
+    loop.later_s["fit"] = [2.0]
+    assert loop.compile_notice(1) is None  # the phase's first update is done
+    phase, launch = loop._etas("fit", 1)
+    per_learning_update = 2.0 * (8 * 16) / (2 * 17)
+    assert phase == 2.0 and launch == pytest.approx(2.0 + 38.0 + 7 * per_learning_update)  # 6 + final
+    loop.later_s["learn"] = [3.0, 5.0]
+    assert loop._etas("learn", 4) == (12.0, 12.0)  # updates 5, 6 and the final trial
+    assert loop._etas("learn", 6) == (0.0, 0.0)
+
+
+def test_quiet_log_keeps_only_warnings(capsys):
+    for msg in ("training: 2 runs", "[learn   1/3]   1.00 s  via-points of update 0:", "compiling the x ...",
+                "warning: checkpoints/4: corrupt", "interrupted at checkpoint 2 of 3; saved"):
+        train.quiet_log(msg)
+    out, err = capsys.readouterr()
+    assert out == "" and err == "warning: checkpoints/4: corrupt\ninterrupted at checkpoint 2 of 3; saved\n"
 
 
 def test_tiny_sweep_writes_its_run_directory(uninterrupted):
@@ -106,7 +176,9 @@ def test_same_seed_same_result_and_resume_after_a_kill(uninterrupted, tmp_path):
         train.train(QUICK, out, overrides=TINY, programs=PROGRAMS, log=lambda m: None)
     with pytest.raises(ConfigError, match=r"config differs from the stored one at: learning.eta_deg"):
         train.train(QUICK, out, overrides=TINY + ["learning.eta_deg=9"], resume=True, programs=PROGRAMS, log=lambda m: None)
-    resumed = train.train(QUICK, out, overrides=TINY, resume=True, programs=PROGRAMS, log=lambda m: None)
+    lines = []
+    resumed = train.train(QUICK, out, overrides=TINY, resume=True, programs=PROGRAMS, log=lines.append)
+    assert not any(line.startswith(("compiling", "compiled")) for line in lines), lines  # shared Programs
     for field in reference["per_run"]:
         np.testing.assert_array_equal(np.asarray(resumed["per_run"][field]),
                                       np.asarray(reference["per_run"][field]), err_msg=field)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import sys
+
 from mjx_imitation.cli._common import add_physics_args, check_output_file, physics_from_args, write_json
 from mjx_imitation.errors import UsageError
 
@@ -14,7 +16,8 @@ def add_parser(subparsers):
         help="play a repertoire motion or a via-point file on the simulated robot",
         description="Play a motion (stand, walk, bow, wave_right, wave_left, or a via-point file) "
         "from its first via-point's pose and report what the robot did as JSON: motion, engine, "
-        "sim_seconds, distance_m, heading_deg, fell, steps (walking steps taken; null if not a walk).",
+        "sim_seconds, distance_m, heading_deg, fell, steps (walking steps taken; null if not a walk). "
+        "The MJX engine compiles its rollout first (about a minute on CPU) and says so on stderr.",
     )
     p.add_argument("motion", help="repertoire motion name or path to a .yaml/.json via-point file")
     p.add_argument("--steps", type=int, help="walking steps to play (walks; default 10)")
@@ -22,6 +25,8 @@ def add_parser(subparsers):
     p.add_argument("--engine", choices=("mjx", "mujoco"), default="mjx",
                    help="mjx (JAX, jitted; default) or mujoco (MuJoCo C, mj_step)")
     p.add_argument("--json", metavar="OUT", help="also write the JSON to this file")
+    p.add_argument("--quiet", action="store_true",
+                   help="no progress lines on stderr (the MJX engine's compile notice)")
     add_physics_args(p)
     p.set_defaults(func=run)
     return p
@@ -44,6 +49,7 @@ def run(args) -> int:
         seconds=args.seconds,
         engine=args.engine,
         physics=physics_from_args(args),
+        progress=None if args.quiet else (lambda msg: print(msg, file=sys.stderr, flush=True)),
     )
     write_json(result, args.json)
     return 0

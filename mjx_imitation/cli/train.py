@@ -36,6 +36,9 @@ def add_parser(subparsers):
     p.add_argument("--resume", action="store_true", help="continue the run in DIR from its last checkpoint")
     p.add_argument("--devices", metavar="N|all", help="devices to shard the sweep over (default 1)")
     p.add_argument("--no-report", action="store_true", help="do not draw the report at the end")
+    p.add_argument("--quiet", action="store_true",
+                   help="no progress lines (compile notices, updates, ETA); warnings and errors "
+                   "still go to stderr")
     p.set_defaults(func=run)
     return p
 
@@ -50,9 +53,10 @@ def run(args) -> int:
     if devices is not None:
         overrides.append(f"devices={devices}")
     check_output_dir(args.out, "--out")
+    quiet = {"log": train.quiet_log} if args.quiet else {}  # progress on stdout unless --quiet
     try:
         with output_errors(args.out):
-            train.train(config_source(args.config), args.out, overrides=overrides, resume=args.resume)
+            train.train(config_source(args.config), args.out, overrides=overrides, resume=args.resume, **quiet)
     except train.Terminated:
         print("terminated (SIGTERM)", file=sys.stderr)  # train's log said what it saved
         return 143  # 128 + SIGTERM, as a shell reports it
