@@ -25,14 +25,14 @@ trials of each update, given per trial (falls / trials).
 Group values are mean ± sample standard deviation over the runs; curve bands are ±1 standard
 deviation over runs, clipped to the quantity's valid range (S <= 1, falls per trial in [0, 1]);
 the summary figure's intervals are 95 % Student-t intervals. The statistics are scipy.stats
-(Spearman's rho, Welch's t-test, t quantiles). Matplotlib is imported inside the drawing
-functions (Agg canvas, no pyplot state).
+(Spearman's rho, Welch's t-test, t quantiles), in :mod:`mjx_imitation.report_stats`; the figures
+are drawn by :mod:`mjx_imitation.report_figures`, which imports matplotlib inside the drawing
+functions (Agg canvas, no pyplot state). This module re-exports their public names.
 """
 
 from __future__ import annotations
 
 import math
-import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, NamedTuple
@@ -40,10 +40,15 @@ from typing import Callable, NamedTuple
 import numpy as np
 
 from mjx_imitation import rundir
+from mjx_imitation.report_figures import (curve_figure, draw_figures, learning_figure,
+                                          summary_figure)
+from mjx_imitation.report_stats import (_finite, _mean_std, _nanmean, _spearman_lower, band,
+                                        t_interval, welch)
 
 __all__ = ["Curve", "CURVES", "FIGURES", "Claim", "Group", "Analysis", "curve", "band",
            "t_interval", "welch", "best_of", "best_runs", "analyse", "robustness_of",
-           "draw_figures", "render_markdown", "write_report"]
+           "curve_figure", "summary_figure", "learning_figure", "draw_figures", "render_markdown",
+           "write_report"]
 
 
 class Curve(NamedTuple):
@@ -87,79 +92,6 @@ SUPPORTED, NOT_SUPPORTED = "supported", "not supported"
 
 def _inconclusive(why: str) -> str:
     return f"inconclusive ({why})"
-
-
-# ---------------------------------------------------------------------------------------------
-# statistics (scipy.stats)
-
-
-def _finite(values) -> np.ndarray:
-    v = np.asarray(values, float).ravel()
-    return v[np.isfinite(v)]
-
-
-def _nanmean(a, axis=None):
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)
-        return np.nanmean(a, axis=axis)
-
-
-def _mean_std(values) -> tuple[float, float, int]:
-    """(mean, sample std (ddof 1; NaN for one value), count) over the finite values."""
-    v = _finite(values)
-    if v.size == 0:
-        return math.nan, math.nan, 0
-    return float(v.mean()), float(v.std(ddof=1)) if v.size > 1 else math.nan, int(v.size)
-
-
-def t_interval(values, confidence: float = 0.95) -> tuple[float, float, int]:
-    """(mean, half-width of the Student-t confidence interval of the mean, count) over the finite
-    values; the half-width is NaN with fewer than 2 values."""
-    from scipy import stats
-
-    m, s, n = _mean_std(values)
-    if n < 2:
-        return m, math.nan, n
-    return m, float(stats.t.ppf(0.5 + confidence / 2, n - 1) * s / math.sqrt(n)), n
-
-
-def welch(a, b) -> float:
-    """Welch's two-sided t-test p-value of two samples' means (NaN: fewer than 2 finite values in
-    either, or both constant)."""
-    from scipy import stats
-
-    a, b = _finite(a), _finite(b)
-    if a.size < 2 or b.size < 2 or (np.ptp(a) == 0 and np.ptp(b) == 0):
-        return math.nan
-    return float(stats.ttest_ind(a, b, equal_var=False).pvalue)
-
-
-def _spearman_lower(x, y) -> tuple[float, float]:
-    """Spearman's rho and its one-sided p-value for rho < 0 (NaN when either is constant)."""
-    from scipy import stats
-
-    x, y = np.asarray(x, float), np.asarray(y, float)
-    if len(x) < 3 or np.ptp(x) == 0 or np.ptp(y) == 0:
-        return math.nan, math.nan
-    res = stats.spearmanr(x, y, alternative="less")
-    return float(res.statistic), float(res.pvalue)
-
-
-def band(values, lower: float | None = None, upper: float | None = None):
-    """(mean, lo, hi), each [n], of values [runs, n]: the mean over runs ± one sample standard
-    deviation, clipped to [lower, upper] (None: open). NaNs are left out; one run: lo = hi = mean."""
-    v = np.asarray(values, float)
-    m = _nanmean(v, axis=0)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)
-        s = np.nanstd(v, axis=0, ddof=1) if v.shape[0] > 1 else np.zeros_like(m)
-    s = np.where(np.isfinite(s), s, 0.0)
-    lo, hi = m - s, m + s
-    if lower is not None:
-        lo, hi, m = np.maximum(lo, lower), np.maximum(hi, lower), np.maximum(m, lower)
-    if upper is not None:
-        lo, hi, m = np.minimum(lo, upper), np.minimum(hi, upper), np.minimum(m, upper)
-    return m, lo, hi
 
 
 # ---------------------------------------------------------------------------------------------
@@ -1016,218 +948,6 @@ def _robustness_lines(a: Analysis) -> list[str]:
     return lines + _md_table(["group", "run (seed)", "final D (m)", "final E_M (m)", "grid falls"],
                              [[x["group"], f"{x['run']} ({x['seed']})", _f(x["distance_m"]),
                                _f(x["e_m"]), _f(x["fall_fraction"], 3)] for x in r["rows"]])
-
-
-# ---------------------------------------------------------------------------------------------
-# figures
-
-
-_ROLE_COLOUR = {"proposed": "tab:blue", "control": "tab:orange", "baseline": "black"}
-
-
-def _panels(a: Analysis) -> list[tuple[Group, Group | None]]:
-    """One panel per w_S with its control, then the controls without a w_S group, the baseline."""
-    panels = [(g, a.weight(g.w_s, "control")) for g in a.proposed]
-    shown = {id(c) for _, c in panels if c is not None}
-    panels += [(c, None) for c in a.controls if id(c) not in shown]
-    if a.baseline is not None:
-        panels.append((a.baseline, None))
-    return panels
-
-
-def _grid(fig, n: int, sharey: bool = True):
-    ncols = min(4, max(n, 1))
-    nrows = math.ceil(max(n, 1) / ncols)
-    axes = fig.subplots(nrows, ncols, sharex=True, sharey=sharey, squeeze=False)
-    flat = list(axes.flat)
-    for k, ax in enumerate(flat[n:], start=n):
-        ax.set_visible(False)
-        if k - ncols >= 0:  # the panel above keeps its x tick labels
-            flat[k - ncols].xaxis.set_tick_params(labelbottom=True)
-    return flat[:max(n, 1)]
-
-
-def _draw_group(ax, a: Analysis, c: Curve, g: Group, x, values) -> None:
-    from matplotlib.ticker import MaxNLocator
-
-    idx = np.asarray(g.rows, int)
-    m, lo, hi = band(values[idx], c.lower, c.upper)
-    colour = _ROLE_COLOUR[g.kind]
-    ls = "--" if g.control else "-"
-    ax.plot(x, m, color=colour, ls=ls, lw=1.6, marker="o" if len(x) <= 4 else None, ms=3)
-    if len(idx) > 1:
-        ax.fill_between(x, lo, hi, color=colour, alpha=0.18, lw=0)
-    if c.key != "falls_per_trial" and a.finished and len(x):
-        ax.plot(x[-1:], m[-1:], color=colour, marker="D", ms=5, ls="none")
-    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
-
-
-def curve_figure(a: Analysis, c: Curve):
-    """One of Figs. 11-14 as small multiples: a panel per w_S (with its control), the baseline."""
-    from matplotlib.figure import Figure
-    from matplotlib.lines import Line2D
-    from matplotlib.patches import Patch
-
-    panels = _panels(a)
-    ncols = min(4, max(len(panels), 1))
-    nrows = math.ceil(max(len(panels), 1) / ncols)
-    fig = Figure(figsize=(max(3.1 * ncols + 0.6, 7.0), 2.3 * nrows + 1.5), layout="constrained")
-    axes = _grid(fig, len(panels))
-    x, values = a.curve(c.key)
-    ylabel = c.ylabel if c.key != "similarity" else f"S_m ({_kind_label(a.similarity_kind)}; dimensionless)"
-    for ax, (g, ctl) in zip(axes, panels):
-        if not len(x):
-            ax.text(0.5, 0.5, "no learning update completed yet", ha="center", va="center",
-                    transform=ax.transAxes, fontsize=8)
-        else:
-            _draw_group(ax, a, c, g, x, values)
-            if ctl is not None:
-                _draw_group(ax, a, c, ctl, x, values)
-        ax.set_title(g.label + ("  vs  its control" if ctl is not None else ""), fontsize=9)
-        ax.grid(alpha=0.3)
-        ax.tick_params(labelsize=8)
-    if c.key == "falls_per_trial":
-        axes[0].set_ylim(bottom=0.0)
-    xlabel = "learning update u" + ("" if c.key == "falls_per_trial" or not a.finished else
-                                    f"\n(u = {a.num_updates}: the final via-points)")
-    for col in range(ncols):  # under the lowest panel of each column
-        axes[max(k for k in range(len(axes)) if k % ncols == col)].set_xlabel(xlabel, fontsize=8)
-    fig.supylabel(ylabel, fontsize=9)
-    handles = [Line2D([], [], color=_ROLE_COLOUR["proposed"], label="w_S group, mean over runs"),
-               Patch(color=_ROLE_COLOUR["proposed"], alpha=0.18, label="±1 std over runs (clipped)")]
-    if a.controls:
-        handles.append(Line2D([], [], color=_ROLE_COLOUR["control"], ls="--",
-                              label="fall-penalty control"))
-    if a.baseline is not None:
-        handles.append(Line2D([], [], color=_ROLE_COLOUR["baseline"], label="baseline"))
-    if c.key != "falls_per_trial" and a.finished:
-        handles.append(Line2D([], [], color="grey", marker="D", ls="none", label="final trial"))
-    fig.suptitle(c.title, fontsize=10)
-    fig.legend(handles=handles, loc="outside lower center", ncol=min(len(handles), 3 if ncols < 3 else 5),
-               fontsize=8, frameon=False)
-    if len(x):
-        axes[0].set_xlim(-0.02 * max(x[-1], 1), x[-1] + 0.02 * max(x[-1], 1))
-    return fig
-
-
-_SUMMARY = (("distance", "final distance D (m)", None, None),
-            ("falls_per_trial", "falls per perturbed trial\nduring learning", 0.0, 1.0),
-            ("similarity", "final S_m", None, 1.0))
-
-
-def summary_figure(a: Analysis):
-    """End-of-learning distance, falls per trial and S_m against w_S (95 % t-intervals over runs)."""
-    from matplotlib.figure import Figure
-
-    fig = Figure(figsize=(12, 3.9), layout="constrained")
-    axes = fig.subplots(1, 3)
-    ws = [g.w_s for g in a.proposed + a.controls if math.isfinite(g.w_s)] or [0.0, 1.0]
-    span = max(max(ws) - min(ws), 0.5)
-    x_base = max(ws) + 0.18 * span
-    offset = 0.012 * span
-
-    def series(ax, groups, xs, name, lo, hi, **style):
-        pts = [(x, *t_interval(g.values(name))) for g, x in zip(groups, xs)]
-        pts = [p for p in pts if math.isfinite(p[1])]
-        if not pts:
-            return
-        x = np.array([p[0] for p in pts])
-        m = np.array([p[1] for p in pts])
-        h = np.nan_to_num(np.array([p[2] for p in pts]), nan=0.0)
-        top = np.minimum(m + h, hi) if hi is not None else m + h
-        bot = np.maximum(m - h, lo) if lo is not None else m - h
-        ax.errorbar(x, m, yerr=[m - bot, top - m], capsize=3, lw=1.3, ms=5, **style)
-
-    for ax, (name, ylabel, lo, hi) in zip(axes, _SUMMARY):
-        series(ax, a.proposed, [g.w_s for g in a.proposed], name, lo, hi,
-               color=_ROLE_COLOUR["proposed"], marker="o", label="proposed (w_S)")
-        if a.controls:
-            series(ax, a.controls, [g.w_s + offset for g in a.controls], name, lo, hi,
-                   color=_ROLE_COLOUR["control"], marker="s", ls="--",
-                   label="fall-penalty control of w_S")
-        if a.baseline is not None:
-            series(ax, [a.baseline], [x_base], name, lo, hi, color=_ROLE_COLOUR["baseline"],
-                   marker="^", ls="none", label="conventional baseline")
-        ticks = sorted({round(g.w_s, 6) for g in a.proposed})
-        step = max(1, math.ceil(len(ticks) / 6))
-        shown = ticks[::step] + ([ticks[-1]] if ticks and ticks[-1] not in ticks[::step] else [])
-        ax.set_xticks(shown + ([x_base] if a.baseline is not None else []),
-                      [f"{t:g}" for t in shown] + (["baseline"] if a.baseline is not None else []))
-        ax.set_xlabel("w_S (similarity weight, dimensionless)", fontsize=9)
-        ax.set_ylabel(ylabel if name != "similarity"
-                      else f"final S_m ({_kind_label(a.similarity_kind)}; dimensionless)", fontsize=9)
-        ax.grid(alpha=0.3)
-        ax.tick_params(labelsize=8)
-        if name == "falls_per_trial":
-            ax.set_ylim(bottom=0.0)
-        ax.set_xlim(min(ws) - 0.06 * span, (x_base if a.baseline is not None else max(ws)) + 0.06 * span)
-    if axes[0].get_legend_handles_labels()[0]:
-        axes[0].legend(fontsize=8, loc="best")
-    fig.suptitle(f"End of learning: the final via-points' trial (learning update {a.num_updates}) "
-                 "and the falls during learning; mean over runs, 95 % t-interval (clipped to the "
-                 "valid range)", fontsize=10)
-    return fig
-
-
-def learning_figure(a: Analysis):
-    """The learning signal per update and group, as heatmaps (rows: groups, columns: updates)."""
-    from matplotlib import colormaps
-    from matplotlib.figure import Figure
-    from matplotlib.ticker import MaxNLocator
-
-    kind = a.similarity_kind
-    P = max(a.num_parameters, 1)
-    quantities = (
-        ("parameters moved by the step\n(fraction of P)",
-         lambda: (a.rows("moved_up") + a.rows("moved_down")) / P, None, None, "viridis"),
-        ("SE of A+ - A-\n(E_L units, mean over parameters)", lambda: a.rows("diff_se"), None, None, "magma"),
-        ("fall fraction of the\nperturbed trials", lambda: a.rows("trials_fall_fraction"), 0.0, None, "Reds"),
-        (f"S of the non-fallen perturbed trials\n({_kind_label(kind)}, used; dimensionless)",
-         lambda: a.rows(f"trials_{kind}_upright"), None, None, "cividis"),
-    )
-    groups = a.groups
-    fig = Figure(figsize=(12, 1.5 + 0.28 * len(groups) * 2 + 1.2), layout="constrained")
-    axes = fig.subplots(2, 2, sharex=True, sharey=True)
-    for ax, (title, get, vmin, vmax, cmap_name) in zip(axes.flat, quantities):
-        values = get()
-        k = values.shape[1]
-        img = np.full((len(groups), max(k, 1)), np.nan)
-        for i, g in enumerate(groups):
-            if k:
-                img[i] = _nanmean(values[np.asarray(g.rows, int)], axis=0)
-        cmap = colormaps[cmap_name].with_extremes(bad="lightgrey")
-        finite = img[np.isfinite(img)]
-        lo = vmin if vmin is not None else (float(finite.min()) if finite.size else 0.0)
-        hi = vmax if vmax is not None else (float(finite.max()) if finite.size else 1.0)
-        if hi <= lo:  # a constant: any small range shows it
-            hi = lo + max(0.01, 0.01 * abs(lo))
-        im = ax.imshow(np.ma.masked_invalid(img), aspect="auto", interpolation="nearest", cmap=cmap,
-                       vmin=lo, vmax=hi, extent=(-0.5, max(k, 1) - 0.5, len(groups) - 0.5, -0.5))
-        cb = fig.colorbar(im, ax=ax, shrink=0.9)
-        cb.ax.tick_params(labelsize=7)
-        ax.set_title(title, fontsize=9)
-        ax.set_yticks(range(len(groups)), [g.label for g in groups], fontsize=7)
-        ax.tick_params(axis="x", labelsize=8)
-        ax.xaxis.set_major_locator(MaxNLocator(integer=True))
-    for ax in axes[1]:
-        ax.set_xlabel("learning update u (its perturbed trials and step)", fontsize=9)
-    fig.suptitle("Learning you can see: what each update's step did (mean over the runs of a "
-                 "group; grey: no value)", fontsize=10)
-    return fig
-
-
-def _save(fig, path: Path) -> Path:
-    fig.savefig(path, dpi=110)
-    return path
-
-
-def draw_figures(a: Analysis, out_dir) -> dict[str, Path]:
-    """Write every PNG of the report into out_dir; returns {figure key: path}."""
-    out = Path(out_dir)
-    paths = {c.key: _save(curve_figure(a, c), out / c.figure) for c in CURVES}
-    paths["summary"] = _save(summary_figure(a), out / SUMMARY_FIGURE)
-    paths["learning"] = _save(learning_figure(a), out / LEARNING_FIGURE)
-    return paths
 
 
 # ---------------------------------------------------------------------------------------------
