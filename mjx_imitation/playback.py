@@ -128,7 +128,7 @@ class Programs:
         if key not in self._ran and progress is not None:
             progress("compiling the MJX rollout (about a minute on CPU) ...")
             t0 = time.perf_counter()
-            fn.lower(viaset).compile()  # cached: the call below runs it without compiling again
+            fn = fn.lower(viaset).compile()  # run what was compiled and timed: no second compile
             progress(f"compiled in {time.perf_counter() - t0:.1f} s")
         traj = fn(viaset)
         self._ran.add(key)

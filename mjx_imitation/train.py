@@ -291,7 +291,7 @@ class _Loop:
         if step + 1 == F + U:
             self._final_trial(new)
         dt = time.perf_counter() - t0
-        name = "fit" if phase == sweep.FIT_PHASE else "learn"
+        name = self._phase_of(step)
         first = name not in self.timing["first_update_s"]
         if first:
             self.timing["first_update_s"][name] = dt
