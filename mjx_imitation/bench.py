@@ -21,18 +21,22 @@ import numpy as np
 from mjx_imitation._mjx import mjx
 
 from mjx_imitation import playback, resources, robot, rollout, viapoints, xla_cpu
+from mjx_imitation.progress import format_duration
 
 
-def _time(fn, *args, repeats: int = 2):
+def _time(fn, *args, repeats: int = 2) -> tuple[float, float]:
+    """(seconds of the first call, which compiles; best seconds of ``repeats`` calls after it)."""
+    t0 = time.perf_counter()
     out = fn(*args)
     jax.block_until_ready(out)
+    first = time.perf_counter() - t0
     best = float("inf")
     for _ in range(repeats):
         t0 = time.perf_counter()
         out = fn(*args)
         jax.block_until_ready(out)
         best = min(best, time.perf_counter() - t0)
-    return best
+    return first, best
 
 
 def run(batch: int = 128, seconds: float = 1.0, physics: robot.PhysicsConfig | None = None,
@@ -67,10 +71,16 @@ def run(batch: int = 128, seconds: float = 1.0, physics: robot.PhysicsConfig | N
     physics_steps = spec.physics_steps
 
     progress(f"bench: batch {batch}, {seconds} s simulated = {physics_steps} physics steps each")
+    progress("  playback: compiling the batched rollout, then timing it (3 calls) ...")
     play_fn = jax.jit(lambda v: rollout.batched_rollout(mx, statics, v, spec).distance[:, -1])
-    t_play = _time(play_fn, viasets)
+    started = time.perf_counter()
+    first_play, t_play = _time(play_fn, viasets)
+    playback_total = time.perf_counter() - started
     playback_sps = batch * physics_steps / t_play
-    progress(f"  playback: {t_play:.3f} s -> {playback_sps:,.0f} steps/s")
+    progress(f"  playback: {t_play:.3f} s -> {playback_sps:,.0f} steps/s "
+             f"(compile + first call {format_duration(first_play)})")
+    # plain mjx.step compiles and runs about as long as the playback (a guess, marked ~)
+    progress(f"  mjx.step: compiling and timing, ETA ~{format_duration(playback_total)} ...")
 
     start, commands = jax.jit(jax.vmap(lambda v: rollout.commands_for(v, spec)))(viasets)
     data0 = jax.jit(jax.vmap(lambda q: rollout.initial_data(mx, statics, q)))(start)
@@ -82,12 +92,14 @@ def run(batch: int = 128, seconds: float = 1.0, physics: robot.PhysicsConfig | N
         d, _ = jax.lax.scan(body, d, None, length=physics_steps)
         return d.qpos[:, 0]
 
-    t_plain = _time(jax.jit(plain), data0)
+    first_plain, t_plain = _time(jax.jit(plain), data0)
     mjx_step_sps = batch * physics_steps / t_plain
-    progress(f"  mjx.step: {t_plain:.3f} s -> {mjx_step_sps:,.0f} steps/s")
+    progress(f"  mjx.step: {t_plain:.3f} s -> {mjx_step_sps:,.0f} steps/s "
+             f"(compile + first call {format_duration(first_plain)})")
 
     mujoco_c_sps = None
     if mujoco_c:
+        progress(f"  mujoco C rollout: {batch} rollouts twice on {os.cpu_count()} threads ...")
         mujoco_c_sps = _bench_mujoco_c(model, np.asarray(start), np.asarray(commands), spec)
         progress(f"  mujoco C rollout ({os.cpu_count()} threads): {mujoco_c_sps:,.0f} steps/s")
     return {

@@ -38,6 +38,7 @@ from mjx_imitation import demonstration as demo_lib
 from mjx_imitation import devices, resources, rollout, rundir, sweep
 from mjx_imitation._mjx import mjx
 from mjx_imitation.errors import ConfigError, OutputError
+from mjx_imitation.progress import format_duration
 
 
 class Programs:
@@ -491,18 +492,6 @@ def _compilations(update) -> int:
     """How many programs an update (sweep.make_update's) has compiled so far (0: none yet)."""
     program = getattr(update, "program", None)
     return len(program) if program is not None else 0
-
-
-def format_duration(seconds: float) -> str:
-    """``4.2 s``, ``42 s``, ``3m 15s``, ``1h 05m``: a duration as a progress line shows it."""
-    if seconds < 9.95:
-        return f"{max(seconds, 0.0):.1f} s"
-    s = int(round(seconds))
-    if s < 60:
-        return f"{s} s"
-    if s < 3600:
-        return f"{s // 60}m {s % 60:02d}s"
-    return f"{s // 3600}h {s % 3600 // 60:02d}m"
 
 
 def _eta_text(info: dict) -> str:

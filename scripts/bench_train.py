@@ -116,7 +116,7 @@ def main() -> int:
         d, _ = jax.lax.scan(body, d, None, length=spec.physics_steps)
         return d.qpos[:, 0]
 
-    plain_s = bench._time(jax.jit(plain), data0, repeats=1)
+    _, plain_s = bench._time(jax.jit(plain), data0, repeats=1)
     mjx_step_sps = steps_per_update / plain_s
     print(f"plain mjx.step at batch {batch}: {plain_s:.3f} s -> {mjx_step_sps:,.0f} steps/s")
 

@@ -75,7 +75,13 @@ def test_every_subcommand_has_help():
 
 
 def test_bench_reports_all_three_throughputs():
-    result = bench.run(batch=2, seconds=0.04, progress=lambda m: None)
+    heard = []
+    result = bench.run(batch=2, seconds=0.04, progress=heard.append)
+    # what is compiled is said before it compiles; the next phase gets its (guessed) ETA
+    assert heard[1] == "  playback: compiling the batched rollout, then timing it (3 calls) ..."
+    assert "(compile + first call " in heard[2]
+    assert heard[3].startswith("  mjx.step: compiling and timing, ETA ~")
+    assert heard[5].startswith("  mujoco C rollout: 2 rollouts twice on ")
     for key in ("device", "batch", "mjx_step_sps", "playback_sps", "mujoco_c_sps"):
         assert key in result
     assert result["batch"] == 2

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 
 import pytest
 
@@ -52,7 +53,11 @@ def test_batch_of_good_files_exits_0(tmp_path, capsys):
     b.write_text(a.read_text())
     assert cli.main(["segment", str(a), str(b), "--by-file"]) == 0
     captured = capsys.readouterr()
-    assert "error" not in captured.err and "[2/2]" in captured.err
+    assert "error" not in captured.err
+    lines = captured.err.splitlines()
+    # one line per file with its time; an ETA while files are left (from the first file's time)
+    assert re.fullmatch(rf"\[1/2\] {re.escape(str(a))}: 1 segment, \d+(\.\d)? s  ETA \S.*", lines[0]), lines
+    assert re.fullmatch(rf"\[2/2\] {re.escape(str(b))}: 1 segment, \d+(\.\d)? s", lines[1]), lines
     assert list(json.loads(captured.out)) == [str(a), str(b)]
 
 

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from conftest import PROJECT_ROOT
-from mjx_imitation import config, export, playback, rundir, sweep, train
+from mjx_imitation import config, export, playback, progress, rundir, sweep, train
 from mjx_imitation.errors import ConfigError
 
 TINY = [
@@ -100,8 +100,13 @@ def test_log_says_what_compiles_and_when_it_ends(uninterrupted):
 
 
 def test_progress_line_and_eta_format():
-    assert [train.format_duration(s) for s in (0, 4.24, 9.96, 42.4, 59.6, 195, 3600 + 5 * 60 + 7)] == [
+    assert [progress.format_duration(s) for s in (0, 4.24, 9.96, 42.4, 59.6, 195, 3600 + 5 * 60 + 7)] == [
         "0.0 s", "4.2 s", "10 s", "42 s", "1m 00s", "3m 15s", "1h 05m"]
+    # the first item (the compile) is left out of the rate once a second is done
+    assert progress.remaining_s([60.0, 2.0, 4.0], 10) == 30.0
+    assert progress.remaining_s([60.0], 2) == 120.0
+    assert progress.remaining_s([], 3) is None
+    assert progress.remaining_s([60.0, 2.0], 0) == 0.0
     groups = {"w_S=0.6": {"distance_m": 0.1234, "similarity": 0.5, "cumulative_falls": 2.0}}
     info = {"phase": "learn", "update": 3, "of": 12, "evaluated_update": 2, "seconds": 21.7,
             "groups": groups, "phase_eta_s": 195.0, "launch_eta_s": 195.0}

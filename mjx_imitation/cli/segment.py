@@ -4,11 +4,13 @@ from __future__ import annotations
 
 import json
 import sys
+import time
 from pathlib import Path
 
 from mjx_imitation.cli._common import (check_output_dir, check_output_file, output_errors, plural,
                                        write_json, write_text_atomic)
 from mjx_imitation.errors import InputFileError, MjxImitationError, UsageError
+from mjx_imitation.progress import format_duration, remaining_s
 
 NAME = "segment"
 
@@ -79,7 +81,9 @@ def run(args) -> int:
     repertoire = segmentation.build_repertoire()
     config = segmentation.SegmentationConfig()
     docs, results, refused = {}, [], {}
+    file_seconds: list[float] = []  # per file, for the ETA (the first holds the compile)
     for i, f in enumerate(files):
+        started = time.perf_counter()
         try:
             res = _segment_one(f, args.format, repertoire, config)
         except MjxImitationError as err:
@@ -90,6 +94,7 @@ def run(args) -> int:
             refused[str(f)] = reason
             docs[str(f)] = {"error": reason}
             print(f"error: {reason}", file=sys.stderr, flush=True)
+            file_seconds.append(time.perf_counter() - started)
             continue
         doc = res.to_json()
         docs[str(f)] = doc
@@ -97,9 +102,12 @@ def run(args) -> int:
         if args.out_dir:
             write_text_atomic(Path(args.out_dir) / f"{f.stem}.json",
                               json.dumps(doc, indent=2) + "\n")
+        file_seconds.append(time.perf_counter() - started)
         if progress:
-            print(f"[{i + 1}/{len(files)}] {f}: {plural(len(res.segments), 'segment')}",
-                  file=sys.stderr)
+            eta = remaining_s(file_seconds, len(files) - i - 1)
+            print(f"[{i + 1}/{len(files)}] {f}: {plural(len(res.segments), 'segment')}, "
+                  f"{format_duration(file_seconds[-1])}"
+                  + (f"  ETA {format_duration(eta)}" if eta else ""), file=sys.stderr, flush=True)
     if args.plot and results:
         from mjx_imitation import plots
 
