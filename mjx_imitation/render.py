@@ -520,6 +520,17 @@ def learned_walk(source, run: str | None = None):
     return ckpt.cfg.physics, viaset, export.run_label(ckpt.runs, index), how
 
 
+VIAPOINT_SUFFIXES = (".json", ".yaml", ".yml")  # viapoint_files' formats
+
+
+def is_recording(source) -> bool:
+    """Whether ``source`` names a recording of a person (a file that is not a via-point file),
+    which :func:`mjx_imitation.render_recording.render_recording` films, rather than a motion,
+    a via-point file or a run directory."""
+    path = Path(source)
+    return path.is_file() and path.suffix.lower() not in VIAPOINT_SUFFIXES
+
+
 def load_source(source, *, run: str | None = None, physics=None) -> Source:
     """A repertoire motion name, a via-point file, or a training run directory (or checkpoint).
 

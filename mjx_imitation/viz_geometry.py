@@ -172,6 +172,20 @@ def _runs_of(labels: Sequence[str]) -> list[tuple[int, int]]:
     return out
 
 
+def floor_and_height(joints: np.ndarray) -> tuple[float, float]:
+    """(floor z, body height) in metres of a recording's joints [T, 16, 3] (z up).
+
+    Height: the median head-to-lowest-ankle distance / 0.88 (the head joint sits at about 0.88 H
+    above an ankle at 0.039 H; Winter's body-segment proportions). Floor: the 2nd percentile of
+    the lowest ankle, less the ankle's height 0.039 H, so a foot lifted in a step does not move it.
+    """
+    ankles = joints[:, [skeleton.JOINT_INDEX["ANKLE_LEFT"], skeleton.JOINT_INDEX["ANKLE_RIGHT"]], 2]
+    head = joints[:, skeleton.JOINT_INDEX["HEAD"], 2]
+    height = float(np.nanmedian(head - ankles.min(axis=1))) / 0.88
+    floor_z = float(np.nanpercentile(ankles.min(axis=1), 2)) - 0.039 * max(height, 0.5)
+    return floor_z, height
+
+
 def _human_frame(joints_t: np.ndarray):
     """(pelvis xy [2], forward unit [2], right unit [2]) of one frame (the paper's robot frame)."""
     hl = joints_t[skeleton.JOINT_INDEX["HIP_LEFT"]]

@@ -43,7 +43,8 @@ import numpy as np
 from mjx_imitation import palette, skeleton
 from mjx_imitation.errors import InputFileError, RecordingTooShortError
 from mjx_imitation.viz_geometry import (
-    _commands, _human_frame, _joint_colors, _link_colors, _runs_of, _simulate, robot_geometry,
+    _commands, _human_frame, _joint_colors, _link_colors, _runs_of, _simulate, floor_and_height,
+    robot_geometry,
 )
 from mjx_imitation.viz_log import (
     _check_scale, _duration_col, _log_robot_poses, _log_robot_static, _rr, _send_scalars,
@@ -213,11 +214,7 @@ def _log_recording_robot(rec, root, t, joints, segs, scale, offset_m, physics) -
     model = robot_lib.load_model(physics)
     robot_root = f"{root}/robot"
     _log_robot_static(rec, robot_root, model, robot_geometry(model))
-    # The floor under the human: the lowest ankles less an ankle height (Winter: 0.039 H).
-    ankles = joints[:, [skeleton.JOINT_INDEX["ANKLE_LEFT"], skeleton.JOINT_INDEX["ANKLE_RIGHT"]], 2]
-    head = joints[:, skeleton.JOINT_INDEX["HEAD"], 2]
-    height = float(np.nanmedian(head - ankles.min(axis=1))) / 0.88
-    floor_z = float(np.nanpercentile(ankles.min(axis=1), 2)) - 0.039 * max(height, 0.5)
+    floor_z, _ = floor_and_height(joints)  # the floor under the human
     dt = physics.control_dt
     # a segment plays from its first frame to one frame past its last (or to the next segment's
     # start, if sooner); over a stretch without a label the robot holds its last pose

@@ -252,3 +252,85 @@ def test_mp4_writer_leaves_no_partial_file_on_error(tmp_path):
             w.write(np.zeros((16, 32, 3), np.uint8))
             w.write(np.zeros((16, 30, 3), np.uint8))
     assert not out.exists() and not list(tmp_path.iterdir())
+
+
+# ----------------------------------------------------------------------------- a recording
+
+
+def test_human_pose_beside_faces_the_robots_way_at_its_size():
+    from mjx_imitation import skeleton
+    from mjx_imitation.render_recording import human_pose_beside
+
+    # a person facing world +y (so their right is +x), hips 1 m above a floor at z = 0.1 m
+    joints = np.zeros((skeleton.NUM_JOINTS, 3))
+    joints[:, 2] = 1.1
+    joints[skeleton.JOINT_INDEX["HIP_LEFT"]] = (4.9, 3.0, 1.1)
+    joints[skeleton.JOINT_INDEX["HIP_RIGHT"]] = (5.1, 3.0, 1.1)
+    joints[skeleton.JOINT_INDEX["WRIST_RIGHT"]] = (5.3, 3.0, 1.5)  # 0.3 m right, 0.4 m up of the hips
+    joints[skeleton.JOINT_INDEX["HEAD"]] = (5.0, 3.2, 1.8)  # 0.2 m forward, 0.7 m up
+    pts = human_pose_beside(joints, 0.1, 0.5, np.array([1.0, -2.0]))
+    # forward -> +x, right -> -y (the robot faces +x), scaled by 0.5 about the hips, hips at
+    # anchor_xy and 0.5 x 1.0 m above the floor (z = 0)
+    np.testing.assert_allclose(pts[skeleton.JOINT_INDEX["HIP_RIGHT"]], (1.0, -2.05, 0.5), atol=1e-12)
+    np.testing.assert_allclose(pts[skeleton.JOINT_INDEX["WRIST_RIGHT"]], (1.0, -2.15, 0.7), atol=1e-12)
+    np.testing.assert_allclose(pts[skeleton.JOINT_INDEX["HEAD"]], (1.1, -2.0, 0.85), atol=1e-12)
+
+
+def test_robot_stands_plays_then_holds():
+    from types import SimpleNamespace
+
+    from mjx_imitation.render_recording import _robot_qpos_at
+
+    rest = np.array([-1.0])
+    track = {"start": 1.0, "end": 1.06, "qpos": np.array([[0.0], [1.0], [2.0]]),
+             "segment": SimpleNamespace(module="walk")}
+    dt = 0.02
+    assert _robot_qpos_at(0.5, [track], rest, dt) == (rest, "stands")
+    q, doing = _robot_qpos_at(1.02, [track], rest, dt)
+    assert q.tolist() == [1.0] and doing == "plays walk"
+    q, doing = _robot_qpos_at(3.0, [track], rest, dt)  # past its last pose: held
+    assert q.tolist() == [2.0] and doing == "holds"
+
+
+def test_a_recording_is_segmented_and_filmed_with_the_person_beside(rendered, tmp_path, rep):
+    from PIL import Image
+
+    from mjx_imitation import demonstrator as dm
+    from mjx_imitation.render_recording import render_recording
+
+    path = tmp_path / "person.csv"
+    dm.write(path, dm.demonstrate([dm.Segment("stand", 1.0), dm.Segment("wave_right", 2.0)], seed=4))
+    assert render.is_recording(path) and not render.is_recording("walk")
+    kw = dict(settings=SMALL, repertoire=rep)
+    both = render_recording(path, tmp_path / "both.mp4", seconds=2.6, **kw)
+    alone = render_recording(path, tmp_path / "alone.mp4", seconds=2.6, skeleton_beside=False,
+                             png=False, **kw)
+    assert both.frames == alone.frames == 66  # 2.6 s at 25 fps from the first frame, both ends
+    assert [s["motion"] for s in both.segments] == ["stand", "wave_right"]
+    assert Image.open(both.png).size == render.strip_size(SMALL, 4)[::-1]
+    a, b = _frames(both.mp4).astype(float), _frames(alone.mp4).astype(float)
+    assert a.shape == (66, SMALL.height, SMALL.width, 3)
+    # the skeleton's blue left-side links are in the frames with the person and not without (the
+    # robot, floor and sky have no blue)
+    def blue(f):
+        r, g, bl = f[..., 0], f[..., 1], f[..., 2]
+        return int(np.sum((bl > 150) & (bl > r + 60) & (bl > g + 40)))
+    assert min(blue(f) for f in a) > 3 and max(blue(f) for f in b) == 0, (
+        min(blue(f) for f in a), max(blue(f) for f in b))
+    # the robot waves: later frames differ from the standing start
+    assert np.abs(b[-1] - b[0]).mean() > 0.5
+
+
+def test_render_cli_options_for_a_recording(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    rec = tmp_path / "person.csv"
+    rec.write_text("not read: the options are refused first\n")
+    assert _cli(["render", str(rec), "--run", "w_S=0.6", "--out", "x.mp4"]) == 2
+    assert capsys.readouterr().out == (
+        f"error: --run selects a run of a training run directory; {rec} is a recording\n")
+    assert _cli(["render", "walk", "--no-skeleton", "--out", "x.mp4"]) == 2
+    assert capsys.readouterr().out == (
+        "error: --format and --no-skeleton apply to a recording; walk is a motion, a via-point "
+        "file or a run directory\n")
+    assert _cli(["render", str(rec), "--out", "x.avi"]) == 2
+    assert capsys.readouterr().out == "error: --out x.avi: expected a file name ending in .mp4\n"
