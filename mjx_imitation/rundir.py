@@ -495,6 +495,12 @@ class Checkpointer:
 # metrics.json
 
 
+def as_stored(values) -> np.ndarray:
+    """Metric values as metrics.json stores them: float64 of the (float32) state, rounded to 6
+    decimals (NaN stays NaN, written as null). Shape kept."""
+    return np.asarray(values, np.float64).round(6)
+
+
 def build_metrics(setup: Setup, state: dict, demo_summary: dict, timing: dict) -> dict:
     """The metrics.json document of a state tree (:func:`empty_state`)."""
     cfg, runs, layout = setup.cfg, setup.runs, setup.layout
@@ -504,14 +510,14 @@ def build_metrics(setup: Setup, state: dict, demo_summary: dict, timing: dict) -
     fields = metric_fields()
 
     def rows(arrays, n):
-        return {f: np.asarray(arrays[f][:n], np.float64).T.round(6).tolist() for f in fields}
+        return {f: as_stored(arrays[f][:n]).T.tolist() for f in fields}
 
     history = setup.history_updates()
     kept = [i for i, u in enumerate(history) if u <= done_learn and step >= F]
     final = None
     if int(state["final_done"]):
         final = {"update": U, "checkpoint_step": setup.checkpoint_step(U),
-                 "per_run": {f: np.asarray(state["final"][f], np.float64).round(6).tolist()
+                 "per_run": {f: as_stored(state["final"][f]).tolist()
                              for f in trial_fields()}}
     update_s = timing.get("update_s") or []
     import jax

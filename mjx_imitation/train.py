@@ -364,6 +364,8 @@ def train(source=None, out_dir=None, *, overrides=(), resume: bool = False,
       resume: continue the run in out_dir from its latest checkpoint.
       progress_fn: called after every update with a dict (phase, update, of, evaluated_update,
         seconds, groups -> means of the evaluated via-points' distance, falls, E_M, S_m;
+        per_run: field -> [runs of the phase] of the trial fields and cumulative_falls, as
+        metrics.json's per_run[field][run][evaluated_update] before rounding;
         compiled: whether this update compiled its phase's program; phase_eta_s, launch_eta_s:
         seconds left, None until an update after the phase's first has been timed).
       log: where text progress goes, one line per call: the header, a compile notice before the
@@ -483,8 +485,10 @@ def _progress_info(phase, u, of, seconds, metrics, runs: sweep.Runs) -> dict:
         "distance_m": metrics.distance, "similarity": metrics.similarity, "e_m": metrics.e_m,
         "fell": metrics.fell, "cumulative_falls": metrics.cumulative_falls,
     }
+    per_run = {f: np.asarray(getattr(metrics, f)) for f in (*sweep.TRIAL_FIELDS, "cumulative_falls")}
     return {"phase": "fit" if phase == sweep.FIT_PHASE else "learn", "update": u + 1, "of": of,
-            "evaluated_update": u, "seconds": seconds, "groups": _group_means(m, runs)}
+            "evaluated_update": u, "seconds": seconds, "groups": _group_means(m, runs),
+            "per_run": per_run}
 
 
 def _compilations(update) -> int:
