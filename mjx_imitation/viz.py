@@ -1,9 +1,11 @@
 """Visualisation with rerun: recordings, their segmentation and the robot, and training runs.
 
-``mjx-imitation view DIR|FILE [FILE ...] --save OUT.rrd [--spawn]`` writes one rerun recording
-(``.rrd``) holding every input under its own entity prefix ``/<name>`` (the file's stem or the
-run directory's name, made entity-safe). Nothing here needs a display: the viewer is spawned only
-with ``--spawn`` and only where a display exists.
+``mjx-imitation view DIR|FILE [FILE ...] [--save OUT.rrd] [--connect [ADDR]] [--serve] [--spawn]``
+logs every input, each under its own entity prefix ``/<name>`` (the file's stem or the run
+directory's name, made entity-safe), into one rerun recording, sent to every sink asked for.
+``mjx-imitation train --rerun SINK`` streams a run while it trains (:mod:`mjx_imitation.viz_live`).
+Nothing here needs a display: the viewer is spawned only with ``--spawn`` and only where a display
+exists.
 
 rerun is imported only inside the functions of this module and of the ones below (the GPU
 machines lack it), so importing :mod:`mjx_imitation.viz` never fails; calling it without rerun
@@ -15,29 +17,35 @@ The view is split by concern, each module importing only the ones listed before 
   geoms, body poses from the MuJoCo C playback, the human's frame);
 * :mod:`mjx_imitation.viz_log`: the rerun primitives both logs share (the stream, entity names,
   scalar series, skeletons, the robot's geoms and poses);
+* :mod:`mjx_imitation.viz_sinks`: where a recording goes (.rrd, spawned viewer, ``connect``,
+  ``serve``), checked before the work, and the stream that writes a .rrd whole
+  (:func:`recording`);
 * :mod:`mjx_imitation.viz_recording`: one recording FILE (:func:`log_recording`; its entity
   layout is in that module's docstring);
 * :mod:`mjx_imitation.viz_run`: one training run DIR (:func:`log_run`; its entity layout there);
-* this module: the sinks (:func:`open_stream`, :func:`close_stream`), the blueprint, :func:`save`
-  (every input into one .rrd) and :func:`summarize_rrd` (read one back), and the public names of
-  the modules above, so callers import :mod:`mjx_imitation.viz` alone.
-
-The blueprint opens a run on the ``update`` timeline (the learning curves).
+* :mod:`mjx_imitation.viz_blueprint`: the viewer's layout (a run opens on the ``update``
+  timeline, the learning curves);
+* :mod:`mjx_imitation.viz_live`: a run while it trains, in the layout of :mod:`viz_run`
+  (:class:`LiveRun`, :func:`live_training`);
+* this module: :func:`save` (every input into one recording) and :func:`summarize_rrd` (read a
+  .rrd back), and the public names of the modules above, so callers import
+  :mod:`mjx_imitation.viz` alone.
 """
 
 from __future__ import annotations
 
-import os
-import sys
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any, Callable, Sequence
 
 from mjx_imitation.errors import ConfigError, InputFileError
 # re-exported besides __all__: the defaults and the scale check (cli view), the label runs and the
 # quaternion rotation (tests)
+from mjx_imitation.viz_blueprint import blueprint as _blueprint
+from mjx_imitation.viz_blueprint import run_summary
 from mjx_imitation.viz_geometry import (  # noqa: F401
     _quat_rotate, _runs_of, robot_geometry, simulate_poses,
 )
+from mjx_imitation.viz_live import LiveRun, live_training
 from mjx_imitation.viz_log import _check_scale, _rr, entity_part
 from mjx_imitation.viz_recording import (
     DEFAULT_RECORDING_ROBOT_SCALE, DEFAULT_ROBOT_OFFSET_M, RECORDING_TIMELINE, log_recording,
@@ -45,18 +53,32 @@ from mjx_imitation.viz_recording import (
 from mjx_imitation.viz_run import (  # noqa: F401
     DEFAULT_LANE_M, DEFAULT_RUN_ROBOT_SCALE, SIM_TIMELINE, UPDATE_TIMELINE, _curve_name, log_run,
 )
+from mjx_imitation.viz_sinks import (  # noqa: F401
+    DEFAULT_CONNECT_URL, Sinks, Stream, check_sinks, close_stream, connect_url, has_display,
+    hold_until_interrupted, open_stream, recording, serving_line,
+)
 
 __all__ = [
+    "Sinks",
+    "check_sinks",
+    "connect_url",
     "open_stream",
     "close_stream",
+    "recording",
+    "hold_until_interrupted",
+    "serving_line",
     "log_recording",
     "log_run",
+    "LiveRun",
+    "live_training",
+    "run_summary",
     "save",
     "summarize_rrd",
     "entity_part",
     "has_display",
     "simulate_poses",
     "robot_geometry",
+    "DEFAULT_CONNECT_URL",
     "RECORDING_TIMELINE",
     "UPDATE_TIMELINE",
     "SIM_TIMELINE",
@@ -64,113 +86,7 @@ __all__ = [
 
 
 # ----------------------------------------------------------------------------------------------
-# Sinks: the .rrd file and the viewer
-
-
-def has_display() -> bool:
-    """Whether a viewer window could open here (X11/Wayland on Linux; assumed elsewhere)."""
-    if sys.platform.startswith("linux") or "bsd" in sys.platform:
-        return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
-    return True
-
-
-def _check_sinks(save: str | Path | None, spawn: bool) -> Path | None:
-    """Refuse what :func:`open_stream` cannot open: no sink at all, ``spawn`` without a display, a
-    ``save`` that is not a .rrd file name or is a directory (ConfigError). Returns ``save`` as a
-    Path (None stays None)."""
-    if save is None and not spawn:
-        raise ConfigError("view: give --save FILE.rrd (or --spawn to open the viewer on a display)")
-    if spawn and not has_display():
-        raise ConfigError("view: --spawn needs a display (no DISPLAY or WAYLAND_DISPLAY here); "
-                          "use --save FILE.rrd and open it with `rerun FILE.rrd` elsewhere")
-    if save is None:
-        return None
-    save = Path(save)
-    if save.suffix.lower() != ".rrd":
-        raise ConfigError(f"view: --save expects a .rrd file name, got {str(save)!r}")
-    if save.is_dir():
-        raise ConfigError(f"view: --save {save} is a directory")
-    return save
-
-
-def open_stream(save: str | Path | None = None, spawn: bool = False,
-                application_id: str = "mjx_imitation"):
-    """A new :class:`rerun.RecordingStream` writing to ``save`` (.rrd) and/or a spawned viewer.
-
-    rerun writes ``save`` as it logs (:func:`save` writes a temporary beside its output instead).
-    Raises ConfigError when neither is asked for, or when ``spawn`` is asked without a display.
-    """
-    rr = _rr()
-    save = _check_sinks(save, spawn)
-    if save is not None:
-        save.parent.mkdir(parents=True, exist_ok=True)
-    rec = rr.RecordingStream(application_id)
-    sinks = []
-    if spawn:
-        try:
-            rec.spawn(connect=False)
-        except Exception as err:  # no viewer executable, port in use, ...
-            raise ConfigError(f"view: could not spawn the rerun viewer: {err}") from None
-        sinks.append(rr.GrpcSink())
-    if save is not None:
-        sinks.append(rr.FileSink(str(save)))
-    rec.set_sinks(*sinks)
-    return rec
-
-
-def close_stream(rec) -> None:
-    """Flush everything logged and close the stream's sinks (the .rrd is complete after this)."""
-    rec.flush()
-    rec.disconnect()
-
-
-# ----------------------------------------------------------------------------------------------
-# Blueprint, save, read back
-
-
-def _blueprint(summaries: list[dict]):
-    import rerun.blueprint as rrb
-
-    tabs = []
-    for s in summaries:
-        root = s["entity"]
-        if s["kind"] == "recording":
-            side = [rrb.StateTimelineView(origin=f"{root}/segmentation/label", name="label")]
-            if "truth" in s:
-                side.append(rrb.StateTimelineView(origin=f"{root}/truth/label", name="true label"))
-            side += [
-                rrb.TimeSeriesView(origin=f"{root}/segmentation/similarity", name="S per module"),
-                rrb.TimeSeriesView(origin=root, name="period (s)",
-                                   contents=[f"+ {root}/segmentation/period",
-                                             f"+ {root}/truth/period"]),
-                rrb.TimeSeriesView(origin=root, name="phase",
-                                   contents=[f"+ {root}/segmentation/phase",
-                                             f"+ {root}/truth/phase"]),
-                rrb.TextLogView(origin=root, name="segments",
-                                contents=[f"+ {root}/segmentation/segments",
-                                          f"+ {root}/robot/motion"]),
-            ]
-            tab = rrb.Horizontal(
-                rrb.Spatial3DView(origin=root, name="human and robot",
-                                  contents=[f"+ {root}/human/**", f"+ {root}/robot/**"]),
-                rrb.Vertical(*side), column_shares=[3, 2], name=root.strip("/"))
-        else:
-            curves = [rrb.TimeSeriesView(origin=f"{root}/curves/{key}", name=_curve_name(key))
-                      for key in s["curves"]]
-            tab = rrb.Horizontal(
-                rrb.Grid(*curves, name="learning curves (timeline update)"),
-                rrb.Vertical(rrb.Spatial3DView(origin=f"{root}/walks",
-                                               name="best walks (walk on timeline sim_time)"),
-                             rrb.TimeSeriesView(origin=f"{root}/walks",
-                                                name="replayed distance (m, timeline sim_time)"),
-                             row_shares=[3, 1]),
-                column_shares=[1, 1], name=root.strip("/"))
-        tabs.append(tab)
-    # The viewer opens on the first input's own timeline: a run on its learning curves.
-    first = summaries[0] if summaries else {"kind": "recording"}
-    timeline = UPDATE_TIMELINE if first["kind"] == "run" else RECORDING_TIMELINE
-    return rrb.Blueprint(rrb.Tabs(*tabs) if len(tabs) > 1 else tabs[0],
-                         rrb.TimePanel(timeline=timeline), collapse_panels=False)
+# Save, read back
 
 
 def _unique_names(paths: Sequence[Path]) -> list[str]:
@@ -186,14 +102,20 @@ def _unique_names(paths: Sequence[Path]) -> list[str]:
 def save(inputs, out: str | Path | None = None, *, spawn: bool = False, blueprint: bool = True,
          format: str = "auto", robot: bool = True, robot_scale: float | None = None,
          robot_offset_m: float = DEFAULT_ROBOT_OFFSET_M, seconds: float | None = None,
-         segmentation: Any = None, progress=None) -> dict:
-    """Log recordings and/or run directories into one rerun recording: ``out`` (.rrd) and/or a
-    spawned viewer. Returns ``{"rrd": out, "spawned": bool, "inputs": [summary, ...]}``.
+         segmentation: Any = None, progress=None, connect: str | None = None, serve: bool = False,
+         hold: Callable[[dict], None] | None = None) -> dict:
+    """Log recordings and/or run directories into one rerun recording, sent to every sink asked
+    for: ``out`` (.rrd), a spawned viewer, a running viewer at ``connect`` (an address as
+    :func:`connect_url` takes it; "" is rerun's default), and/or, with ``serve``, a gRPC server
+    and a web viewer here. Returns ``{"rrd": out, "spawned": bool, "connected": URL or None,
+    "served": {"grpc": URL, "web": URL or None} or None, "inputs": [summary, ...]}``.
 
-    ``out`` is written whole or not at all: rerun writes into a temporary .rrd beside it, renamed
-    to ``out`` once the stream is closed and removed on any error or interrupt, so no partial
-    recording is left under that name. ``robot_scale`` None uses 5 for recordings and 1 for runs;
-    ``segmentation`` is passed to :func:`log_recording` (None: compute; False: skeleton only).
+    ``out`` is written whole or not at all (:func:`recording`: a temporary beside it, renamed to
+    ``out`` once the stream is closed and removed on any error or interrupt). With ``serve``,
+    ``hold(served)`` is called once everything is logged, before the stream (and the server) is
+    closed: the CLI's waits for Ctrl-C (:func:`hold_until_interrupted`), returning normally, so the
+    .rrd is kept. ``robot_scale`` None uses 5 for recordings and 1 for runs; ``segmentation`` is
+    passed to :func:`log_recording` (None: compute; False: skeleton only).
     """
     if isinstance(inputs, (str, Path)):
         inputs = [inputs]
@@ -214,41 +136,35 @@ def save(inputs, out: str | Path | None = None, *, spawn: bool = False, blueprin
     if segmentation not in (None, False) and sum(not p.is_dir() for p in paths) > 1:
         raise ConfigError("viz.save: a precomputed segmentation fits one recording, not several")
     _rr()  # as open_stream: a missing rerun-sdk is said before the outputs are checked
-    final = _check_sinks(out, spawn)
-    partial = None if final is None else final.with_name(f".{final.stem}.{os.getpid()}.partial.rrd")
+    sinks = check_sinks(out, spawn, connect, serve)
     summaries = []
     repertoire = None
-    try:
-        rec = open_stream(partial, spawn)
-        try:
-            for p, name in zip(paths, _unique_names(paths)):
-                if progress:
-                    progress(f"logging {p}")
-                if p.is_dir():
-                    scale = DEFAULT_RUN_ROBOT_SCALE if robot_scale is None else robot_scale
-                    s = log_run(p, rec, name=name, robot=robot, seconds=seconds, robot_scale=scale)
-                else:
-                    seg = segmentation
-                    if seg is None and repertoire is None:
-                        from mjx_imitation import segmentation as seg_lib
+    with recording(sinks) as stream:
+        rec = stream.rec
+        for p, name in zip(paths, _unique_names(paths)):
+            if progress:
+                progress(f"logging {p}")
+            if p.is_dir():
+                scale = DEFAULT_RUN_ROBOT_SCALE if robot_scale is None else robot_scale
+                s = log_run(p, rec, name=name, robot=robot, seconds=seconds, robot_scale=scale)
+            else:
+                seg = segmentation
+                if seg is None and repertoire is None:
+                    from mjx_imitation import segmentation as seg_lib
 
-                        repertoire = seg_lib.build_repertoire()
-                    scale = DEFAULT_RECORDING_ROBOT_SCALE if robot_scale is None else robot_scale
-                    s = log_recording(
-                        p, rec, name=name, format=format, segmentation=seg, repertoire=repertoire,
-                        robot=robot, robot_offset_m=robot_offset_m, robot_scale=scale)
-                summaries.append(s)
-            if blueprint:
-                rec.send_blueprint(_blueprint(summaries))
-        finally:
-            close_stream(rec)
-        if partial is not None:
-            os.replace(partial, final)  # the recording is complete: under its name at last
-    except BaseException:
-        if partial is not None:
-            partial.unlink(missing_ok=True)
-        raise
-    return {"rrd": None if out is None else str(out), "spawned": bool(spawn), "inputs": summaries}
+                    repertoire = seg_lib.build_repertoire()
+                scale = DEFAULT_RECORDING_ROBOT_SCALE if robot_scale is None else robot_scale
+                s = log_recording(
+                    p, rec, name=name, format=format, segmentation=seg, repertoire=repertoire,
+                    robot=robot, robot_offset_m=robot_offset_m, robot_scale=scale)
+            summaries.append(s)
+        if blueprint:
+            rec.send_blueprint(_blueprint(summaries))
+        if stream.served is not None and hold is not None:
+            rec.flush()
+            hold(stream.served)
+    return {"rrd": None if out is None else str(out), "spawned": bool(spawn),
+            "connected": sinks.connect, "served": stream.served, "inputs": summaries}
 
 
 def _index_values(col) -> list:

@@ -83,30 +83,55 @@ def log_run(run_dir, rec=None, *, name: str | None = None, robot: bool = True,
     doc = rundir.read_metrics(run_dir)
     root = "/" + entity_part(name or run_dir.resolve().name)
     groups = list(doc["groups"])
-    labels = np.array([r["group"] for r in doc["runs"]])
     summary: dict = {"input": str(run_dir), "kind": "run", "entity": root, "groups": groups,
                      "updates": None, "final": doc["final"] is not None,
                      "timelines": [UPDATE_TIMELINE, SIM_TIMELINE], "curves": [c.key for c in report.CURVES],
                      "best": {}, "robot_scale": None, "warnings": []}
     rec.log(root, rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
-    for c in report.CURVES:
-        x, values = report.curve(doc, c.key)
-        if not len(x):
-            continue
-        summary["updates"] = max(summary["updates"] or 0, int(x[-1]))
-        for gi, g in enumerate(groups):
-            sel = labels == g
-            if not sel.any():
-                continue
-            mean, _, _ = report.band(values[sel], c.lower, c.upper)
-            path = f"{root}/curves/{c.key}/{entity_part(g)}"
-            rec.log(path, rr.SeriesLines(names=[g], colors=[_color(gi)]), static=True)
-            _send_scalars(rec, path, UPDATE_TIMELINE, x, mean, sequence=True)
+    summary["updates"] = _log_curve_means(rec, root, doc)
     if summary["updates"] is None:
         summary["warnings"].append("no learning update completed yet: no curves")
     if robot:
         _log_run_walks(rec, root, run_dir, doc, groups, robot_scale, lane_m, seconds, summary)
     return summary
+
+
+def _curve_path(root: str, key: str, group: str) -> str:
+    return f"{root}/curves/{key}/{entity_part(group)}"
+
+
+def _log_curve_means(rec, root: str, doc: dict, *, after: int = -1,
+                     styled: set | None = None) -> int | None:
+    """Log each group's mean of the report's curves (``report.curve``, ``report.band``) of ``doc``
+    (a metrics.json document, or one as complete: config, runs, groups, per_run, final) at the
+    learning updates u > ``after``, on the ``update`` timeline; returns the last update logged of
+    any curve (None: none). A series' style (its name and colour) is logged once: ``styled`` holds
+    the paths already styled (updated here; None: style every series logged now)."""
+    from mjx_imitation import report
+
+    rr = _rr()
+    groups = list(doc["groups"])
+    labels = np.array([r["group"] for r in doc["runs"]])
+    last = None
+    for c in report.CURVES:
+        x, values = report.curve(doc, c.key)
+        keep = x > after
+        if not keep.any():
+            continue
+        x, values = x[keep], values[:, keep]
+        last = max(last if last is not None else -1, int(x[-1]))
+        for gi, g in enumerate(groups):
+            sel = labels == g
+            if not sel.any():
+                continue
+            mean, _, _ = report.band(values[sel], c.lower, c.upper)
+            path = _curve_path(root, c.key, g)
+            if styled is None or path not in styled:
+                rec.log(path, rr.SeriesLines(names=[g], colors=[_color(gi)]), static=True)
+                if styled is not None:
+                    styled.add(path)
+            _send_scalars(rec, path, UPDATE_TIMELINE, x, mean, sequence=True)
+    return last
 
 
 def _log_run_walks(rec, root, run_dir, doc, groups, scale, lane_m, seconds, summary) -> None:

@@ -142,3 +142,128 @@ def test_train_quiet_drops_the_progress_lines(tmp_path, monkeypatch, capsys, qui
     else:
         assert "compiling the learning update" in captured.out and "ETA 2 s" in captured.out
         assert "warning: something to know" in captured.out
+
+
+# --------------------------------------------------------------------------------------------
+# train --rerun SINK: the live recording (its content against `view DIR`: tests/test_viz.py)
+
+TINY = ["sweep.w_s=[0.0, 1.0]", "sweep.runs_per_weight=1", "sweep.baseline=false",
+        "learning.num_policies=3", "learning.num_updates=3", "trial.walking_steps=1", "checkpoint_every=1"]
+
+
+def _train_argv(out, *extra) -> list[str]:
+    return (["train", "quick", "--out", str(out), "--no-report", "--quiet"]
+            + [a for s in TINY for a in ("--set", s)] + list(extra))
+
+
+@pytest.fixture(scope="module")
+def programs():
+    from mjx_imitation import train
+
+    return train.Programs()  # the tiny update compiled once for this file's launches
+
+
+def _shared(monkeypatch, programs, interrupt_after: int | None = None):
+    """train.train as the CLI calls it, with this file's compiled programs; ``interrupt_after``:
+    Ctrl-C after that learning update (as train's own resume test does)."""
+    from mjx_imitation import train
+
+    original = train.train
+
+    def launch(*a, progress_fn=None, **kw):
+        if interrupt_after is not None:
+            given = progress_fn
+
+            def progress_fn(info):
+                if given is not None:
+                    given(info)
+                if info["phase"] == "learn" and info["update"] == interrupt_after:
+                    raise KeyboardInterrupt
+
+        return original(*a, progress_fn=progress_fn, programs=programs, **kw)
+
+    monkeypatch.setattr(train, "train", launch)
+
+
+def _curve_rows(rrd, root: str) -> dict[str, list]:
+    from mjx_imitation import viz
+
+    s = viz.summarize_rrd(rrd)
+    return {k[len(root) + 8:]: s[k]["times"][viz.UPDATE_TIMELINE]
+            for k in s if k.startswith(f"{root}/curves/")}
+
+
+def test_train_rerun_streams_the_run_and_changes_no_metric(tmp_path, monkeypatch, capsys, programs):
+    """The same tiny launch without and with --rerun save:FILE: metrics.json's per_run, final and
+    via-points are identical; the recording has one row per learning update per curve and group
+    (the final trial at U = 3), the best walks, and a blueprint that opens on `update`."""
+    pytest.importorskip("rerun")
+    import json
+
+    from mjx_imitation import viz
+
+    _shared(monkeypatch, programs)
+    plain, live, rrd = tmp_path / "plain", tmp_path / "live", tmp_path / "live.rrd"
+    assert cli.main(_train_argv(plain)) == 0
+    assert cli.main(_train_argv(live, "--rerun", f"save:{rrd}")) == 0
+    out = capsys.readouterr().out
+    assert f"rerun recording: {rrd}\n" in out
+    a, b = (json.loads((d / "metrics.json").read_text()) for d in (plain, live))
+    for key in ("per_run", "final", "viapoints", "completed_updates", "runs", "groups"):
+        assert a[key] == b[key], key
+    rows = _curve_rows(rrd, "/live")
+    trial = [0, 1, 2, 3]
+    assert rows == {f"{c}/{g}": ([0, 1, 2] if c == "falls_per_trial" else trial)
+                    for c in ("distance", "falls_per_trial", "e_m", "similarity")
+                    for g in ("w_S_0.0", "w_S_1.0")}
+    s = viz.summarize_rrd(rrd)
+    for g in ("w_S_0.0", "w_S_1.0"):
+        assert s[f"/live/walks/{g}/info"]["rows"] == 1
+        assert viz.SIM_TIMELINE in s[f"/live/walks/{g}/robot/bodies/torso"]["timelines"]
+    assert s["__blueprints__"]["count"] == 1
+    assert not list(tmp_path.glob(".*partial*"))
+
+
+def test_train_rerun_interrupted_leaves_a_complete_rrd(tmp_path, monkeypatch, capsys, programs):
+    """Ctrl-C after learning update 2 of 3: exit 130, the run saved at its checkpoint, and the
+    .rrd complete (readable, footer written) with updates 0 and 1 and the checkpoint's walks."""
+    pytest.importorskip("rerun")
+    from mjx_imitation import viz
+
+    _shared(monkeypatch, programs, interrupt_after=2)
+    rrd = tmp_path / "cut.rrd"
+    assert cli.main(_train_argv(tmp_path / "cut", "--rerun", f"save:{rrd}")) == 130
+    assert capsys.readouterr().err.endswith("interrupted\n")
+    rows = _curve_rows(rrd, "/cut")
+    assert rows and all(v == [0, 1] for v in rows.values()), rows
+    s = viz.summarize_rrd(rrd)
+    assert all(s[f"/cut/walks/{g}/info"]["rows"] == 1 for g in ("w_S_0.0", "w_S_1.0"))
+    assert not list(tmp_path.glob(".*partial*"))
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--rerun", "save"], "train: --rerun 'save': expected save:FILE.rrd, connect, connect:ADDR, serve or spawn"),
+    (["--rerun", "show"], "train: --rerun 'show': expected save:FILE.rrd, connect, connect:ADDR, serve or spawn"),
+    (["--rerun", "serve:9000"], "train: --rerun 'serve:9000': expected save:FILE.rrd, connect, connect:ADDR, serve or spawn"),
+    (["--rerun", "serve", "--rerun", "serve"], "train: --rerun serve given twice (one of each kind; several kinds at once)"),
+    (["--rerun", "save:{tmp}/x.txt"], "train: --rerun save expects a .rrd file name, got '{tmp}/x.txt'"),
+    (["--rerun", "save:{out}/live.rrd"], "train: --rerun save:{out}/live.rrd lies inside the run directory {out}; write it outside, e.g. save:{out}.rrd"),
+    (["--rerun", "connect:nowhere"], "train: --rerun connect expects PORT, HOST:PORT or rerun+http://HOST:PORT/proxy, got 'nowhere'"),
+    (["--rerun", "spawn"], "train: --rerun spawn needs a display (no DISPLAY or WAYLAND_DISPLAY here); use --rerun save FILE.rrd and open it with `rerun FILE.rrd` elsewhere, or --rerun serve"),
+])
+def test_train_rerun_errors_are_one_line_before_any_work(tmp_path, monkeypatch, capsys, argv, message):
+    pytest.importorskip("rerun")
+    import sys
+
+    from mjx_imitation import train
+
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    monkeypatch.setattr(sys, "platform", "linux")
+    monkeypatch.setattr(train, "train", lambda *a, **k: pytest.fail("train started"))
+    out = tmp_path / "run"
+    argv = [a.format(tmp=tmp_path, out=out) for a in argv]
+    assert cli.main(_train_argv(out, *argv)) == 2
+    err = capsys.readouterr().err
+    assert err == f"error: {message.format(tmp=tmp_path, out=out)}\n"
+    assert not out.exists() and not list(tmp_path.iterdir())

@@ -21,7 +21,9 @@ pytest.importorskip("rerun")
 
 from mjx_imitation import demonstrator as dm  # noqa: E402
 from mjx_imitation import mocap, playback, robot, skeleton, viz  # noqa: E402
-from mjx_imitation import viz_geometry, viz_log, viz_recording, viz_run  # noqa: E402
+from mjx_imitation import (  # noqa: E402
+    viz_blueprint, viz_geometry, viz_live, viz_log, viz_recording, viz_run, viz_sinks,
+)
 from mjx_imitation import segmentation as sg  # noqa: E402
 from mjx_imitation.cli import view as view_cli  # noqa: E402
 from mjx_imitation.errors import ConfigError, InputFileError, MjxImitationError  # noqa: E402
@@ -360,7 +362,7 @@ def test_view_help(capsys):
         view_parser().parse_args(["view", "--help"])
     assert exc.value.code == 0
     text = capsys.readouterr().out
-    assert "--save" in text and "--spawn" in text and "--robot-scale" in text
+    assert all(f in text for f in ("--save", "--connect", "--serve", "--spawn", "--robot-scale"))
 
 
 def test_view_cli_saves(tmp_path, demo_file, demo_seg, monkeypatch, capsys):
@@ -415,7 +417,8 @@ def test_view_through_cli_main_if_wired(tmp_path, demo_file, capsys):
 
 
 def test_rerun_imported_only_inside_functions():
-    for module in (viz, viz_geometry, viz_log, viz_recording, viz_run):
+    for module in (viz, viz_geometry, viz_log, viz_sinks, viz_recording, viz_run, viz_blueprint,
+                   viz_live):
         tree = ast.parse(Path(module.__file__).read_text())
         for node in tree.body:  # module level only
             if isinstance(node, ast.Import):
@@ -428,3 +431,301 @@ def test_missing_rerun_is_a_user_error(monkeypatch):
     monkeypatch.setitem(sys.modules, "rerun", None)
     with pytest.raises(ConfigError, match="rerun-sdk"):
         viz.open_stream("x.rrd")
+
+
+# ---------------------------------------------------------------------------------- sinks
+
+RERUN_BIN = Path(sys.executable).with_name("rerun")
+
+
+def _free_port() -> int:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _wait_for(predicate, timeout_s: float, what: str):
+    import time
+
+    end = time.monotonic() + timeout_s
+    while True:
+        try:
+            value = predicate()
+        except Exception:  # a file rerun is still writing
+            value = None
+        if value:
+            return value
+        if time.monotonic() > end:
+            raise AssertionError(f"timed out after {timeout_s} s waiting for {what}")
+        time.sleep(0.2)
+
+
+def _rows(rrd, entity: str) -> int:
+    import warnings
+
+    with warnings.catch_warnings():  # rerun --save writes no footer until it stops
+        warnings.simplefilter("ignore")
+        return viz.summarize_rrd(rrd).get(entity, {}).get("rows", 0)
+
+
+@pytest.fixture
+def grpc_receiver(tmp_path):
+    """A headless rerun gRPC server that saves what it receives (``rerun --port P --save FILE``):
+    start(pull_from=None) -> (its URL, the received .rrd). With ``pull_from`` it connects to that
+    served URL and saves what it is sent from there."""
+    import socket
+    import subprocess
+
+    if not RERUN_BIN.exists():
+        pytest.skip("no rerun executable beside this python")
+    procs = []
+
+    def start(pull_from=None):
+        port, out = _free_port(), tmp_path / f"received{len(procs)}.rrd"
+        cmd = [str(RERUN_BIN), "--port", str(port), "--save", str(out)] + ([pull_from] if pull_from else [])
+        procs.append(subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
+
+        def listening():
+            with socket.create_connection(("127.0.0.1", port), timeout=1):
+                return True
+
+        _wait_for(listening, 30, "the rerun server to listen")
+        return f"rerun+http://127.0.0.1:{port}/proxy", out
+
+    yield start
+    for p in procs:
+        p.terminate()
+        p.wait(10)
+
+
+@pytest.mark.parametrize("text, url", [
+    (None, "rerun+http://127.0.0.1:9876/proxy"),
+    ("", "rerun+http://127.0.0.1:9876/proxy"),
+    ("9000", "rerun+http://127.0.0.1:9000/proxy"),
+    ("viewer.lan:9877", "rerun+http://viewer.lan:9877/proxy"),
+    ("rerun+https://example.org:443/proxy", "rerun+https://example.org:443/proxy"),
+    ("rerun://example.org/proxy", "rerun://example.org/proxy"),
+])
+def test_connect_url_forms(text, url):
+    assert viz.connect_url(text) == url
+
+
+@pytest.mark.parametrize("text", ["foo", "http://127.0.0.1:9876/proxy", "rerun+http://h:1/other",
+                                  "h:port", "runs/a", "rerun+http://h:99999/proxy", ":9876"])
+def test_connect_url_refuses_what_is_not_an_address(text):
+    with pytest.raises(ConfigError) as exc:
+        viz.connect_url(text)
+    assert str(exc.value) == ("view: --connect expects PORT, HOST:PORT or "
+                              f"rerun+http://HOST:PORT/proxy, got {text!r}")
+
+
+def test_sink_errors_are_one_line(tmp_path, monkeypatch):
+    monkeypatch.setenv("DISPLAY", ":0")
+    with pytest.raises(ConfigError) as exc:
+        viz.check_sinks(spawn=True, connect="")
+    assert str(exc.value) == (
+        "view: --spawn already streams to the spawned viewer at rerun+http://127.0.0.1:9876/proxy; "
+        "give --connect another viewer's address or drop one of them")
+    port = _free_port()  # closed again: nothing listens there
+    with pytest.raises(ConfigError) as exc:
+        viz.check_sinks(connect=str(port))
+    assert str(exc.value) == (f"view: --connect rerun+http://127.0.0.1:{port}/proxy: no rerun viewer "
+                              "there (Connection refused); start one with `rerun` (or give its address)")
+    with pytest.raises(ConfigError) as exc:  # train names its options --rerun KIND
+        viz.check_sinks(command="train", flag=lambda k: f"--rerun {k}")
+    assert str(exc.value) == ("train: give --rerun save FILE.rrd, --rerun connect [ADDR], --rerun serve "
+                              "or --rerun spawn (where the recording goes)")
+    # several sinks at once are fine, unprobed
+    s = viz.check_sinks(tmp_path / "a.rrd", False, "9000", True, probe=False)
+    assert s == viz.Sinks(tmp_path / "a.rrd", False, "rerun+http://127.0.0.1:9000/proxy", True)
+
+
+def test_view_connect_and_save_at_once(tmp_path, demo_file, demo_seg, monkeypatch, capsys,
+                                       grpc_receiver):
+    """--connect PORT streams to a running (headless) rerun server while --save writes the file:
+    both get the same recording."""
+    monkeypatch.setattr(viz_recording, "_segment", lambda recording, repertoire=None: demo_seg)
+    monkeypatch.setattr(sg, "build_repertoire", lambda *a, **k: None)
+    url, received = grpc_receiver()
+    port = url.rsplit(":", 1)[1].split("/")[0]
+    out = tmp_path / "both.rrd"
+    args = view_parser().parse_args(["view", str(demo_file), "--save", str(out), "--connect", port,
+                                     "--no-robot", "--quiet"])
+    assert args.func(args) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["connected"] == url and doc["rrd"] == str(out) and doc["served"] is None
+    saved = viz.summarize_rrd(out)
+    n = len(demo_seg.time)
+    assert saved["/demo/human/joints"]["rows"] == n
+    _wait_for(lambda: _rows(received, "/demo/human/joints") == n, 30, "the streamed frames")
+    for entity, e in saved.items():
+        if entity.startswith("/demo"):
+            assert _rows(received, entity) == e["rows"], entity
+
+
+def test_save_serve_holds_then_keeps_the_rrd(tmp_path, demo_file, demo_seg):
+    """viz.save(serve=True) calls hold(served) once everything is logged (the CLI's waits for
+    Ctrl-C); the server's URL is there while it holds, and the .rrd is complete after it."""
+    seen = []
+
+    def hold(served):
+        import socket
+        from urllib.parse import urlsplit
+
+        seen.append(served)
+        u = urlsplit(served["grpc"])
+        with socket.create_connection((u.hostname, u.port), timeout=2):
+            pass  # the gRPC server listens while held
+
+    out = tmp_path / "served.rrd"
+    result = viz.save([demo_file], out, serve=True, hold=hold, segmentation=False)
+    assert len(seen) == 1 and result["served"] == seen[0]
+    assert seen[0]["grpc"].startswith("rerun+http://127.0.0.1:") and seen[0]["grpc"].endswith("/proxy")
+    assert viz.summarize_rrd(out)["/demo/human/joints"]["rows"] == len(demo_seg.time)
+    assert not list(tmp_path.glob(".*partial*"))
+
+
+def test_hold_until_interrupted_says_where_and_returns_on_ctrl_c():
+    import signal
+
+    lines, naps = [], []
+
+    def sleep(s):
+        naps.append(s)
+        if len(naps) == 3:
+            raise KeyboardInterrupt
+
+    before = signal.getsignal(signal.SIGTERM)
+    served = {"grpc": "rerun+http://127.0.0.1:9876/proxy", "web": "http://127.0.0.1:9090/?url=x"}
+    viz.hold_until_interrupted(served, lines.append, sleep=sleep)
+    assert lines == ["serving the recording at rerun+http://127.0.0.1:9876/proxy: watch it with "
+                     "`rerun --connect rerun+http://127.0.0.1:9876/proxy` or in a browser at "
+                     "http://127.0.0.1:9090/?url=x; Ctrl-C to stop"]
+    assert len(naps) == 3 and signal.getsignal(signal.SIGTERM) is before
+
+
+def test_view_serve_runs_until_ctrl_c(tmp_path, demo_file, grpc_receiver):
+    """`view FILE --serve --save OUT` in a subprocess: it says its URL on stderr, a viewer that
+    connects there gets the recording, and Ctrl-C ends it with exit code 0 and a complete .rrd."""
+    import os
+    import queue
+    import re
+    import signal
+    import subprocess
+    import threading
+
+    out = tmp_path / "served.rrd"
+    env = dict(os.environ, PYTHONPATH=str(PROJECT_ROOT), JAX_PLATFORMS="cpu")
+    proc = subprocess.Popen([sys.executable, "-m", "mjx_imitation", "view", str(demo_file), "--serve",
+                             "--save", str(out), "--no-segmentation", "--quiet"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    lines: queue.Queue = queue.Queue()
+    threading.Thread(target=lambda: [lines.put(x) for x in proc.stderr], daemon=True).start()
+    try:
+        seen = []
+
+        def url():
+            while not lines.empty():
+                seen.append(lines.get())
+            m = next((re.search(r"serving the recording at (rerun\+http://\S+/proxy)", x)
+                      for x in seen if "serving the recording at" in x), None)
+            return m and m.group(1)
+
+        grpc = _wait_for(url, 120, "the served URL on stderr")
+        assert any(x.rstrip().endswith("; Ctrl-C to stop") for x in seen), seen
+        _, received = grpc_receiver(pull_from=grpc)
+        n = len(mocap.read(demo_file).time)
+        _wait_for(lambda: _rows(received, "/demo/human/joints") == n, 60, "the served frames")
+        assert proc.poll() is None  # still serving
+        proc.send_signal(signal.SIGINT)
+        stdout, _ = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 0
+    doc = json.loads(stdout)
+    assert doc["served"]["grpc"] == grpc and doc["rrd"] == str(out)
+    assert viz.summarize_rrd(out)["/demo/human/joints"]["rows"] == n
+
+
+# ---------------------------------------------------------------------------------- live training
+
+
+@pytest.mark.parametrize("resumed_after", [0, 2])
+def test_live_run_logs_what_view_shows(tmp_path, run_dir, resumed_after):
+    """A LiveRun fed train's progress dicts update by update (from the start, or resumed after 2
+    updates: those come from metrics.json), then finish(): the same entities, rows, times and
+    curve values as `view DIR` of the finished run, and its blueprint opens on `update`."""
+    import shutil
+    from mjx_imitation import rundir
+
+    path, doc, setup, state = run_dir
+    live_dir = tmp_path / "live" / path.name  # the same name: the same entity prefix
+    shutil.copytree(path, live_dir)
+    (live_dir / "metrics.json").unlink()
+    if resumed_after:
+        partial = json.loads((path / "metrics.json").read_text())
+        partial["per_run"] = {f: [row[:resumed_after] for row in rows]
+                              for f, rows in partial["per_run"].items()}
+        partial.update(completed_updates=resumed_after, final=None)
+        (live_dir / "metrics.json").write_text(json.dumps(partial))
+        rundir.read_metrics(live_dir)  # a valid metrics.json
+    live_rrd = tmp_path / "live.rrd"
+    with viz.recording(viz.check_sinks(live_rrd)) as stream:
+        live = viz.LiveRun(stream.rec, live_dir)
+        live.start()
+        live({"phase": "fit", "evaluated_update": 0, "per_run": {}})  # the baseline's fit: not shown
+        for u in range(resumed_after, 3):
+            live({"phase": "learn", "evaluated_update": u,
+                  "per_run": {f: state["metrics"][f][u] for f in viz_live._curve_fields()}})
+        shutil.copy(path / "metrics.json", live_dir / "metrics.json")  # train writes it at the end
+        summary = live.finish()
+    assert not list(live_rrd.parent.glob(".*partial*"))
+    view = viz.save([path], tmp_path / "view.rrd")["inputs"][0]
+    got, want = viz.summarize_rrd(live_rrd), viz.summarize_rrd(tmp_path / "view.rrd")
+    root = "/" + path.name
+    assert summary["entity"] == root and summary["updates"] == 3 and not summary["warnings"]
+    assert {g: b["run"] for g, b in summary["best"].items()} == {g: b["run"] for g, b in view["best"].items()}
+    assert sorted(k for k in got if k.startswith(root)) == sorted(k for k in want if k.startswith(root))
+    for k, e in want.items():
+        if k.startswith(root):
+            assert (got[k]["rows"], got[k]["times"]) == (e["rows"], e["times"]), k
+    curves = [k for k in want if k.startswith(f"{root}/curves/")]
+    assert len(curves) == 4 * len(doc["groups"])
+    for k in curves:  # one row per learning update (and the final trial), the same values
+        assert got[k]["times"][viz.UPDATE_TIMELINE] == list(range(got[k]["rows"]))
+        assert (read_component(live_rrd, k, "Scalars:scalars")
+                == read_component(tmp_path / "view.rrd", k, "Scalars:scalars")), k
+    assert got["__blueprints__"]["count"] == 1
+    assert _blueprint_timelines(live_rrd) == [viz.UPDATE_TIMELINE]
+
+
+def _blueprint_timelines(rrd) -> list:
+    from rerun.chunk import RrdReader
+
+    reader = RrdReader(str(rrd))
+    (blueprint,) = reader.blueprints()
+    timelines = []
+    for chunk in reader.stream(store=blueprint).to_chunks():
+        batch = chunk.to_record_batch()
+        for name in batch.schema.names:
+            if name.endswith("TimePanelBlueprint:timeline"):
+                timelines += [v for v in batch.column(name).to_pylist() if v is not None]
+    return [t if isinstance(t, str) else t[0] for t in timelines]
+
+
+def test_live_training_keeps_the_rrd_on_ctrl_c_and_drops_it_on_an_error(tmp_path, run_dir):
+    path, *_ = run_dir
+    kept = tmp_path / "kept.rrd"
+    with pytest.raises(KeyboardInterrupt):
+        with viz.live_training(viz.check_sinks(kept), path):
+            raise KeyboardInterrupt
+    s = viz.summarize_rrd(kept)  # complete: its curves (from metrics.json) and the walks
+    assert any(k.startswith(f"/{path.name}/walks/") for k in s)
+    dropped = tmp_path / "dropped.rrd"
+    with pytest.raises(ConfigError):
+        with viz.live_training(viz.check_sinks(dropped), path):
+            raise ConfigError("x")
+    assert not dropped.exists() and not list(tmp_path.glob(".*partial*"))

@@ -3,14 +3,15 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import re
 import sys
 import textwrap
 from pathlib import Path
 
-from mjx_imitation.cli._common import check_output_dir, int_arg, output_errors
-from mjx_imitation.errors import ConfigError
+from mjx_imitation.cli._common import check_output_dir, check_output_file, int_arg, output_errors
+from mjx_imitation.errors import ConfigError, UsageError
 
 NAME = "train"
 
@@ -36,6 +37,15 @@ def add_parser(subparsers):
     p.add_argument("--resume", action="store_true", help="continue the run in DIR from its last checkpoint")
     p.add_argument("--devices", metavar="N|all", help="devices to shard the sweep over (default 1)")
     p.add_argument("--no-report", action="store_true", help="do not draw the report at the end")
+    p.add_argument("--rerun", action="append", metavar="SINK",
+                   help="stream the run to rerun while it trains (repeatable, several sinks at "
+                   "once): save:FILE.rrd (written whole, also when interrupted; outside DIR), "
+                   "connect or connect:ADDR (a running viewer: PORT, HOST:PORT or its gRPC URL; "
+                   "default rerun+http://127.0.0.1:9876/proxy), serve (gRPC + web viewer here; "
+                   "serves on after the run until Ctrl-C) or spawn (needs a display). After every "
+                   "learning update the learning curves per w_S (as `view DIR`); at the end the "
+                   "final trial and each group's best walk (one MuJoCo C trial per group). "
+                   "Needs rerun-sdk")
     p.add_argument("--quiet", action="store_true",
                    help="no progress lines (compile notices, updates, ETA); warnings and errors "
                    "still go to stderr")
@@ -54,24 +64,90 @@ def run(args) -> int:
         overrides.append(f"devices={devices}")
     check_output_dir(args.out, "--out")
     quiet = {"log": train.quiet_log} if args.quiet else {}  # progress on stdout unless --quiet
+    sinks = None
+    if args.rerun:
+        from mjx_imitation import devices
+
+        if devices.distributed_requested():
+            raise UsageError("train: --rerun streams from one process; it cannot be used with "
+                             "jax.distributed (run `view DIR` on the run directory instead)")
+        sinks = rerun_sinks(args.rerun, args.out)
     try:
-        with output_errors(args.out):
-            train.train(config_source(args.config), args.out, overrides=overrides, resume=args.resume, **quiet)
+        # --rerun: the recording stays open while the report is drawn, then gets the final trial
+        # and the best walks (and, with serve, is served until Ctrl-C)
+        with output_errors(args.out), _live(sinks, args.out) as live:
+            extra = {} if live is None else {"progress_fn": live}  # no --rerun: train's defaults
+            train.train(config_source(args.config), args.out, overrides=overrides, resume=args.resume,
+                        **quiet, **extra)
+            if not args.no_report:
+                _write_report(args.out)
     except train.Terminated:
         print("terminated (SIGTERM)", file=sys.stderr)  # train's log said what it saved
         return 143  # 128 + SIGTERM, as a shell reports it
-    if not args.no_report:
-        from mjx_imitation import devices
-
-        if devices.is_primary():
-            from mjx_imitation import report
-
-            with output_errors(str(Path(args.out) / "report.md")):
-                report.write_report(args.out)
-            print(f"report: {Path(args.out) / 'report.md'}")
+    if sinks is not None and sinks.save is not None:
+        print(f"rerun recording: {sinks.save}")
     report = "" if args.no_report else ", report.md"
     print(f"run directory: {args.out} (metrics.json{report}, checkpoints/)")
     return 0
+
+
+def _write_report(out) -> None:
+    from mjx_imitation import devices
+
+    if devices.is_primary():
+        from mjx_imitation import report
+
+        with output_errors(str(Path(out) / "report.md")):
+            report.write_report(out)
+        print(f"report: {Path(out) / 'report.md'}")
+
+
+_SINK_FORMS = "save:FILE.rrd, connect, connect:ADDR, serve or spawn"
+
+
+def _rerun_flag(kind: str) -> str:
+    return f"--rerun {kind}"
+
+
+def rerun_sinks(specs: list[str], out):
+    """``--rerun SINK`` options as checked sinks (``viz.check_sinks``), before any work: each SINK
+    one of save:FILE.rrd, connect, connect:ADDR, serve, spawn, each kind at most once; the .rrd
+    outside the run directory (a new run directory must be empty, and a failed launch removes what
+    it made there). Raises UsageError (syntax) or ConfigError / OutputError (the sinks)."""
+    from mjx_imitation import viz
+
+    chosen: dict[str, str] = {}
+    for spec in specs:
+        kind, sep, value = spec.partition(":")
+        if kind not in ("save", "connect", "serve", "spawn") or (kind in ("serve", "spawn") and sep) \
+                or (kind == "save" and not value):
+            raise UsageError(f"train: --rerun {spec!r}: expected {_SINK_FORMS}")
+        if kind in chosen:
+            raise UsageError(f"train: --rerun {kind} given twice (one of each kind; several kinds at once)")
+        chosen[kind] = value
+    sinks = viz.check_sinks(chosen.get("save"), "spawn" in chosen, chosen.get("connect"),
+                            "serve" in chosen, command="train", flag=_rerun_flag)
+    if sinks.save is not None:
+        save, run_dir = sinks.save.absolute().resolve(), Path(out).absolute().resolve()
+        if save == run_dir or run_dir in save.parents:
+            raise ConfigError(f"train: --rerun save:{sinks.save} lies inside the run directory {out}; "
+                              f"write it outside, e.g. save:{Path(out).with_suffix('.rrd')}")
+        check_output_file(sinks.save, "--rerun save", (".rrd",))
+    return sinks
+
+
+def _live(sinks, out):
+    """The live rerun recording of ``train --rerun`` (viz.live_training), or nothing."""
+    if sinks is None:
+        return contextlib.nullcontext(None)
+    from mjx_imitation import viz
+
+    def say(line: str) -> None:
+        print(line, file=sys.stderr, flush=True)
+
+    return viz.live_training(sinks, out, say=say,
+                             hold=lambda served: viz.hold_until_interrupted(served, say,
+                                                                            what="the training run"))
 
 
 def config_source(text: str) -> Path:

@@ -20,7 +20,8 @@ def add_parser(subparsers):
     p = subparsers.add_parser(
         NAME,
         help="log recordings, their segmentation and the robot, or a training run, to rerun",
-        description="Write a rerun recording (.rrd) of each input, under /<name>: for a "
+        description="Log each input to rerun (a .rrd file, a running viewer, a served "
+        "recording, a spawned viewer: one or several), under /<name>: for a "
         "recording FILE the human skeleton (16 joints, 11 links) on the file's clock "
         "(timeline file_time), the segmentation (label as state changes, each module's "
         "similarity S, period and phase as time series; the demonstrator's ground truth when a "
@@ -29,13 +30,23 @@ def add_parser(subparsers):
         "--robot-scale times its size; for a training run DIR the learning curves per w_S "
         "(distance, cumulative falls, E_M, S per update; timeline update) and the best walk of "
         "each group replayed (timeline sim_time). Open the file with `rerun FILE.rrd`. Prints a "
-        "JSON summary (rrd, spawned, inputs with their entity prefixes).",
+        "JSON summary (rrd, spawned, connected, served, inputs with their entity prefixes).",
     )
     p.add_argument("inputs", nargs="+", metavar="DIR|FILE",
                    help="recording file(s) and/or training run directories")
-    p.add_argument("--save", metavar="FILE.rrd", help="write the rerun recording to this file")
-    p.add_argument("--spawn", action="store_true",
-                   help="also open the rerun viewer (needs a display)")
+    sinks = p.add_argument_group(
+        "where the recording goes (one or several; as rerun's own scripts offer them)")
+    sinks.add_argument("--save", metavar="FILE.rrd", help="write the rerun recording to this file")
+    sinks.add_argument("--connect", nargs="?", const="", default=None, metavar="ADDR",
+                       help="stream to a running rerun viewer: PORT, HOST:PORT or its gRPC URL "
+                       "(default rerun's, rerun+http://127.0.0.1:9876/proxy; put --connect after "
+                       "the inputs when ADDR is left out)")
+    sinks.add_argument("--serve", action="store_true",
+                       help="host the recording here over gRPC (port 9876, or a free one) with a "
+                       "web viewer (port 9090, or a free one), and keep serving until Ctrl-C; the "
+                       "URLs are printed on stderr")
+    sinks.add_argument("--spawn", action="store_true",
+                       help="also open the rerun viewer (needs a display)")
     p.add_argument("--format", default="auto", choices=format_choices(),
                    help="recording file format (default: detected from the content)")
     p.add_argument("--robot-scale", type=float, default=None,
@@ -56,11 +67,23 @@ def add_parser(subparsers):
     return p
 
 
+def _say(line: str) -> None:
+    print(line, file=sys.stderr, flush=True)
+
+
+def _hold(served: dict) -> None:
+    """--serve: everything is logged; serve it until Ctrl-C (SIGTERM too), said on stderr."""
+    from mjx_imitation import viz
+
+    viz.hold_until_interrupted(served, _say)
+
+
 def run(args) -> int:
     """Log the inputs, print a JSON summary; user errors raise."""
     from mjx_imitation import viz
 
-    # no --save nor --spawn, --spawn without a display: viz.save refuses them (viz.open_stream)
+    # no sink, --spawn without a display, a bad --connect address, --spawn with --connect to the
+    # spawned viewer: viz.save refuses them (viz.check_sinks) before any work
     if args.robot_scale is not None:
         viz._check_scale(args.robot_scale)
     if not (math.isfinite(args.robot_offset)):
@@ -76,6 +99,7 @@ def run(args) -> int:
             format=args.format, robot=not args.no_robot, robot_scale=args.robot_scale,
             robot_offset_m=args.robot_offset, seconds=args.seconds,
             segmentation=False if args.no_segmentation else None, progress=progress,
+            connect=args.connect, serve=args.serve, hold=_hold,
         )
     print(json.dumps(result, indent=2))
     return 0
