@@ -79,7 +79,8 @@ from mjx_imitation.errors import RecordingTooShortError
 from mjx_imitation.repertoire import Repertoire, build_repertoire
 from mjx_imitation.segmentation_config import (NO_VOTE_INDEX, UNKNOWN, UNKNOWN_INDEX,
                                                SegmentationConfig)
-from mjx_imitation.segmentation_core import SegmentArrays, segment_arrays, unknown_frames
+from mjx_imitation.segmentation_core import (SegmentArrays, held_posture_unknown, segment_arrays,
+                                             unknown_frames)
 from mjx_imitation.segments import Segment, SegmentationResult
 
 __all__ = [
@@ -95,6 +96,7 @@ __all__ = [
     "bucket_length",
     "pad_to",
     "unknown_frames",
+    "held_posture_unknown",
     "UNKNOWN",
     "UNKNOWN_INDEX",
     "NO_VOTE_INDEX",

@@ -150,6 +150,9 @@ class SegmentationConfig:
     still_margin: float | None = 0.05
     unknown_similarity: float | None = 0.15
     unknown_link_similarity: float | None = 0.3
+    unknown_forearm_level: float | None = 0.3
+    unknown_thigh_forward: float | None = 0.35
+    unknown_window_s: float = 1.0
     min_segment_s: float = 0.5
 
     def __post_init__(self):
@@ -158,7 +161,7 @@ class SegmentationConfig:
         scales = (scales,) if isinstance(scales, (int, float)) else scales
         object.__setattr__(self, "activity_scales", tuple(float(s) for s in scales))
         pos = ("rate_hz", "window_s", "period_window_s", "hop_s", "min_period_s", "max_period_s", "min_speed",
-               "max_speed", "min_cycle_s")  # fmt: skip
+               "max_speed", "min_cycle_s", "unknown_window_s")  # fmt: skip
         for name in pos:
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
@@ -175,6 +178,11 @@ class SegmentationConfig:
             raise ConfigError("SegmentationConfig.link_weights must be 'human', 'union' or 'none'")
         if self.num_alpha < 1 or self.num_speeds < 1 or self.num_offsets < 1:
             raise ConfigError("SegmentationConfig grid sizes must be >= 1")
+        for name in ("unknown_forearm_level", "unknown_thigh_forward"):
+            v = getattr(self, name)
+            if v is not None and not (isinstance(v, (int, float)) and 0.0 <= v <= 1.0):
+                raise ConfigError(f"SegmentationConfig.{name} must be None or a number in "
+                                  f"[0, 1] (the sine of an angle), got {v!r}")
         for name in ("unknown_similarity", "unknown_link_similarity"):
             v = getattr(self, name)
             if v is not None and not (isinstance(v, (int, float)) and -1.0 <= v <= 1.0):

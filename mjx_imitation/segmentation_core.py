@@ -24,12 +24,19 @@ from mjx_imitation import skeleton
 from mjx_imitation.repertoire import Repertoire
 from mjx_imitation.segmentation_config import NO_VOTE_INDEX, UNKNOWN_INDEX, SegmentationConfig
 
-__all__ = ["SegmentArrays", "segment_arrays", "unknown_frames", "BODY_LINKS"]
+__all__ = ["SegmentArrays", "segment_arrays", "unknown_frames", "held_posture_unknown", "BODY_LINKS",
+           "FOREARM_LINKS", "THIGH_LINKS"]
 
 _ARM_JOINTS = ("SHOULDER_LEFT", "ELBOW_LEFT", "SHOULDER_RIGHT", "ELBOW_RIGHT")
 BODY_LINKS: tuple[int, ...] = tuple(i for i, (a, _) in enumerate(skeleton.LINKS)
                                     if a not in _ARM_JOINTS)
 """The trunk and leg links (indices into skeleton.LINKS) that unknown_link_similarity checks."""
+FOREARM_LINKS: tuple[int, int] = (skeleton.LINKS.index(("ELBOW_LEFT", "WRIST_LEFT")),
+                                  skeleton.LINKS.index(("ELBOW_RIGHT", "WRIST_RIGHT")))
+"""The two forearm links (left, right) that unknown_forearm_level reads."""
+THIGH_LINKS: tuple[int, int] = (skeleton.LINKS.index(("HIP_LEFT", "KNEE_LEFT")),
+                                skeleton.LINKS.index(("HIP_RIGHT", "KNEE_RIGHT")))
+"""The two thigh links (left, right) that unknown_thigh_forward reads."""
 
 
 class SegmentArrays(NamedTuple):
@@ -84,16 +91,22 @@ def _window_sigma(phi, m):
     return jnp.sqrt(jnp.sum(d2 * m[:, None], axis=0) / cnt)
 
 
+def _box_sum(x, width: int):
+    """Centred moving sum of ``x`` [T, ...] over ``width`` frames along time (cumulative sums,
+    O(T); the box is cut at the ends)."""
+    c = jnp.concatenate([jnp.zeros((1,) + x.shape[1:], x.dtype), jnp.cumsum(x, axis=0)])
+    t = jnp.arange(x.shape[0])
+    lo = jnp.clip(t - width // 2, 0, x.shape[0])
+    hi = jnp.clip(t - width // 2 + width, 0, x.shape[0])
+    return c[hi] - c[lo]
+
+
 def _local_max_sigma(phi, m, width: int):
     """[T] max over links of the RMS deviation of the link posture from its local mean, over a
     centred box of ``width`` frames (masked; cumulative sums, O(T))."""
     mm = m[:, None, None]
-    def box(x):  # centred moving sum over the time axis
-        c = jnp.concatenate([jnp.zeros((1,) + x.shape[1:], x.dtype), jnp.cumsum(x, axis=0)])
-        t = jnp.arange(x.shape[0])
-        lo = jnp.clip(t - width // 2, 0, x.shape[0])
-        hi = jnp.clip(t - width // 2 + width, 0, x.shape[0])
-        return c[hi] - c[lo]
+    def box(x):
+        return _box_sum(x, width)
     n = jnp.maximum(box(m[:, None])[:, 0], 1.0)
     mean = box(phi * mm) / n[:, None, None]
     sq = box(jnp.sum(phi * phi, axis=-1)[..., None] * mm)[..., 0] / n[:, None]
@@ -401,6 +414,8 @@ def _segment_arrays(link_postures, mask, repertoire, config):
     similarity = jnp.where(ok, jnp.take_along_axis(s_f, lab0[:, None], axis=1)[:, 0], jnp.nan)
     link_best = jnp.take_along_axis(link_f, lab0[:, None, None], axis=1)[:, 0]  # [total, N]
     unknown = ok & unknown_frames(similarity, link_best, config)
+    periodic_label = jnp.asarray(repertoire.periodic, bool)[lab0]
+    unknown = unknown | (ok & held_posture_unknown(phi, m, periodic_label, config))
     label = jnp.where(ok, jnp.where(unknown, UNKNOWN_INDEX, best), NO_VOTE_INDEX)
 
     # period / phase from the nearest valid window centre
@@ -450,6 +465,53 @@ def unknown_frames(similarity, link_best, config: SegmentationConfig):
     if config.unknown_link_similarity is not None:
         body = jnp.asarray(link_best)[..., np.asarray(BODY_LINKS)]
         out = out | jnp.any(body < config.unknown_link_similarity, axis=-1)
+    return out
+
+
+def held_posture_unknown(link_postures, mask, periodic_label, config: SegmentationConfig):
+    """[T] bool: frames whose body posture, held over ``config.unknown_window_s``, belongs to no
+    module of the repertoire (labelled ``unknown``; window features, not single frames).
+
+    Args:
+      link_postures: [T, 11, 3] human link postures (Eq. 1, unit vectors in the hip frame of
+        :func:`mjx_imitation.skeleton.robot_frame`, z up); mask: [T] valid frames (0/1 or bool);
+      periodic_label: [T] bool, the frame's best module is periodic (walk, waves).
+    Two rules, each a masked mean over a centred box of ``unknown_window_s`` (frames at
+    ``config.rate_hz``) of a per-frame posture measure (dimensionless, a sine):
+      * forearms level (``unknown_forearm_level``): v(t) = max over the two forearms of
+        |phi_z|, the sine of the forearm's elevation. True where mean v < the threshold: neither
+        forearm hangs nor is raised; both hands are held in front of the body (carrying,
+        clapping, holding, rubbing the hands). Every module keeps one forearm hanging or raised
+        (v >= 0.92 over all their frames), and so do people standing, walking, bowing, waving.
+      * thighs forward (``unknown_thigh_forward``), only where ``periodic_label`` is False:
+        u(t) = |horizontal part of (phi_thigh,L + phi_thigh,R) / 2|; True where mean u > the
+        threshold: both thighs swung forward together (sitting down, sitting, standing up,
+        squatting to pick something up). Not applied to periodic labels: in walking the thighs
+        swing in opposite phase and the Kinect's frontal leg tracking leans both forward at times.
+    A threshold set to None is not applied. Frames without valid frames in their box: False.
+    """
+    phi = jnp.asarray(link_postures)
+    m = jnp.asarray(mask).astype(phi.dtype)
+    out = jnp.zeros(phi.shape[:1], bool)
+    if config.unknown_forearm_level is None and config.unknown_thigh_forward is None:
+        return out
+    width = max(1, int(round(config.unknown_window_s * config.rate_hz)))
+    n = _box_sum(m, width)
+    has = n > 0
+    n = jnp.maximum(n, 1.0)
+
+    def mean(x):  # [T] masked box mean
+        return _box_sum(jnp.where(m > 0, x, 0.0), width) / n
+
+    if config.unknown_forearm_level is not None:
+        fa = phi[:, np.asarray(FOREARM_LINKS), 2]  # [T, 2] sine of each forearm's elevation
+        level = mean(jnp.max(jnp.abs(fa), axis=1))
+        out = out | (has & (level < config.unknown_forearm_level))
+    if config.unknown_thigh_forward is not None:
+        th = jnp.mean(phi[:, np.asarray(THIGH_LINKS), :2], axis=1)  # [T, 2] mean thigh, horizontal
+        fwd = mean(jnp.linalg.norm(th, axis=-1))
+        out = out | (has & ~jnp.asarray(periodic_label, bool)
+                     & (fwd > config.unknown_thigh_forward))
     return out
 
 

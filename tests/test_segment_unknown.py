@@ -48,6 +48,58 @@ def test_unknown_frames_thresholds():
     assert not nan.any()  # no vote is not unknown
 
 
+def _standing_phi(t=40):
+    """[t, 11, 3] an upright person's link postures: every link straight down except the spine
+    chain (up)."""
+    phi = np.zeros((t, 11, 3), np.float32)
+    phi[..., 2] = -1.0
+    phi[:, :3, 2] = 1.0
+    return phi
+
+
+def test_held_posture_rules_on_hand_made_postures():
+    cfg = sg.SegmentationConfig(unknown_forearm_level=0.3, unknown_thigh_forward=0.35,
+                                unknown_window_s=0.5)  # 15 frames at 30 Hz
+    t = 40
+    mask = np.ones(t, bool)
+    aper = np.zeros(t, bool)
+    phi = _standing_phi(t)
+    assert not np.asarray(sg.held_posture_unknown(phi, mask, aper, cfg)).any()
+    # both forearms level in front (0.1 rad down) from frame 20 on: unknown there
+    held = phi.copy()
+    held[20:, [4, 6]] = np.array([0.0, np.cos(0.1), -np.sin(0.1)], np.float32)
+    got = np.asarray(sg.held_posture_unknown(held, mask, aper, cfg))
+    assert got[28:].all() and not got[:12].any()
+    # ... but not with one forearm still hanging (one hand carries, one hangs), nor raised
+    one = held.copy()
+    one[:, 4] = phi[:, 4]
+    assert not np.asarray(sg.held_posture_unknown(one, mask, aper, cfg)).any()
+    one[:, 4] = -phi[:, 4]  # the left forearm up: a wave
+    assert not np.asarray(sg.held_posture_unknown(one, mask, aper, cfg)).any()
+    # thighs both forward 60 deg (squatting): unknown for a non-periodic label, not a periodic one
+    sq = phi.copy()
+    sq[:, [7, 9]] = np.array([0.0, np.sin(1.05), -np.cos(1.05)], np.float32)
+    assert np.asarray(sg.held_posture_unknown(sq, mask, aper, cfg)).all()
+    assert not np.asarray(sg.held_posture_unknown(sq, mask, ~aper, cfg)).any()
+    # thighs in opposite phase (a stride) average to vertical: known
+    st = phi.copy()
+    st[:, 7] = np.array([0.0, 0.5, -np.sqrt(0.75)], np.float32)
+    st[:, 9] = np.array([0.0, -0.5, -np.sqrt(0.75)], np.float32)
+    assert not np.asarray(sg.held_posture_unknown(st, mask, aper, cfg)).any()
+    # off, and masked frames: nothing
+    off = sg.SegmentationConfig(unknown_forearm_level=None, unknown_thigh_forward=None)
+    assert not np.asarray(sg.held_posture_unknown(held, mask, aper, off)).any()
+    assert not np.asarray(sg.held_posture_unknown(held, np.zeros(t, bool), aper, cfg)).any()
+
+
+@pytest.mark.parametrize("field", ["unknown_forearm_level", "unknown_thigh_forward"])
+def test_held_posture_thresholds_are_checked(field):
+    with pytest.raises(ConfigError, match=f"SegmentationConfig.{field} must be None or a number"):
+        sg.SegmentationConfig(**{field: -0.1})
+    with pytest.raises(ConfigError, match="unknown_window_s"):
+        sg.SegmentationConfig(unknown_window_s=0.0)
+
+
 @pytest.mark.parametrize("field", ["unknown_similarity", "unknown_link_similarity"])
 def test_unknown_thresholds_are_checked(field):
     with pytest.raises(ConfigError, match=f"SegmentationConfig.{field} must be None or a number"):
@@ -103,9 +155,51 @@ def test_lying_person_is_unknown(rep):
     res = sg.segment_recording(demo_recording(demo), rep)
     assert not np.any(res.label == sg.UNKNOWN)
     # and with the rule off the lying person is forced into the repertoire, as before
-    off = sg.SegmentationConfig(unknown_similarity=None, unknown_link_similarity=None)
+    off = sg.SegmentationConfig(unknown_similarity=None, unknown_link_similarity=None,
+                                unknown_forearm_level=None, unknown_thigh_forward=None)
     forced = sg.segment_recording(lying_rec, rep, off)
     assert not np.any(forced.label == sg.UNKNOWN)
+
+
+def _carrying(demo):
+    """The demonstrator's joints with both forearms held level in front of the body (wrists
+    straight ahead of the elbows, forearm length kept): a person carrying a box."""
+    j = demo.joints.copy()
+    for side in ("LEFT", "RIGHT"):
+        e, w = JOINT_INDEX[f"ELBOW_{side}"], JOINT_INDEX[f"WRIST_{side}"]
+        length = np.linalg.norm(j[:, w] - j[:, e], axis=-1, keepdims=True)
+        hl, hr = j[:, JOINT_INDEX["HIP_LEFT"]], j[:, JOINT_INDEX["HIP_RIGHT"]]
+        across = hr - hl
+        fwd = np.stack([-across[:, 1], across[:, 0], np.zeros(len(j))], -1)  # z x across
+        fwd /= np.linalg.norm(fwd, axis=-1, keepdims=True)
+        j[:, w] = j[:, e] + length * fwd
+    return dataclasses.replace(demo, joints=j)
+
+
+def test_carrying_and_squatting_are_unknown(rep):
+    """Motions the robot does not have, built from the demonstrator: standing with both hands
+    held in front (carrying) and walking so (forearm rule); a deep squat held still (thigh
+    rule). Labelled unknown with the defaults; forced into the repertoire with both rules off."""
+    off = sg.SegmentationConfig(unknown_forearm_level=None, unknown_thigh_forward=None)
+    for script in ([dm.Segment("stand", 4.0)], [dm.Segment("walk", 5.0, period=1.1)]):
+        carry = demo_recording(_carrying(dm.demonstrate(script, seed=3)), "carry")
+        res = sg.segment_recording(carry, rep)
+        assert np.mean(res.label == sg.UNKNOWN) >= 0.9, script
+        assert not np.any(sg.segment_recording(carry, rep, off).label == sg.UNKNOWN)
+    demo = dm.demonstrate([dm.Segment("stand", 4.0)], seed=5)
+    j = demo.joints.copy()
+    for side in ("LEFT", "RIGHT"):  # knees 0.35 m ahead of the hips, at hip height - 0.2 m
+        h, k, a = (JOINT_INDEX[f"{n}_{side}"] for n in ("HIP", "KNEE", "ANKLE"))
+        hl, hr = j[:, JOINT_INDEX["HIP_LEFT"]], j[:, JOINT_INDEX["HIP_RIGHT"]]
+        fwd = np.stack([-(hr - hl)[:, 1], (hr - hl)[:, 0], np.zeros(len(j))], -1)
+        fwd /= np.linalg.norm(fwd, axis=-1, keepdims=True)
+        j[:, k] = j[:, h] + 0.35 * fwd - np.array([0.0, 0.0, 0.2])
+        j[:, a] = j[:, k] - np.array([0.0, 0.0, 0.4])
+    squat = demo_recording(dataclasses.replace(demo, joints=j), "squat")
+    res = sg.segment_recording(squat, rep)
+    assert np.mean(res.label == sg.UNKNOWN) >= 0.9
+    link_off = dataclasses.replace(off, unknown_link_similarity=None)
+    assert not np.any(sg.segment_recording(squat, rep, link_off).label == sg.UNKNOWN)
 
 
 def test_the_training_demonstration_still_finds_its_walk(rep, tmp_path):
