@@ -30,7 +30,10 @@ Data flow::
       the pose alone picks them, config.still_margin);
       label = argmax score, or ``unknown`` where that best module does not explain the frame
       (its S below config.unknown_similarity, or a trunk / leg link of the person far from the
-      module's posture, config.unknown_link_similarity); period = the Hann-weighted mean of the
+      module's posture, config.unknown_link_similarity; or a posture held over
+      config.unknown_window_s that no module has: both forearms level, hands in front,
+      config.unknown_forearm_level, or, for stand / bow, both thighs forward together,
+      config.unknown_thigh_forward); period = the Hann-weighted mean of the
       tau_m found by those windows; phase from the nearest window (advanced to the frame).
     Every alignment grid cell is pre-computed once per call as a bank of robot postures
     (sim.sample_cycle for Eq. 4's warp, the aligned_similarity grid for non-periodic modules),

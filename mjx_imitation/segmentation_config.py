@@ -110,6 +110,27 @@ class SegmentationConfig:
         Both defaults were chosen on the shared real recordings (``scripts/bench_segmentation.py``,
         ``docs/perf.md``) so that no labelled repertoire frame there becomes unknown; 0.31 for
         the link threshold already costs frames.
+      Held postures (:func:`mjx_imitation.segmentation_core.held_posture_unknown`): two
+      per-frame posture measures (sines of angles, dimensionless), each averaged over a centred
+      box of unknown_window_s (1.0 s, about one cycle; a motion, not a single frame):
+      unknown_forearm_level: unknown where max over the two forearms of |phi_z| (the sine of
+        the forearm's elevation) averages below this (0.3, both forearms within ~17 deg of
+        horizontal; None: off): the hands are held in front of the body (carrying, clapping,
+        holding, pushing a cart). Every module keeps one forearm hanging or raised (>= 0.92 over
+        all their frames), and so do people standing, walking, bowing and waving.
+      unknown_thigh_forward: where the best module is NOT periodic (stand, bow), unknown when
+        the horizontal part of the mean of the two thighs' postures averages above this (0.35,
+        both thighs ~20 deg forward of vertical together; None: off): sitting down, seated,
+        standing up, squatting. Periodic labels are exempt: a stride swings the thighs in
+        opposite phase, and the Kinect's frontal leg tracking leans both forward at times
+        (applied to walk frames too, 0.35 costs 0.20 of walk recall).
+        Both thresholds were chosen on one half of the labelled files (md5 of the file name,
+        even) and checked on the other. Measured (docs/perf.md, 2-core CPU, 2026-12-15): frames
+        of the other / bend / jog_in_place rows labelled unknown 4.5 % -> 22.4 % (accuracy
+        0.932 -> 0.931, mean recall 0.924 -> 0.923; held-out half 21.2 %); 0.4 for the forearm
+        rule gives 19.4 % alone at accuracy 0.923. The target of 70 % is not met: jogging in
+        place (0 %), the arm gestures labelled waves (push, pull, throw) and the walking part of
+        carry/pickUp keep repertoire-like postures; see docs/perf.md.
 
     Labels:
       min_segment_s: runs of one label shorter than this (unknown too) are merged into a
