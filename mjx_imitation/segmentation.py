@@ -30,7 +30,10 @@ Data flow::
       the pose alone picks them, config.still_margin);
       label = argmax score, or ``unknown`` where that best module does not explain the frame
       (its S below config.unknown_similarity, or a trunk / leg link of the person far from the
-      module's posture, config.unknown_link_similarity); period = the Hann-weighted mean of the
+      module's posture, config.unknown_link_similarity; or a posture held over
+      config.unknown_window_s that no module has: both forearms level, hands in front,
+      config.unknown_forearm_level, or, for stand / bow, both thighs forward together,
+      config.unknown_thigh_forward); period = the Hann-weighted mean of the
       tau_m found by those windows; phase from the nearest window (advanced to the frame).
     Every alignment grid cell is pre-computed once per call as a bank of robot postures
     (sim.sample_cycle for Eq. 4's warp, the aligned_similarity grid for non-periodic modules),
@@ -79,7 +82,8 @@ from mjx_imitation.errors import RecordingTooShortError
 from mjx_imitation.repertoire import Repertoire, build_repertoire
 from mjx_imitation.segmentation_config import (NO_VOTE_INDEX, UNKNOWN, UNKNOWN_INDEX,
                                                SegmentationConfig)
-from mjx_imitation.segmentation_core import SegmentArrays, segment_arrays, unknown_frames
+from mjx_imitation.segmentation_core import (SegmentArrays, held_posture_unknown, segment_arrays,
+                                             unknown_frames)
 from mjx_imitation.segments import Segment, SegmentationResult
 
 __all__ = [
@@ -95,6 +99,7 @@ __all__ = [
     "bucket_length",
     "pad_to",
     "unknown_frames",
+    "held_posture_unknown",
     "UNKNOWN",
     "UNKNOWN_INDEX",
     "NO_VOTE_INDEX",
