@@ -33,13 +33,14 @@ Data flow::
       module's posture, config.unknown_link_similarity; or a posture held over
       config.unknown_window_s that no module has: both forearms level, hands in front,
       config.unknown_forearm_level, or, for stand / bow, both thighs forward together,
-      config.unknown_thigh_forward); period = the Hann-weighted mean of the
+      config.unknown_thigh_forward; or, in :func:`segment_recording`, a walk whose pelvis does
+      not travel, config.unknown_walk_travel); period = the Hann-weighted mean of the
       tau_m found by those windows; phase from the nearest window (advanced to the frame).
     Every alignment grid cell is pre-computed once per call as a bank of robot postures
     (sim.sample_cycle for Eq. 4's warp, the aligned_similarity grid for non-periodic modules),
     so scoring all windows against all cells is one matrix product (tests check it equals
     sim.phase / sim.aligned_similarity cell by cell).
-  then (numpy, :func:`segment_recording`): runs shorter than ``min_segment_s`` are merged into a
+  then (numpy, :func:`segment_recording`): walk frames without travel become unknown; runs shorter than ``min_segment_s`` are merged into a
   neighbour; frames are mapped back to the source file's frames and clock; segments (runs of
   ``unknown`` frames are segments too: nothing there is imitated).
 
@@ -78,13 +79,14 @@ import jax.numpy as jnp
 import numpy as np
 
 from mjx_imitation import segments, skeleton
+from mjx_imitation.skeleton import JOINT_INDEX
 from mjx_imitation.errors import RecordingTooShortError
 from mjx_imitation.repertoire import Repertoire, build_repertoire
 from mjx_imitation.segmentation_config import (NO_VOTE_INDEX, UNKNOWN, UNKNOWN_INDEX,
                                                SegmentationConfig)
 from mjx_imitation.segmentation_core import (SegmentArrays, held_posture_unknown, segment_arrays,
                                              unknown_frames)
-from mjx_imitation.segments import Segment, SegmentationResult
+from mjx_imitation.segments import Segment, SegmentationResult, walk_without_travel
 
 __all__ = [
     "SegmentationConfig",
@@ -100,6 +102,8 @@ __all__ = [
     "pad_to",
     "unknown_frames",
     "held_posture_unknown",
+    "pelvis_travel_speed",
+    "walk_without_travel",
     "UNKNOWN",
     "UNKNOWN_INDEX",
     "NO_VOTE_INDEX",
@@ -124,6 +128,32 @@ def human_link_postures(recording, config: SegmentationConfig | None = None):
     mask = gap <= config.max_gap_s
     mask &= np.all(np.isfinite(phi), axis=(1, 2))
     return phi.astype(np.float32), mask, res
+
+
+def pelvis_travel_speed(joints, mask, rate_hz: float, window_s: float) -> np.ndarray:
+    """[T] float64, m/s: how fast the pelvis travels over the ground around each frame.
+
+    Args:
+      joints: [T, J, 3] joint positions (m) in the recording's world frame (z up), at
+        ``rate_hz`` (the resampled recording of :func:`human_link_postures`); mask: [T] valid
+        frames (the pelvis of an invalid frame is interpolated from the valid ones).
+      window_s: the centred window (s); near the recording's ends it is shifted to lie inside
+        (a recording shorter than the window: the whole recording).
+    The horizontal (x, y) distance between the HIP_CENTER positions at the window's first and
+    last frame over the time between them: the straight-line travel, so sensor jitter, which
+    adds up along the path, does not count. 0 where no frame is valid.
+    """
+    p = np.asarray(joints, float)[:, JOINT_INDEX["HIP_CENTER"], :2]
+    t_len = len(p)
+    ok = np.asarray(mask, bool) & np.all(np.isfinite(p), axis=1)
+    if not ok.any():
+        return np.zeros(t_len)
+    idx = np.arange(t_len)
+    p = np.stack([np.interp(idx, idx[ok], p[ok, c]) for c in range(2)], axis=1)
+    w = max(2, int(round(window_s * rate_hz)))
+    lo = np.clip(idx - w // 2, 0, max(t_len - w, 0))  # near an end: the window shifted inside
+    hi = np.minimum(lo + w - 1, t_len - 1)
+    return np.linalg.norm(p[hi] - p[lo], axis=1) * rate_hz / np.maximum(hi - lo, 1)
 
 
 def bucket_length(n: int, minimum: int = 128) -> int:
@@ -159,7 +189,9 @@ def segment_recording(recording, repertoire: Repertoire | None = None,
     Resamples to ``config.rate_hz`` (:func:`human_link_postures`), pads to
     :func:`bucket_length`, runs :func:`segment_arrays`, applies the ``min_segment_s`` rule, maps
     the resampled frames back to every source frame kept by the reader (nearest in time) and
-    builds the segments (:func:`mjx_imitation.segments.build_result`). A clip shorter than one
+    builds the segments (:func:`mjx_imitation.segments.build_result`). Before the merge, a
+    ``walk`` frame whose pelvis does not travel (``config.unknown_walk_travel``,
+    :func:`pelvis_travel_speed`, :func:`walk_without_travel`) is labelled unknown. A clip shorter than one
     cycle (``config.min_cycle_s``) is labelled, with no period. Raises RecordingTooShortError
     (naming the file) when no window holds ``config.min_window_valid`` of its frames valid
     (a clip under 0.6 s at the defaults, or one that is all tracking gaps). ``repertoire``: from
@@ -174,6 +206,10 @@ def segment_recording(recording, repertoire: Repertoire | None = None,
     phi_p, mask_p = pad_to(phi, mask, bucket)
     out = jax.device_get(segment_arrays(phi_p, mask_p, repertoire, config))
     out = {k: np.asarray(v)[:t_len] for k, v in out._asdict().items()}
+    if config.unknown_walk_travel is not None:  # a walk travels (needs the joints: not in the core)
+        travel = pelvis_travel_speed(res.joints, mask, config.rate_hz, config.unknown_travel_window_s)
+        out["label"] = np.where(walk_without_travel(out["label"], travel, repertoire, config),
+                                UNKNOWN_INDEX, out["label"])
     if not out["valid"].any():
         need = config.min_window_valid * config.window_s
         if recording.duration < need:

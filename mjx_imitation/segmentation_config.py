@@ -131,6 +131,24 @@ class SegmentationConfig:
         rule gives 19.4 % alone at accuracy 0.923. The target of 70 % is not met: jogging in
         place (0 %), the arm gestures labelled waves (push, pull, throw) and the walking part of
         carry/pickUp keep repertoire-like postures; see docs/perf.md.
+      Travel (:func:`mjx_imitation.segments.walk_without_travel`, on the pelvis track of the
+      recording, :func:`mjx_imitation.segmentation.pelvis_travel_speed`; applied by
+      :func:`segment_recording`, not by :func:`segment_arrays`, which sees link postures only):
+      unknown_walk_travel: a frame labelled ``walk`` is unknown where the pelvis (HIP_CENTER)
+        travels horizontally, in the recording's world frame, less than this speed (m/s) over
+        the centred unknown_travel_window_s (0.12 m/s; None: off): stepping on the spot
+        (jogging in place), or a person who stands, bends or picks something up while their
+        legs and arms move like a walk's. A real walk travels (the people of the shared
+        recordings: 0.2-1.5 m/s, median per row 0.4 m/s toward the camera; the procedural
+        demonstrator ~1 m/s); a walk on a treadmill does not and is labelled unknown.
+      unknown_travel_window_s: the window of that speed (s), 2.0: the straight-line distance
+        between the pelvis positions at its two ends over the time between them, so sensor
+        jitter does not add up as it would along the path.
+        Chosen on the md5-even half of the labelled files and checked on the other half.
+        Measured (docs/perf.md, 2-core CPU, 2026-12-15): non-repertoire frames labelled unknown
+        22.4 % -> 39.8 % (jogging in place 0 -> 56 %; held-out half 38.5 %), accuracy 0.931 ->
+        0.930, mean recall 0.923 -> 0.922 (6 walk frames). Still not 70 %: push, pull, throw and
+        jogging labelled as a wave keep a wave's arm postures.
 
     Labels:
       min_segment_s: runs of one label shorter than this (unknown too) are merged into a
@@ -174,6 +192,8 @@ class SegmentationConfig:
     unknown_forearm_level: float | None = 0.3
     unknown_thigh_forward: float | None = 0.35
     unknown_window_s: float = 1.0
+    unknown_walk_travel: float | None = 0.12
+    unknown_travel_window_s: float = 2.0
     min_segment_s: float = 0.5
 
     def __post_init__(self):
@@ -182,7 +202,7 @@ class SegmentationConfig:
         scales = (scales,) if isinstance(scales, (int, float)) else scales
         object.__setattr__(self, "activity_scales", tuple(float(s) for s in scales))
         pos = ("rate_hz", "window_s", "period_window_s", "hop_s", "min_period_s", "max_period_s", "min_speed",
-               "max_speed", "min_cycle_s", "unknown_window_s")  # fmt: skip
+               "max_speed", "min_cycle_s", "unknown_window_s", "unknown_travel_window_s")  # fmt: skip
         for name in pos:
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
@@ -204,6 +224,10 @@ class SegmentationConfig:
             if v is not None and not (isinstance(v, (int, float)) and 0.0 <= v <= 1.0):
                 raise ConfigError(f"SegmentationConfig.{name} must be None or a number in "
                                   f"[0, 1] (the sine of an angle), got {v!r}")
+        v = self.unknown_walk_travel
+        if v is not None and not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
+            raise ConfigError("SegmentationConfig.unknown_walk_travel must be None or a number "
+                              f">= 0 (a speed in m/s), got {v!r}")
         for name in ("unknown_similarity", "unknown_link_similarity"):
             v = getattr(self, name)
             if v is not None and not (isinstance(v, (int, float)) and -1.0 <= v <= 1.0):

@@ -250,3 +250,82 @@ def test_real_short_msr_clip_is_labelled(rep):
     res = sg.segment_recording(rec, rep)
     assert np.all(np.isin(res.label, ["wave_right", "wave_left"]))
     assert all(s.period is None for s in res.segments)
+
+
+# ------------------------------------------------------------------ a walk travels (issue 12)
+
+
+def test_pelvis_travel_speed_is_straight_line_travel():
+    """0.5 m/s forward with 2 cm of sensor jitter reads ~0.5 m/s; jitter alone (stepping on the
+    spot) reads near 0 although the jittery path is long; vertical motion does not count."""
+    rate, t_len = 30.0, 120
+    rng = np.random.default_rng(0)
+    joints = np.zeros((t_len, len(JOINT_INDEX), 3))
+    hip = JOINT_INDEX["HIP_CENTER"]
+    jitter = rng.normal(0.0, 0.02, (t_len, 2))
+    joints[:, hip, :2] = jitter
+    joints[:, hip, 2] = 1.0 + 0.05 * np.sin(np.arange(t_len))  # bobbing up and down
+    mask = np.ones(t_len, bool)
+    still = sg.pelvis_travel_speed(joints, mask, rate, 2.0)
+    assert still.shape == (t_len,) and np.all(still < 0.05)
+    joints[:, hip, 1] += 0.5 * np.arange(t_len) / rate
+    moving = sg.pelvis_travel_speed(joints, mask, rate, 2.0)
+    np.testing.assert_allclose(moving, 0.5, atol=0.05)
+    joints[40:60, hip] = np.nan  # a tracking gap is bridged
+    mask[40:60] = False
+    np.testing.assert_allclose(sg.pelvis_travel_speed(joints, mask, rate, 2.0), 0.5, atol=0.05)
+    assert not sg.pelvis_travel_speed(joints, np.zeros(t_len, bool), rate, 2.0).any()
+
+
+def test_walk_without_travel_only_touches_walk_labels():
+    import types
+
+    rep_ = types.SimpleNamespace(module_motions=("stand", "walk", "wave_right", "walk"))
+    cfg = sg.SegmentationConfig(unknown_walk_travel=0.12)
+    label = np.array([0, 1, 1, 2, 3, 3, U, -1])
+    travel = np.array([0.0, 0.05, 0.5, 0.0, 0.11, 0.12, 0.0, 0.0])
+    np.testing.assert_array_equal(segments_mod.walk_without_travel(label, travel, rep_, cfg),
+                                  [False, True, False, False, True, False, False, False])
+    off = sg.SegmentationConfig(unknown_walk_travel=None)
+    assert not segments_mod.walk_without_travel(label, travel, rep_, off).any()
+
+
+@pytest.mark.parametrize("value", [-0.1, float("nan"), "fast"])
+def test_walk_travel_threshold_is_checked(value):
+    with pytest.raises(ConfigError) as e:
+        sg.SegmentationConfig(unknown_walk_travel=value)
+    assert str(e.value) == ("SegmentationConfig.unknown_walk_travel must be None or a number >= 0 "
+                            f"(a speed in m/s), got {value!r}")
+    with pytest.raises(ConfigError, match="unknown_travel_window_s must be a positive number"):
+        sg.SegmentationConfig(unknown_travel_window_s=0.0)
+
+
+def _on_the_spot(demo):
+    """The demonstrator's motion with the pelvis's horizontal travel taken out (every joint
+    shifted back): walking becomes stepping on the spot, as jogging in place does."""
+    j = demo.joints.copy()
+    hip = j[:, JOINT_INDEX["HIP_CENTER"], :2]
+    j[..., :2] -= (hip - hip[:1])[:, None, :]
+    return dataclasses.replace(demo, joints=j)
+
+
+def test_stepping_on_the_spot_is_unknown_a_travelling_walk_and_waves_are_not(rep):
+    """The demonstrator's stand, wave, walk, bow, wave, stand (its walker travels ~1 m/s): no frame
+    unknown. The same with the pelvis held in place: the walk (its legs still stride in the hip
+    frame) is unknown; every frame not labelled walk before (waves, stand, bow: they do not
+    travel anyway) keeps its label. With the travel rule off the walk on the spot is a walk."""
+    demo = dm.demonstrate(dm.default_script(), seed=1)
+    moving = sg.segment_recording(demo_recording(demo, "demo"), rep)
+    assert not np.any(moving.label == sg.UNKNOWN)
+    walk = demo.label == "walk"
+    assert np.mean(moving.label[walk] == "walk") >= 0.95
+    for motion in ("wave_right", "wave_left"):
+        assert np.mean(moving.label[demo.label == motion] == motion) >= 0.95, motion
+    spot = demo_recording(_on_the_spot(demo), "on-the-spot")
+    res = sg.segment_recording(spot, rep)
+    assert np.mean(res.label[walk] == sg.UNKNOWN) >= 0.9
+    kept = moving.label != "walk"
+    np.testing.assert_array_equal(res.label[kept], moving.label[kept])
+    off = sg.SegmentationConfig(unknown_walk_travel=None)
+    res = sg.segment_recording(spot, rep, off)
+    assert np.mean(res.label[walk] == "walk") >= 0.95
