@@ -106,8 +106,10 @@ def _add_skeleton(scene, points: np.ndarray) -> None:
 
 
 def _robot_tracks(model, segs, ends, physics) -> list[dict]:
-    """Per segment (not unknown): {'start': s, 'qpos': [K, nq]} of its module played in MuJoCo C
-    from the segment's start to its end (one row per control step, ``physics.control_dt``)."""
+    """Per segment (not unknown), in order: {'start', 'end': s on the recording's clock, 'qpos':
+    [K, nq] its module played in MuJoCo C from the segment's start to its end (one row per control
+    step, ``physics.control_dt``; x, y shifted to go on from the previous track's last pose),
+    'segment': the Segment}."""
     from mjx_imitation import playback, rollout
     from mjx_imitation.viz_geometry import _commands
 
