@@ -42,6 +42,7 @@ __all__ = [
     "select_run",
     "export_angles_deg",
     "export_viaset",
+    "exported_viaset",
     "Violation",
     "check_motion",
     "refusal_message",
@@ -290,13 +291,20 @@ def export_viaset(ckpt: Checkpoint, run: int) -> tuple[viapoints.ViaPointSet, np
 
     The set equals what ``viapoint_files.load`` returns for the exported JSON.
     """
-    layout = ckpt.layout
-    base = layout.base
-    deg = export_angles_deg(layout.angles_of(ckpt.state["theta"][run]), ckpt.joint_ranges_deg)
-    times_ms = np.array([_ms(t) for t in np.asarray(base.times, np.float64)])
-    period_ms = _ms(float(base.period)) if base.loop else None
     runs = ckpt.runs
     name = f"{Path(ckpt.cfg.motion).stem}-{runs.labels[run]}-seed{int(runs.seed[run])}"
+    return exported_viaset(ckpt.layout, ckpt.state["theta"][run], ckpt.joint_ranges_deg, name)
+
+
+def exported_viaset(layout, theta, joint_ranges_deg: Mapping[str, tuple], name: str = "exported"):
+    """The via-point set that an export of parameters ``theta`` [P] (rad) writes, with its degrees
+    [K, J], times (ms) [K] and period (ms, None unless a loop): float64, angles rounded as exported
+    (:func:`export_angles_deg`), times through their ms form. The one builder of it, so the
+    report's robustness grid (``robustness.grid_falls``) plays what export plays."""
+    base = layout.base
+    deg = export_angles_deg(layout.angles_of(theta), joint_ranges_deg)
+    times_ms = np.array([_ms(t) for t in np.asarray(base.times, np.float64)])
+    period_ms = _ms(float(base.period)) if base.loop else None
     viaset = viapoints.ViaPointSet(
         times=times_ms / 1000.0,
         angles=np.deg2rad(deg),
@@ -333,6 +341,7 @@ def export(
     run: str | None = None,
     servo_map=None,
     check_step_ms: float = DEFAULT_CHECK_STEP_MS,
+    allow_saturation: bool = False,
 ) -> dict:
     """Write the via-points of one run of a checkpoint to ``out`` (formats: module docstring).
 
@@ -343,13 +352,18 @@ def export(
       run: a ``--run`` selector (None: the best final E_M).
       servo_map: a servo map path or :class:`ServoMap` (None: configs/servo_map.yaml).
       check_step_ms: the sampling step of the limit checks (ms), in (0, 10].
+      allow_saturation: export a curve that moves joints faster than the servo's speed limit.
+        The simulation that measured the run limits every servo command to that speed, so what
+        was measured is the saturated motion, and a servo that saturates the same way plays it;
+        the file's ``checks.servo_speed_saturated`` lists where (the violations' descriptions).
+        Joint and servo ranges are still refused.
 
     Returns a summary dict (out, format, run, selected_by, step, update, viapoints, joints,
-    period_ms, max_speed_deg_s, speed_limit_deg_s, e_m).
+    period_ms, max_speed_deg_s, speed_limit_deg_s, e_m, saturated_joints).
 
     Raises:
-      ExportRefusedError: the motion breaks a joint range, the servo speed limit or a servo range
-        (nothing is written).
+      ExportRefusedError: the motion breaks a joint range, the servo speed limit (unless
+        ``allow_saturation``) or a servo range (nothing is written).
       ConfigError / InputFileError: bad arguments, source or servo map.
     """
     out = Path(out)
@@ -364,8 +378,12 @@ def export(
     viaset, deg, times_ms, period_ms = export_viaset(ckpt, index)
 
     violations, checks = check_motion(viaset, ckpt.joint_ranges_deg, smap, step_ms)
+    saturated = [v for v in violations if allow_saturation and v.kind == "servo speed"]
+    violations = [v for v in violations if not (allow_saturation and v.kind == "servo speed")]
     if violations:
         raise ExportRefusedError(refusal_message(str(source), label, violations, step_ms), violations)
+    if allow_saturation:
+        checks["servo_speed_saturated"] = [v.describe() for v in saturated]
 
     from mjx_imitation import playback, robustness, rundir
 
@@ -410,6 +428,7 @@ def export(
         "metrics_source": ckpt.metrics_source,
         "robustness_fall_fraction": grid.fall_fraction,
         "robustness_points": int(grid.fell.size),
+        "saturated_joints": [v.joint for v in saturated],
     }
 
 

@@ -84,10 +84,11 @@ def learn() -> Path:
     return run
 
 
-def render_walks(run: Path) -> list[Path]:
-    """The stock walk and the best learned walk (the one `export` would write) as MP4 + PNG."""
+def render_walks(run: Path, recording: Path) -> list[Path]:
+    """The stock walk and the best learned walk (the one `export` would write) as MP4 + PNG, and
+    the demonstration: the robot playing each recognised motion, the person's skeleton beside."""
     try:
-        from mjx_imitation import render
+        from mjx_imitation import render, render_recording
     except ImportError as err:  # the render extra is optional: say why and carry on
         print(f"  videos skipped: {err}")
         return []
@@ -100,7 +101,15 @@ def render_walks(run: Path) -> list[Path]:
             continue
         written += [OUT / name, (OUT / name).with_suffix(".png")]
         print(f"  {OUT / name} ({src.label})")
-    return written
+    out = OUT / "demonstration.mp4"
+    try:
+        result = render_recording.render_recording(recording, out)
+    except Exception as err:  # no GL library: the message says what to install
+        print(f"  {out.name} skipped: {err}")
+        return written
+    motions = ", ".join(seg["motion"] for seg in result.segments)
+    print(f"  {out} (the demonstration: {motions})")
+    return written + [out, out.with_suffix(".png")]
 
 
 def log_rerun(recording: Path, run: Path) -> Path | None:
@@ -129,8 +138,9 @@ def main() -> int:
     t0 = _step("3. Learning to walk biased by the demonstration: a small w_S sweep (configs/quick.yaml)")
     run = learn()
     print(f"  ({time.perf_counter() - t0:.0f} s)")
-    t0 = _step("4. Videos of the stock walk and of the best learned walk (MuJoCo's offscreen renderer)")
-    videos = render_walks(run)
+    t0 = _step("4. Videos of the stock walk, the best learned walk and the demonstration (MuJoCo's "
+               "offscreen renderer)")
+    videos = render_walks(run, recording)
     print(f"  ({time.perf_counter() - t0:.0f} s)")
     t0 = _step("5. A rerun recording of the demonstration, its segmentation and the learned walks")
     rrd = log_rerun(recording, run)

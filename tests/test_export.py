@@ -297,6 +297,23 @@ def test_refuses_the_servo_speed_limit_of_a_learned_walk(run_dir, tmp_path):
     assert not (tmp_path / "bad.csv").exists()
 
 
+def test_servo_saturation_allowed_on_request(run_dir, tmp_path, capsys):
+    # the same walk as above: refused without the flag, written with it, the saturation listed
+    out = tmp_path / "sat.json"
+    summary = export.export(run_dir.path, out, run="w_S=0.0,seed=0", allow_saturation=True)
+    assert summary["saturated_joints"] == ["left_knee_pitch"]
+    checks = json.loads(out.read_text())["metadata"]["checks"]
+    (line,) = checks["servo_speed_saturated"]
+    assert line.startswith("left_knee_pitch at ") and "over the servo speed limit 428.6 deg/s" in line
+    assert checks["max_speed_deg_s"]["left_knee_pitch"] > checks["servo_speed_limit_deg_s"]
+    # a run that also breaks a range is still refused
+    with pytest.raises(export.ExportRefusedError, match="breaks a joint range"):
+        export.export(run_dir.path, tmp_path / "x.json", run="w_S=0.0,seed=1", allow_saturation=True)
+    assert _main(["export", str(run_dir.path), "--run", "w_S=0.0,seed=0", "--out",
+                     str(tmp_path / "sat2.csv"), "--allow-servo-saturation"]) == 0
+    assert "servo saturation allowed: left_knee_pitch exceed the speed limit" in capsys.readouterr().out
+
+
 def _one_joint(times, knee_deg, **kw):
     angles = np.zeros((len(times), J))
     angles[:, NAMES.index("left_knee_pitch")] = np.deg2rad(knee_deg)

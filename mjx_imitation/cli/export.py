@@ -38,6 +38,11 @@ def add_parser(subparsers):
     p.add_argument("--servo-map", metavar="YAML",
                    help="servo map (per joint: id, direction, zero offset, units/deg, centre, "
                    "min/max); default configs/servo_map.yaml, the project's robot model")
+    p.add_argument("--allow-servo-saturation", action="store_true",
+                   help="export a walk whose curve moves a joint faster than the servo speed limit "
+                   "(refused otherwise): the simulation that measured it limited every servo "
+                   "command to that speed, so the measured motion is the saturated one; the "
+                   "file's checks list where (servo_speed_saturated). Ranges are still refused")
     p.add_argument("--check-step-ms", type=float, default=step, metavar="MS",
                    help="sampling step of the joint-range, speed and servo-range checks "
                    f"(default {step:g} ms)")
@@ -61,6 +66,7 @@ def run(args) -> int:
             run=runs[0] if runs else None,
             servo_map=args.servo_map,
             check_step_ms=args.check_step_ms,
+            allow_saturation=args.allow_servo_saturation,
         )
     ms = export.format_ms
     period = f", cycle {ms(summary['period_ms'])} ms" if summary["period_ms"] is not None else ""
@@ -71,6 +77,9 @@ def run(args) -> int:
         f"fastest joint {summary['max_speed_joint']} {summary['max_speed_deg_s']:.0f} deg/s "
         f"(servo limit {summary['speed_limit_deg_s']:.0f} deg/s)"
     )
+    if summary["saturated_joints"]:
+        print(f"servo saturation allowed: {', '.join(summary['saturated_joints'])} exceed the "
+              "speed limit (as measured: the simulation played them speed-limited)")
     if summary["distance_m"] is not None:
         fell = "fell" if summary["fell"] else "no fall"
         print(f"measured ({summary['metrics_source']}): D {summary['distance_m']:.4f} m, {fell}, "
