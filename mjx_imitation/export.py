@@ -14,7 +14,7 @@ from __future__ import annotations
 import dataclasses
 import datetime
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -24,6 +24,9 @@ from mjx_imitation import __version__, robot, viapoints
 from mjx_imitation.errors import ConfigError, InputFileError, MjxImitationError
 from mjx_imitation.export_checks import (  # noqa: F401  (re-exported: the export's public API)
     DEFAULT_CHECK_STEP_MS, Violation, format_ms, check_motion, refusal_message,
+)
+from mjx_imitation.export_viapoints import (  # noqa: F401  (re-exported)
+    ANGLE_DECIMALS, CLAMP_TOLERANCE_DEG, export_angles_deg, exported_viaset,
 )
 from mjx_imitation.export_files import (  # noqa: F401
     FORMAT, TRAJECTORY, _csv_text, _json_text, _jsonable, _ms, read_csv,
@@ -52,8 +55,6 @@ __all__ = [
 ]
 
 
-ANGLE_DECIMALS = 6  # exported degrees are rounded to 1e-6 deg
-CLAMP_TOLERANCE_DEG = 1e-5  # float32 rounding of a parameter clipped at its bound
 
 
 class ExportRefusedError(MjxImitationError, ValueError):
@@ -275,17 +276,6 @@ def select_run(ckpt: Checkpoint, selector: str | None = None) -> tuple[int, str]
 
 
 
-def export_angles_deg(angles_rad, joint_ranges_deg: Mapping[str, tuple]) -> np.ndarray:
-    """Degrees ``[K, J]`` as exported: rounded to 1e-6 deg; values at most CLAMP_TOLERANCE_DEG
-    outside their joint range (float32 rounding of a clipped parameter) set to the bound."""
-    deg = np.round(np.rad2deg(np.asarray(angles_rad, np.float64)), ANGLE_DECIMALS) + 0.0
-    lo = np.array([joint_ranges_deg[n][0] for n in robot.JOINT_NAMES])
-    hi = np.array([joint_ranges_deg[n][1] for n in robot.JOINT_NAMES])
-    deg = np.where((deg < lo) & (deg >= lo - CLAMP_TOLERANCE_DEG), lo, deg)
-    deg = np.where((deg > hi) & (deg <= hi + CLAMP_TOLERANCE_DEG), hi, deg)
-    return deg
-
-
 def export_viaset(ckpt: Checkpoint, run: int) -> tuple[viapoints.ViaPointSet, np.ndarray, np.ndarray, Any]:
     """(the set exactly as the export file describes it, degrees [K, J], times ms [K], period ms).
 
@@ -294,27 +284,6 @@ def export_viaset(ckpt: Checkpoint, run: int) -> tuple[viapoints.ViaPointSet, np
     runs = ckpt.runs
     name = f"{Path(ckpt.cfg.motion).stem}-{runs.labels[run]}-seed{int(runs.seed[run])}"
     return exported_viaset(ckpt.layout, ckpt.state["theta"][run], ckpt.joint_ranges_deg, name)
-
-
-def exported_viaset(layout, theta, joint_ranges_deg: Mapping[str, tuple], name: str = "exported"):
-    """The via-point set that an export of parameters ``theta`` [P] (rad) writes, with its degrees
-    [K, J], times (ms) [K] and period (ms, None unless a loop): float64, angles rounded as exported
-    (:func:`export_angles_deg`), times through their ms form. The one builder of it, so the
-    report's robustness grid (``robustness.grid_falls``) plays what export plays."""
-    base = layout.base
-    deg = export_angles_deg(layout.angles_of(theta), joint_ranges_deg)
-    times_ms = np.array([_ms(t) for t in np.asarray(base.times, np.float64)])
-    period_ms = _ms(float(base.period)) if base.loop else None
-    viaset = viapoints.ViaPointSet(
-        times=times_ms / 1000.0,
-        angles=np.deg2rad(deg),
-        period=None if period_ms is None else period_ms / 1000.0,
-        loop=bool(base.loop),
-        velocity_rule=base.velocity_rule,
-        name=name,
-        steps_per_cycle=base.steps_per_cycle,
-    )
-    return viaset, deg, times_ms, period_ms
 
 
 def _format_for(out: Path, fmt: str | None) -> str:

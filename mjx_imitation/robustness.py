@@ -61,13 +61,13 @@ def viaset_grid_falls(physics: robot.PhysicsConfig, viaset, seconds: float,
 def grid_falls(setup, theta, friction_scales=DEFAULT_SCALES, gain_scales=DEFAULT_SCALES) -> GridResult:
     """:func:`viaset_grid_falls` of one run's parameters theta [P] (rad) for a rundir.Setup's trial.
 
-    The via-points played are the ones an export of theta writes (``export.exported_viaset``:
+    The via-points played are the ones an export of theta writes (``exported_viaset``:
     float64, rounded to 1e-6 deg), so the report's grid and ``export``'s are the same figure. A
     learned walk near a fall can tell float32 and exported angles apart (a difference of ~1e-8
     rad changed the outcome at one grid point of the paper sweep's best walk, docs/perf.md).
     """
-    from mjx_imitation import export
+    from mjx_imitation.export_viapoints import exported_viaset
 
-    viaset, _, _, _ = export.exported_viaset(setup.layout, np.asarray(theta, np.float32),
+    viaset, _, _, _ = exported_viaset(setup.layout, np.asarray(theta, np.float32),
                                              robot.joint_ranges_deg(setup.model))
     return viaset_grid_falls(setup.cfg.physics, viaset, setup.spec.seconds, friction_scales, gain_scales)
