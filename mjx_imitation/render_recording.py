@@ -109,19 +109,14 @@ def _robot_tracks(model, segs, ends, physics) -> list[dict]:
     """Per segment (not unknown), in order: {'start', 'end': s on the recording's clock, 'qpos':
     [K, nq] its module played in MuJoCo C from the segment's start to its end (one row per control
     step, ``physics.control_dt``; x, y shifted to go on from the previous track's last pose),
-    'segment': the Segment}."""
-    from mjx_imitation import playback, rollout
-    from mjx_imitation.viz_geometry import _commands
+    'segment': the Segment}. The commands are ``viz_geometry.segment_commands``' (as the rerun
+    view's robot plays them)."""
+    from mjx_imitation import rollout
+    from mjx_imitation.viz_geometry import segment_commands
 
-    dt = physics.control_dt
     tracks, offset = [], np.zeros(2)
-    for s, e in zip(segs, ends):
-        viaset = playback.load_motion(s.module, model)
-        spec = rollout.RolloutSpec.from_seconds(max(e - s.start, dt), physics)
-        start, commands = _commands(viaset, spec)
-        n = max(1, int(math.floor((e - s.start) / dt + 1e-9)))  # poses at s.start + k dt < e
-        qpos = np.array([f.data.qpos.copy()
-                         for f in rollout.mujoco_frames(model, start, commands[: n - 1], spec)])
+    for s, e, (start, commands, spec) in zip(segs, ends, segment_commands(model, segs, ends, physics)):
+        qpos = np.array([f.data.qpos.copy() for f in rollout.mujoco_frames(model, start, commands, spec)])
         qpos[:, :2] += offset - qpos[0, :2]  # go on from where the last segment left the robot
         offset = qpos[-1, :2].copy()
         tracks.append({"start": s.start, "end": e, "qpos": qpos, "segment": s})

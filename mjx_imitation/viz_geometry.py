@@ -9,6 +9,7 @@ archetypes.
 
 from __future__ import annotations
 
+import math
 from typing import Sequence
 
 import numpy as np
@@ -99,6 +100,33 @@ def _commands(viaset, spec):
 
     start, cmds = rollout.mujoco_commands(viaset, spec)
     return np.asarray(start, np.float64), np.asarray(cmds, np.float64)
+
+
+def segment_commands(model, segs, ends, physics) -> list[tuple[np.ndarray, np.ndarray, object]]:
+    """Per segment, what the robot plays over it: (start [J], commands [n - 1, J] rad, spec) of
+    the segment's module from the segment's start to ``ends`` (s): n = the control steps (of
+    ``physics.control_dt``) at s.start + k dt < end, at least 1 (``rollout.mujoco_frames`` then
+    yields n frames).
+
+    One command sequence per module, for its longest segment; commands are causal, so a shorter
+    segment plays a prefix: one compilation per module, not per segment.
+    """
+    from mjx_imitation import playback, rollout
+
+    dt = physics.control_dt
+    longest: dict[str, float] = {}
+    for s, e in zip(segs, ends):
+        longest[s.module] = max(longest.get(s.module, 0.0), e - s.start)
+    cmds = {}
+    for module, sec in longest.items():
+        spec = rollout.RolloutSpec.from_seconds(max(sec, dt), physics)
+        cmds[module] = (_commands(playback.load_motion(module, model), spec), spec)
+    out = []
+    for s, e in zip(segs, ends):
+        (start, commands), spec = cmds[s.module]
+        n = max(1, int(math.floor((e - s.start) / dt + 1e-9)))
+        out.append((start, commands[: n - 1], spec))
+    return out
 
 
 class _PoseRecorder:

@@ -43,8 +43,8 @@ import numpy as np
 from mjx_imitation import palette, skeleton
 from mjx_imitation.errors import InputFileError, RecordingTooShortError
 from mjx_imitation.viz_geometry import (
-    _commands, _human_frame, _joint_colors, _link_colors, _runs_of, _simulate, floor_and_height,
-    robot_geometry,
+    _human_frame, _joint_colors, _link_colors, _runs_of, _simulate, floor_and_height,
+    robot_geometry, segment_commands,
 )
 from mjx_imitation.viz_log import (
     _check_scale, _duration_col, _log_robot_poses, _log_robot_static, _rr, _send_scalars,
@@ -206,7 +206,7 @@ def _log_truth(rec, root: str, path: Path, summary: dict) -> None:
 
 
 def _log_recording_robot(rec, root, t, joints, segs, scale, offset_m, physics) -> None:
-    from mjx_imitation import playback, robot as robot_lib, rollout
+    from mjx_imitation import robot as robot_lib
     from mjx_imitation.segments import segment_ends
 
     rr = _rr()
@@ -220,21 +220,9 @@ def _log_recording_robot(rec, root, t, joints, segs, scale, offset_m, physics) -
     # start, if sooner); over a stretch without a label the robot holds its last pose
     frame_dt = float(np.median(np.diff(t))) if len(t) > 1 else dt
     ends = segment_ends(segs, frame_dt)
-    # one servo-command sequence per motion, for its longest segment (commands are causal, so
-    # a shorter segment plays a prefix): one compilation per motion, not per segment
-    longest: dict[str, float] = {}
-    for s, e in zip(segs, ends):  # the robot plays the segment's module (its style of the motion)
-        longest[s.module] = max(longest.get(s.module, 0.0), e - s.start)
-    cmds = {}
-    for motion, sec in longest.items():
-        viaset = playback.load_motion(motion, model)
-        spec = rollout.RolloutSpec.from_seconds(max(sec, dt), physics)
-        cmds[motion] = (_commands(viaset, spec), spec)
     frames = []
-    for s, e in zip(segs, ends):
-        (start, commands), spec = cmds[s.module]
-        n = max(1, int(math.floor((e - s.start) / dt + 1e-9)))  # poses at s.start + k dt < e
-        sim = _simulate(model, start, commands[: n - 1], spec)
+    for s, (start, commands, spec) in zip(segs, segment_commands(model, segs, ends, physics)):
+        sim = _simulate(model, start, commands, spec)  # the segment's module (its style of the motion)
         _log_robot_poses(rec, robot_root, model, s.start + sim["time"], sim, RECORDING_TIMELINE)
         k = int(np.clip(np.searchsorted(t, s.start), 0, len(t) - 1))
         pelvis, forward, right = _human_frame(joints[k])

@@ -309,20 +309,10 @@ def test_run_learning_curves_and_best_walks(tmp_path, run_dir):
 
 
 def test_run_blueprint_opens_on_the_learning_curves(tmp_path, run_dir):
-    from rerun.chunk import RrdReader
-
     path, *_ = run_dir
     out = tmp_path / "bp.rrd"
     viz.save([path], out, robot=False)
-    reader = RrdReader(str(out))
-    (blueprint,) = reader.blueprints()
-    timelines = []
-    for chunk in reader.stream(store=blueprint).to_chunks():
-        batch = chunk.to_record_batch()
-        for name in batch.schema.names:
-            if name.endswith("TimePanelBlueprint:timeline"):
-                timelines += [v for v in batch.column(name).to_pylist() if v is not None]
-    assert [t if isinstance(t, str) else t[0] for t in timelines] == [viz.UPDATE_TIMELINE]
+    assert _blueprint_timelines(out) == [viz.UPDATE_TIMELINE]
 
 
 def test_run_without_checkpoint_logs_curves_only(tmp_path, run_dir):
