@@ -40,8 +40,12 @@ def _time(fn, *args, repeats: int = 2) -> tuple[float, float]:
 
 
 def run(batch: int = 128, seconds: float = 1.0, physics: robot.PhysicsConfig | None = None,
-        mujoco_c: bool = True, progress=print) -> dict:
+        mujoco_c: bool = True, progress=print, status=None) -> dict:
     """Measure the three throughputs; returns the ``bench`` JSON dict.
+
+    ``progress`` gets the progress lines; ``status(done, phases, name, eta_s)``, if given, is
+    called as each phase starts (the command line's bar: phases done of all, the phase's name,
+    its guessed seconds or None).
 
     On CPU, a batch of 50 or more needs :func:`mjx_imitation.xla_cpu.avoid_lapack_deadlock`, or
     jaxlib's batched Cholesky can deadlock XLA's thread pool (docs/cpu_deadlock.md): it is called
@@ -70,8 +74,11 @@ def run(batch: int = 128, seconds: float = 1.0, physics: robot.PhysicsConfig | N
     )
     physics_steps = spec.physics_steps
 
+    phases = 3 if mujoco_c else 2
+    status = status or (lambda done, total, name, eta_s: None)
     progress(f"bench: batch {batch}, {seconds} s simulated = {physics_steps} physics steps each")
     progress("  playback: compiling the batched rollout, then timing it (3 calls) ...")
+    status(0, phases, "playback", None)
     play_fn = jax.jit(lambda v: rollout.batched_rollout(mx, statics, v, spec).distance[:, -1])
     started = time.perf_counter()
     first_play, t_play = _time(play_fn, viasets)
@@ -81,6 +88,7 @@ def run(batch: int = 128, seconds: float = 1.0, physics: robot.PhysicsConfig | N
              f"(compile + first call {format_duration(first_play)})")
     # plain mjx.step compiles and runs about as long as the playback (a guess, marked ~)
     progress(f"  mjx.step: compiling and timing, ETA ~{format_duration(playback_total)} ...")
+    status(1, phases, "mjx.step", playback_total)
 
     start, commands = jax.jit(jax.vmap(lambda v: rollout.commands_for(v, spec)))(viasets)
     data0 = jax.jit(jax.vmap(lambda q: rollout.initial_data(mx, statics, q)))(start)
@@ -100,6 +108,7 @@ def run(batch: int = 128, seconds: float = 1.0, physics: robot.PhysicsConfig | N
     mujoco_c_sps = None
     if mujoco_c:
         progress(f"  mujoco C rollout: {batch} rollouts twice on {os.cpu_count()} threads ...")
+        status(2, phases, "mujoco C", None)
         mujoco_c_sps = _bench_mujoco_c(model, np.asarray(start), np.asarray(commands), spec)
         progress(f"  mujoco C rollout ({os.cpu_count()} threads): {mujoco_c_sps:,.0f} steps/s")
     return {

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
-__all__ = ["format_duration", "remaining_s"]
+__all__ = ["format_duration", "remaining_s", "bar", "status_text"]
 
 
 def format_duration(seconds: float) -> str:
@@ -35,3 +35,19 @@ def remaining_s(item_seconds: Sequence[float], left: int) -> float | None:
         return None
     later = item_seconds[1:] or item_seconds
     return left * sum(later) / len(later)
+
+
+def bar(done: int, total: int, width: int = 20) -> str:
+    """``[########------------] 8/20``: ``done`` of ``total`` as ``width`` cells (clipped to
+    0..total; a total of 0 shows an empty bar)."""
+    total = max(int(total), 0)
+    done = min(max(int(done), 0), total)
+    full = int(width * done / total) if total else 0
+    return f"[{'#' * full}{'-' * (width - full)}] {done}/{total}"
+
+
+def status_text(what: str, done: int, total: int, eta_s: float | None = None) -> str:
+    """The progress bar's line: ``learn [####----------------] 12/100  ETA 3m 10s`` (no ETA while
+    none is known, or when nothing is left)."""
+    eta = f"  ETA {format_duration(eta_s)}" if eta_s is not None and eta_s > 0 and done < total else ""
+    return f"{what} {bar(done, total)}{eta}"

@@ -40,7 +40,10 @@ Data flow::
     (sim.sample_cycle for Eq. 4's warp, the aligned_similarity grid for non-periodic modules),
     so scoring all windows against all cells is one matrix product (tests check it equals
     sim.phase / sim.aligned_similarity cell by cell).
-  then (numpy, :func:`segment_recording`): walk frames without travel become unknown; runs shorter than ``min_segment_s`` are merged into a
+  then (numpy, :func:`segment_recording`): the whole-recording unknown rules
+  (:mod:`mjx_imitation.unknown_rules`: a walk without travel, a bow deeper than a bow or
+  begun or ended seated, a walk or wave while both hands are held together in front); runs
+  shorter than ``min_segment_s`` are merged into a
   neighbour; frames are mapped back to the source file's frames and clock; segments (runs of
   ``unknown`` frames are segments too: nothing there is imitated).
 
@@ -62,6 +65,8 @@ Layers, one file each (this module is the pipeline and the public API, re-export
   :mod:`mjx_imitation.segmentation_config`  :class:`SegmentationConfig`, every rule and its default
   :mod:`mjx_imitation.repertoire`           :func:`build_repertoire` (MuJoCo C), :class:`Repertoire`
   :mod:`mjx_imitation.segmentation_core`    the jitted core :func:`segment_arrays`
+  :mod:`mjx_imitation.unknown_rules`        numpy: the unknown rules that read the joints or
+                                            whole runs of a label
   :mod:`mjx_imitation.segments`             numpy post-processing: runs, :class:`Segment`,
                                             :class:`SegmentationResult`
   here                                      recording -> link postures
@@ -79,14 +84,15 @@ import jax.numpy as jnp
 import numpy as np
 
 from mjx_imitation import segments, skeleton
-from mjx_imitation.skeleton import JOINT_INDEX
 from mjx_imitation.errors import RecordingTooShortError
 from mjx_imitation.repertoire import Repertoire, build_repertoire
 from mjx_imitation.segmentation_config import (NO_VOTE_INDEX, UNKNOWN, UNKNOWN_INDEX,
                                                SegmentationConfig)
 from mjx_imitation.segmentation_core import (SegmentArrays, held_posture_unknown, segment_arrays,
                                              unknown_frames)
-from mjx_imitation.segments import Segment, SegmentationResult, walk_without_travel
+from mjx_imitation.segments import Segment, SegmentationResult
+from mjx_imitation.unknown_rules import (pelvis_travel_speed, recording_unknown,
+                                         walk_without_travel)
 
 __all__ = [
     "SegmentationConfig",
@@ -130,32 +136,6 @@ def human_link_postures(recording, config: SegmentationConfig | None = None):
     return phi.astype(np.float32), mask, res
 
 
-def pelvis_travel_speed(joints, mask, rate_hz: float, window_s: float) -> np.ndarray:
-    """[T] float64, m/s: how fast the pelvis travels over the ground around each frame.
-
-    Args:
-      joints: [T, J, 3] joint positions (m) in the recording's world frame (z up), at
-        ``rate_hz`` (the resampled recording of :func:`human_link_postures`); mask: [T] valid
-        frames (the pelvis of an invalid frame is interpolated from the valid ones).
-      window_s: the centred window (s); near the recording's ends it is shifted to lie inside
-        (a recording shorter than the window: the whole recording).
-    The horizontal (x, y) distance between the HIP_CENTER positions at the window's first and
-    last frame over the time between them: the straight-line travel, so sensor jitter, which
-    adds up along the path, does not count. 0 where no frame is valid.
-    """
-    p = np.asarray(joints, float)[:, JOINT_INDEX["HIP_CENTER"], :2]
-    t_len = len(p)
-    ok = np.asarray(mask, bool) & np.all(np.isfinite(p), axis=1)
-    if not ok.any():
-        return np.zeros(t_len)
-    idx = np.arange(t_len)
-    p = np.stack([np.interp(idx, idx[ok], p[ok, c]) for c in range(2)], axis=1)
-    w = max(2, int(round(window_s * rate_hz)))
-    lo = np.clip(idx - w // 2, 0, max(t_len - w, 0))  # near an end: the window shifted inside
-    hi = np.minimum(lo + w - 1, t_len - 1)
-    return np.linalg.norm(p[hi] - p[lo], axis=1) * rate_hz / np.maximum(hi - lo, 1)
-
-
 def bucket_length(n: int, minimum: int = 128) -> int:
     """The padded length for ``n`` frames: ``minimum`` * 2^(k/4) rounded up to a multiple of 32.
 
@@ -189,10 +169,11 @@ def segment_recording(recording, repertoire: Repertoire | None = None,
     Resamples to ``config.rate_hz`` (:func:`human_link_postures`), pads to
     :func:`bucket_length`, runs :func:`segment_arrays`, applies the ``min_segment_s`` rule, maps
     the resampled frames back to every source frame kept by the reader (nearest in time) and
-    builds the segments (:func:`mjx_imitation.segments.build_result`). Before the merge, a
-    ``walk`` frame whose pelvis does not travel (``config.unknown_walk_travel``,
-    :func:`pelvis_travel_speed`, :func:`walk_without_travel`) is labelled unknown. A clip shorter than one
-    cycle (``config.min_cycle_s``) is labelled, with no period. Raises RecordingTooShortError
+    builds the segments (:func:`mjx_imitation.segments.build_result`). Before the merge, the
+    whole-recording ``unknown`` rules (:func:`mjx_imitation.unknown_rules.recording_unknown`:
+    a walk whose pelvis does not travel, a bow deeper than a bow or begun or ended seated, a
+    periodic label while the hands are held together in front) label their frames unknown. A
+    clip shorter than one cycle (``config.min_cycle_s``) is labelled, with no period. Raises RecordingTooShortError
     (naming the file) when no window holds ``config.min_window_valid`` of its frames valid
     (a clip under 0.6 s at the defaults, or one that is all tracking gaps). ``repertoire``: from
     :func:`build_repertoire`, built once by a caller that segments several recordings; None
@@ -206,10 +187,9 @@ def segment_recording(recording, repertoire: Repertoire | None = None,
     phi_p, mask_p = pad_to(phi, mask, bucket)
     out = jax.device_get(segment_arrays(phi_p, mask_p, repertoire, config))
     out = {k: np.asarray(v)[:t_len] for k, v in out._asdict().items()}
-    if config.unknown_walk_travel is not None:  # a walk travels (needs the joints: not in the core)
-        travel = pelvis_travel_speed(res.joints, mask, config.rate_hz, config.unknown_travel_window_s)
-        out["label"] = np.where(walk_without_travel(out["label"], travel, repertoire, config),
-                                UNKNOWN_INDEX, out["label"])
+    # the rules that need the joints or whole runs of a label (not in the core): unknown_rules
+    out["label"] = np.where(recording_unknown(out["label"], phi, res.joints, mask, repertoire, config),
+                            UNKNOWN_INDEX, out["label"])
     if not out["valid"].any():
         need = config.min_window_valid * config.window_s
         if recording.duration < need:

@@ -131,8 +131,8 @@ class SegmentationConfig:
         rule gives 19.4 % alone at accuracy 0.923. The target of 70 % is not met: jogging in
         place (0 %), the arm gestures labelled waves (push, pull, throw) and the walking part of
         carry/pickUp keep repertoire-like postures; see docs/perf.md.
-      Travel (:func:`mjx_imitation.segments.walk_without_travel`, on the pelvis track of the
-      recording, :func:`mjx_imitation.segmentation.pelvis_travel_speed`; applied by
+      Travel (:func:`mjx_imitation.unknown_rules.walk_without_travel`, on the pelvis track of the
+      recording, :func:`mjx_imitation.unknown_rules.pelvis_travel_speed`; applied by
       :func:`segment_recording`, not by :func:`segment_arrays`, which sees link postures only):
       unknown_walk_travel: a frame labelled ``walk`` is unknown where the pelvis (HIP_CENTER)
         travels horizontally, in the recording's world frame, less than this speed (m/s) over
@@ -149,6 +149,32 @@ class SegmentationConfig:
         22.4 % -> 39.8 % (jogging in place 0 -> 56 %; held-out half 38.5 %), accuracy 0.931 ->
         0.930, mean recall 0.923 -> 0.922 (6 walk frames). Still not 70 %: push, pull, throw and
         jogging labelled as a wave keep a wave's arm postures.
+      Whole-recording rules (:mod:`mjx_imitation.unknown_rules`, applied by
+      :func:`segment_recording` like the travel rule; the windows are unknown_window_s boxes):
+      unknown_bow_trunk: a frame labelled ``bow`` is unknown where the upper trunk link's
+        vertical component (the cosine of its tilt) has its minimum over the window below this
+        (0.3: the chest more than ~73 deg forward, the scale of unknown_link_similarity; None:
+        off): bending down to the floor, deeper than a bow (the robot's bow tilts the trunk
+        ~35 deg, the people's bows of the shared recordings down to ~0.38).
+      unknown_hands_forward, unknown_hands_raised, unknown_hands_gap: a frame with a periodic
+        label (walk, waves) is unknown where, averaged over the window, both forearms point
+        forward (the smaller forward component phi_y above unknown_hands_forward, 0.3), neither
+        is raised (the larger phi_z below unknown_hands_raised, 0.5) and the wrists are closer
+        than unknown_hands_gap shoulder widths (1.5): the hands held together in front,
+        carrying a box while walking, clapping, jogging with the fists in front. The robot's
+        walk swings the arms at its sides, its waves raise one arm. Stand and bow are exempt
+        (people stand and bow with the hands clasped). Any of the three None: off.
+      unknown_seated_gap_s: a ``bow`` run is unknown where a frame within this many seconds of
+        its ends (or inside it) is seated: its thighs-forward measure above
+        unknown_thigh_forward (1.0 s; None: off). A bow starts and ends standing; sitting
+        down, standing up and squatting to pick something up lean forward like one.
+        Chosen on the md5-even half of the labelled files (the largest gain costing at most
+        0.003 of accuracy and 0.005 of mean recall there) and checked on the other half; for
+        unknown_bow_trunk that half could not tell 0.25-0.35 apart and preferred 0.4, which the
+        other half refutes (people's bows there reach 0.35-0.4), so the link scale 0.3 was kept.
+        Measured (docs/perf.md, 2-core CPU, 2026-12-15): non-repertoire frames labelled unknown
+        39.8 % -> 73.7 % (held-out half 70.7 %), accuracy 0.930 -> 0.925, mean recall 0.922 ->
+        0.921. Push, pull, throw and a raised hand held still keep a wave's arm postures.
 
     Labels:
       min_segment_s: runs of one label shorter than this (unknown too) are merged into a
@@ -194,6 +220,11 @@ class SegmentationConfig:
     unknown_window_s: float = 1.0
     unknown_walk_travel: float | None = 0.12
     unknown_travel_window_s: float = 2.0
+    unknown_bow_trunk: float | None = 0.3
+    unknown_hands_forward: float | None = 0.3
+    unknown_hands_raised: float | None = 0.5
+    unknown_hands_gap: float | None = 1.5
+    unknown_seated_gap_s: float | None = 1.0
     min_segment_s: float = 0.5
 
     def __post_init__(self):
@@ -224,6 +255,16 @@ class SegmentationConfig:
             if v is not None and not (isinstance(v, (int, float)) and 0.0 <= v <= 1.0):
                 raise ConfigError(f"SegmentationConfig.{name} must be None or a number in "
                                   f"[0, 1] (the sine of an angle), got {v!r}")
+        for name in ("unknown_bow_trunk", "unknown_hands_forward", "unknown_hands_raised"):
+            v = getattr(self, name)
+            if v is not None and not (isinstance(v, (int, float)) and -1.0 <= v <= 1.0):
+                raise ConfigError(f"SegmentationConfig.{name} must be None or a number in "
+                                  f"[-1, 1] (a component of a unit link posture), got {v!r}")
+        for name in ("unknown_hands_gap", "unknown_seated_gap_s"):
+            v = getattr(self, name)
+            if v is not None and not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
+                raise ConfigError(f"SegmentationConfig.{name} must be None or a number >= 0, "
+                                  f"got {v!r}")
         v = self.unknown_walk_travel
         if v is not None and not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
             raise ConfigError("SegmentationConfig.unknown_walk_travel must be None or a number "

@@ -17,7 +17,7 @@ import numpy as np
 from mjx_imitation.repertoire import Repertoire
 from mjx_imitation.segmentation_config import UNKNOWN, UNKNOWN_INDEX, SegmentationConfig
 
-__all__ = ["Segment", "SegmentationResult", "build_result", "segment_ends", "walk_without_travel"]
+__all__ = ["Segment", "SegmentationResult", "build_result", "segment_ends"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -51,25 +51,6 @@ class Segment:
 
     def to_json(self) -> dict:
         return dataclasses.asdict(self)
-
-
-def walk_without_travel(label, travel, repertoire: Repertoire, config: SegmentationConfig):
-    """[T] bool: frames labelled ``walk`` (any of its styles) whose pelvis does not travel.
-
-    Args:
-      label: [T] int, the core's label indices (``SegmentArrays.label``: module index,
-        UNKNOWN_INDEX, NO_VOTE_INDEX); travel: [T] the pelvis's horizontal speed, m/s
-        (:func:`mjx_imitation.segmentation.pelvis_travel_speed`).
-    True where the label's motion is ``walk`` and ``travel < config.unknown_walk_travel``: a
-    walk moves the body over the ground; stepping on the spot (jogging in place) or moving
-    the legs while standing is not the repertoire's walk. All False when the threshold is None.
-    """
-    label = np.asarray(label)
-    if config.unknown_walk_travel is None:
-        return np.zeros(label.shape, bool)
-    is_walk = np.array([m == "walk" for m in repertoire.module_motions] + [False], bool)
-    walk = is_walk[np.where(label >= 0, label, len(is_walk) - 1)]
-    return walk & (np.asarray(travel) < config.unknown_walk_travel)
 
 
 def segment_ends(segments, frame_dt: float) -> list[float]:

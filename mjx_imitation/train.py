@@ -368,7 +368,9 @@ def train(source=None, out_dir=None, *, overrides=(), resume: bool = False,
         per_run: field -> [runs of the phase] of the trial fields and cumulative_falls, as
         metrics.json's per_run[field][run][evaluated_update] before rounding;
         compiled: whether this update compiled its phase's program; phase_eta_s, launch_eta_s:
-        seconds left, None until an update after the phase's first has been timed).
+        seconds left, None until an update after the phase's first has been timed; checkpoint:
+        whether this update is checkpointed right after the call; theta: [runs, parameters] the
+        learning runs' via-point parameters after it, numpy, read-only to the callback).
       log: where text progress goes, one line per call: the header, a compile notice before the
         first update of each phase and its time after it, one line per update (with the ETA),
         the final trial (:func:`quiet_log`: only warnings; ``lambda m: None``: nothing).
@@ -438,9 +440,11 @@ def _run(setup: rundir.Setup, run_dir: rundir.RunDir, resuming: bool, placement,
             if info["compiled"]:
                 log(_compiled_line(info))
             log(_progress_line(info))
+            checkpoint = step % cfg.checkpoint_every == 0 or step == total
             if progress_fn is not None:
-                progress_fn(info)
-            if step % cfg.checkpoint_every == 0 or step == total:
+                # the via-points after this update, and whether they are checkpointed next
+                progress_fn({**info, "checkpoint": checkpoint, "theta": state_tree["theta"]})
+            if checkpoint:
                 ckpt.save(step, state_tree)
                 loop.write_metrics(state_tree)
     except KeyboardInterrupt:

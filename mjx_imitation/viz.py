@@ -45,7 +45,7 @@ from mjx_imitation.viz_blueprint import run_summary
 from mjx_imitation.viz_geometry import (  # noqa: F401
     _quat_rotate, _runs_of, robot_geometry, simulate_poses,
 )
-from mjx_imitation.viz_live import LiveRun, live_training
+from mjx_imitation.viz_live import CHECKPOINT_WALK_TIMELINE, LiveRun, live_training
 from mjx_imitation.viz_log import _check_scale, _rr, entity_part
 from mjx_imitation.viz_recording import (
     DEFAULT_RECORDING_ROBOT_SCALE, DEFAULT_ROBOT_OFFSET_M, RECORDING_TIMELINE, log_recording,
@@ -70,6 +70,7 @@ __all__ = [
     "log_recording",
     "log_run",
     "LiveRun",
+    "CHECKPOINT_WALK_TIMELINE",
     "live_training",
     "run_summary",
     "save",

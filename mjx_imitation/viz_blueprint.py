@@ -11,12 +11,14 @@ from mjx_imitation.viz_recording import RECORDING_TIMELINE
 from mjx_imitation.viz_run import UPDATE_TIMELINE, _curve_name
 
 
-def run_summary(entity: str) -> dict:
+def run_summary(entity: str, checkpoint_walks: bool = False) -> dict:
     """What :func:`blueprint` needs of a run: its entity prefix and the report's curve keys (a
-    live training run has no :func:`~mjx_imitation.viz_run.log_run` summary yet)."""
+    live training run has no :func:`~mjx_imitation.viz_run.log_run` summary yet), and whether it
+    logs the best walks at every checkpoint (``train --rerun``'s panel of them)."""
     from mjx_imitation import report
 
-    return {"kind": "run", "entity": entity, "curves": [c.key for c in report.CURVES]}
+    return {"kind": "run", "entity": entity, "curves": [c.key for c in report.CURVES],
+            "checkpoint_walks": checkpoint_walks}
 
 
 def blueprint(summaries: list[dict]):
@@ -50,13 +52,17 @@ def blueprint(summaries: list[dict]):
         else:
             curves = [rrb.TimeSeriesView(origin=f"{root}/curves/{key}", name=_curve_name(key))
                       for key in s["curves"]]
+            walks = [rrb.Spatial3DView(origin=f"{root}/walks",
+                                       name="best walks (walk on timeline sim_time)"),
+                     rrb.TimeSeriesView(origin=f"{root}/walks",
+                                        name="replayed distance (m, timeline sim_time)")]
+            if s.get("checkpoint_walks"):  # train --rerun: the walks at every checkpoint too
+                walks += [rrb.Spatial3DView(
+                    origin=f"{root}/checkpoint_walks",
+                    name="best walks at each checkpoint (timeline checkpoint_walk)")]
             tab = rrb.Horizontal(
                 rrb.Grid(*curves, name="learning curves (timeline update)"),
-                rrb.Vertical(rrb.Spatial3DView(origin=f"{root}/walks",
-                                               name="best walks (walk on timeline sim_time)"),
-                             rrb.TimeSeriesView(origin=f"{root}/walks",
-                                                name="replayed distance (m, timeline sim_time)"),
-                             row_shares=[3, 1]),
+                rrb.Vertical(*walks, row_shares=[3, 1, 3][:len(walks)]),
                 column_shares=[1, 1], name=root.strip("/"))
         tabs.append(tab)
     # The viewer opens on the first input's own timeline: a run on its learning curves.

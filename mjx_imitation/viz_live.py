@@ -8,31 +8,52 @@ entity layout and blueprint of :mod:`mjx_imitation.viz_run`, so the live view is
   rounded as metrics.json stores them (:func:`mjx_imitation.rundir.as_stored`), through
   ``report.curve`` and ``report.band`` as ``view`` does; the baseline's fit phase is not shown (as
   in ``view``);
+* at every checkpoint of the learning phase (``walks="checkpoints"``, the default): each group's
+  best walk so far (the highest E_M of the update just measured, ``report.best_runs``), played
+  from the via-points train passes (``info["theta"]``) in MuJoCo C, under
+  ``/<name>/checkpoint_walks/<group>/robot`` (lanes as ``walks``) with its forward distance at
+  ``/<name>/checkpoint_walks/<group>/distance`` and a line per walk at
+  ``/<name>/checkpoint_walks/info``, on the timeline ``checkpoint_walk``: the k-th checkpoint's
+  walks of this session at k * (trial seconds + 1 s) onward, one after another, so the viewer
+  plays how the walk changes over the learning without drawing two walks at the same time. It
+  costs one MuJoCo C trial per group and checkpoint (about 0.1 s per walking step and group on
+  a 2-core CPU), in the training loop's thread;
 * at the end of the launch, also when it is interrupted (Ctrl-C, SIGTERM): the final trial's
   points (u = U) and each group's best walk on ``sim_time`` (``viz_run``'s code: the latest
-  checkpoint restored by ``rundir.restore``, one MuJoCo C rollout of one trial per group: about
-  0.1 s per walking step and group on a 2-core CPU, plus the restore, a few seconds).
+  checkpoint restored by ``rundir.restore``, one MuJoCo C rollout of one trial per group, plus
+  the restore, a few seconds): what ``view DIR`` shows.
 
-The walks are logged once, at the end, not at every checkpoint: every checkpoint's walk would be
-logged at the same ``sim_time`` points, so the replayed-distance plot would draw them over each
-other. The training loop never imports rerun: the CLI passes a :class:`LiveRun` as
-``progress_fn`` (brax style) and closes it with :func:`live_training`.
+Everything but ``checkpoint_walks`` is what ``view DIR`` logs of the finished run. The training
+loop never imports rerun: the CLI passes a :class:`LiveRun` as ``progress_fn`` (brax style) and
+closes it with :func:`live_training`.
 """
+
 
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import math
 from pathlib import Path
 from typing import Callable, Iterator
 
+import numpy as np
+
+from mjx_imitation.errors import UsageError
 from mjx_imitation.viz_blueprint import blueprint, run_summary
-from mjx_imitation.viz_log import _check_scale, _rr, entity_part
+from mjx_imitation.viz_geometry import _color, robot_geometry, simulate_poses
+from mjx_imitation.viz_log import (
+    _check_scale, _duration_col, _log_robot_poses, _log_robot_static, _rr, _send_scalars,
+    entity_part,
+)
 from mjx_imitation.viz_run import (
     DEFAULT_LANE_M, DEFAULT_RUN_ROBOT_SCALE, SIM_TIMELINE, UPDATE_TIMELINE, _log_curve_means,
     _log_run_walks,
 )
 from mjx_imitation.viz_sinks import Sinks, recording, serving_line
+
+CHECKPOINT_WALK_TIMELINE = "checkpoint_walk"
+WALKS_MODES = ("checkpoints", "end")  # when LiveRun replays the best walks
 
 
 def _curve_fields() -> tuple:
@@ -51,14 +72,21 @@ class LiveRun:
         its metrics.json and checkpoint at :meth:`finish`; on ``--resume`` the curves so far are
         logged from metrics.json by :meth:`start`).
       name: the entity prefix (default: the directory's name, as ``view RUNDIR``).
-      robot, robot_scale, lane_m, seconds: the best walks at :meth:`finish`, as
-        :func:`~mjx_imitation.viz_run.log_run` takes them.
+      robot, robot_scale, lane_m, seconds: the best walks at :meth:`finish` (and at the
+        checkpoints), as :func:`~mjx_imitation.viz_run.log_run` takes them.
+      walks: "checkpoints" (the best walks also at every learning checkpoint, from the progress
+        dict's ``checkpoint`` and ``theta``) or "end" (only at :meth:`finish`).
     """
 
     def __init__(self, rec, run_dir, *, name: str | None = None, robot: bool = True,
                  robot_scale: float = DEFAULT_RUN_ROBOT_SCALE, lane_m: float = DEFAULT_LANE_M,
-                 seconds: float | None = None):
+                 seconds: float | None = None, walks: str = "checkpoints"):
         _check_scale(robot_scale)
+        if walks not in WALKS_MODES:
+            raise UsageError(f"walks must be one of {', '.join(WALKS_MODES)}, got {walks!r}")
+        self.walks = walks
+        self._walk_setup = None  # (setup, model, geometry), built at the first checkpoint walk
+        self._checkpoint_walks = 0  # checkpoints whose walks were logged in this session
         self.rec, self.run_dir = rec, Path(run_dir)
         self.root = "/" + entity_part(name or self.run_dir.resolve().name)
         self.robot, self.robot_scale, self.lane_m, self.seconds = robot, robot_scale, lane_m, seconds
@@ -76,7 +104,8 @@ class LiveRun:
         rr = _rr()
         self.rec.log(self.root, rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
         if send_blueprint:
-            self.rec.send_blueprint(blueprint([run_summary(self.root)]))
+            self.rec.send_blueprint(blueprint([run_summary(
+                self.root, checkpoint_walks=self.robot and self.walks == "checkpoints")]))
         if (self.run_dir / rundir.METRICS_FILE).is_file():
             self._doc = rundir.read_metrics(self.run_dir)
             self._logged(_log_curve_means(self.rec, self.root, self._doc, styled=self._styled))
@@ -100,6 +129,53 @@ class LiveRun:
                 row.extend([math.nan] * (u - len(row)) + [v])
         self._logged(_log_curve_means(self.rec, self.root, self._doc, after=self._last,
                                       styled=self._styled))
+        if (self.robot and self.walks == "checkpoints" and info.get("checkpoint")
+                and info.get("theta") is not None):
+            self._log_checkpoint_walks(u, np.asarray(info["theta"]))
+
+    def _log_checkpoint_walks(self, u: int, theta) -> None:
+        """Each group's best run so far (``report.best_runs`` of the curves up to update u) played
+        from ``theta`` [runs, parameters] (the via-points after update u, checkpointed next) in
+        MuJoCo C, as the k-th stretch of the checkpoint_walk timeline."""
+        from mjx_imitation import report, rundir
+
+        rr = _rr()
+        if self._walk_setup is None:
+            setup = rundir.Setup.of(rundir.RunDir(self.run_dir).read_config())
+            self._walk_setup = (setup, setup.model, robot_geometry(setup.model))
+        setup, model, geometry = self._walk_setup
+        seconds = self.seconds if self.seconds is not None else setup.spec.seconds
+        t0 = self._checkpoint_walks * (seconds + 1.0)  # the stretch of this checkpoint's walks
+        root = f"{self.root}/checkpoint_walks"
+        best = report.best_runs(self._doc)
+        lines = []
+        for gi, g in enumerate(self._doc["groups"]):
+            r = best.get(g)
+            if r is None:
+                continue
+            viaset = dataclasses.replace(setup.layout.base, angles=setup.layout.angles_of(theta[r]),
+                                         name=f"{setup.layout.base.name} ({g}, run {r})")
+            sim = simulate_poses(model, viaset, seconds, setup.cfg.physics)
+            base = f"{root}/{entity_part(g)}"
+            if not self._checkpoint_walks:  # the lanes, bodies and series style: once
+                self.rec.log(f"{base}/robot", rr.Transform3D(
+                    translation=[0.0, -gi * self.lane_m * self.robot_scale, 0.0],
+                    scale=float(self.robot_scale)), static=True)
+                _log_robot_static(self.rec, f"{base}/robot", model, geometry)
+                self.rec.log(f"{base}/distance", rr.SeriesLines(names=[g], colors=[_color(gi)]),
+                             static=True)
+            t = t0 + np.asarray(sim["time"], float)
+            _log_robot_poses(self.rec, f"{base}/robot", model, t, sim, CHECKPOINT_WALK_TIMELINE)
+            _send_scalars(self.rec, f"{base}/distance", CHECKPOINT_WALK_TIMELINE, t, sim["distance"])
+            fell_at = np.flatnonzero(sim["fell"])
+            d = float(sim["distance"][fell_at[0]] if fell_at.size else sim["distance"][-1])
+            lines.append(f"{g}: run {r} {d:.3f} m"
+                         + (f", fell at {float(sim['time'][fell_at[0]]):.2f} s" if fell_at.size else ""))
+        text = (f"learning update {u + 1} (checkpoint), best walks replayed (MuJoCo C, "
+                f"{seconds:.2f} s): " + "; ".join(lines))
+        self.rec.send_columns(f"{root}/info", indexes=[_duration_col(CHECKPOINT_WALK_TIMELINE, [t0])],
+                              columns=rr.TextLog.columns(text=[text]))
+        self._checkpoint_walks += 1
 
     def finish(self) -> dict:
         """The final trial's points and the best walks, from the run directory as it is now (its

@@ -220,8 +220,18 @@ def test_train_rerun_streams_the_run_and_changes_no_metric(tmp_path, monkeypatch
     for g in ("w_S_0.0", "w_S_1.0"):
         assert s[f"/live/walks/{g}/info"]["rows"] == 1
         assert viz.SIM_TIMELINE in s[f"/live/walks/{g}/robot/bodies/torso"]["timelines"]
+        # checkpoint_every = 1: the best walk after each of the 3 learning updates
+        torso = s[f"/live/checkpoint_walks/{g}/robot/bodies/torso"]
+        assert torso["timelines"] == [viz.CHECKPOINT_WALK_TIMELINE] and torso["rows"] > 0
+    assert s["/live/checkpoint_walks/info"]["rows"] == 3
     assert s["__blueprints__"]["count"] == 1
     assert not list(tmp_path.glob(".*partial*"))
+    # --rerun-walks end: the same recording without the checkpoints' walks
+    end, rrd_end = tmp_path / "end", tmp_path / "end.rrd"
+    assert cli.main(_train_argv(end, "--rerun", f"save:{rrd_end}", "--rerun-walks", "end")) == 0
+    s_end = viz.summarize_rrd(rrd_end)
+    assert not any("/checkpoint_walks" in k for k in s_end)
+    assert s_end["/end/walks/w_S_0.0/info"]["rows"] == 1
 
 
 def test_train_rerun_interrupted_leaves_a_complete_rrd(tmp_path, monkeypatch, capsys, programs):
@@ -241,6 +251,46 @@ def test_train_rerun_interrupted_leaves_a_complete_rrd(tmp_path, monkeypatch, ca
     assert not list(tmp_path.glob(".*partial*"))
 
 
+def test_train_on_a_terminal_draws_a_bar_and_changes_no_metric(tmp_path, monkeypatch, capsys, programs):
+    """stderr an interactive terminal: the progress lines on stdout as always, a bar of the
+    learning updates on stderr, erased at the end; metrics.json as without it. With --quiet, or
+    in CI, no bar."""
+    import io
+    import json
+    import sys
+
+    class Tty(io.StringIO):
+        def isatty(self):
+            return True
+
+    _shared(monkeypatch, programs)
+    plain = tmp_path / "plain"
+    assert cli.main([a for a in _train_argv(plain) if a != "--quiet"]) == 0
+    lines = capsys.readouterr().out
+    tty = Tty()
+    monkeypatch.setattr(sys, "stderr", tty)
+    monkeypatch.delenv("CI", raising=False)
+    monkeypatch.setenv("TERM", "xterm")
+    barred = tmp_path / "barred"
+    assert cli.main([a for a in _train_argv(barred) if a != "--quiet"]) == 0
+    out = capsys.readouterr().out
+    err = tty.getvalue()
+    assert "\r\033[Klearn [" in err and all(f"] {u}/3" in err for u in (1, 2, 3))
+    assert err.endswith("\r\033[K")
+    learn = [x.split("]")[0] for x in lines.splitlines() if x.startswith("[learn")]
+    assert len(learn) == 3
+    assert [x.split("]")[0] for x in out.splitlines() if x.startswith("[learn")] == learn
+    a, b = (json.loads((d / "metrics.json").read_text()) for d in (plain, barred))
+    for key in ("per_run", "final", "viapoints"):
+        assert a[key] == b[key], key
+    quiet = Tty()
+    monkeypatch.setattr(sys, "stderr", quiet)
+    assert cli.main(_train_argv(tmp_path / "quiet")) == 0  # --quiet
+    monkeypatch.setenv("CI", "true")
+    assert cli.main([a for a in _train_argv(tmp_path / "ci") if a != "--quiet"]) == 0
+    assert "learn [" not in quiet.getvalue()
+
+
 @pytest.mark.parametrize("argv, message", [
     (["--rerun", "save"], "train: --rerun 'save': expected save:FILE.rrd, connect, connect:ADDR, serve or spawn"),
     (["--rerun", "show"], "train: --rerun 'show': expected save:FILE.rrd, connect, connect:ADDR, serve or spawn"),
@@ -249,6 +299,7 @@ def test_train_rerun_interrupted_leaves_a_complete_rrd(tmp_path, monkeypatch, ca
     (["--rerun", "save:{tmp}/x.txt"], "train: --rerun save expects a .rrd file name, got '{tmp}/x.txt'"),
     (["--rerun", "save:{out}/live.rrd"], "train: --rerun save:{out}/live.rrd lies inside the run directory {out}; write it outside, e.g. save:{out}.rrd"),
     (["--rerun", "connect:nowhere"], "train: --rerun connect expects PORT, HOST:PORT or rerun+http://HOST:PORT/proxy, got 'nowhere'"),
+    (["--rerun-walks", "end"], "train: --rerun-walks needs --rerun SINK (it says when a streamed run replays its walks)"),
     (["--rerun", "spawn"], "train: --rerun spawn needs a display (no DISPLAY or WAYLAND_DISPLAY here); use --rerun save FILE.rrd and open it with `rerun FILE.rrd` elsewhere, or --rerun serve"),
 ])
 def test_train_rerun_errors_are_one_line_before_any_work(tmp_path, monkeypatch, capsys, argv, message):

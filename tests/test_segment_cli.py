@@ -44,7 +44,8 @@ def test_batch_goes_on_past_a_bad_file(tmp_path, capsys):
     if SHORT.exists():  # a clip shorter than one cycle is labelled, its period null
         short = json.loads((out_dir / f"{SHORT.stem}.json").read_text())
         assert short["segments"] and all(s["period"] is None for s in short["segments"])
-        assert {f["label"] for f in short["frames"]} <= {"wave_right", "wave_left"}
+        # a 0.93 s two-hand wave: unknown with the hands rule (docs/perf.md), labelled, no period
+        assert {f["label"] for f in short["frames"]} == {"unknown"}
 
 
 def test_batch_of_good_files_exits_0(tmp_path, capsys):
@@ -66,3 +67,27 @@ def test_short_real_clip_alone_is_labelled(capsys):
     assert cli.main(["segment", str(SHORT)]) == 0
     doc = json.loads(capsys.readouterr().out)
     assert all(s["period"] is None for s in doc["segments"])
+
+
+def test_batch_on_a_terminal_draws_a_bar_under_its_lines(tmp_path, monkeypatch):
+    """stderr an interactive terminal (outside CI): each file's line, then the bar of files done,
+    redrawn in place, erased at the end; the JSON outputs as without it."""
+    import io
+    import sys
+
+    class Tty(io.StringIO):
+        def isatty(self):
+            return True
+
+    a, b = tmp_path / "a.csv", tmp_path / "b.csv"
+    dm.write(a, dm.demonstrate([dm.Segment("stand", 3.0)], seed=1))
+    dm.write(b, dm.demonstrate([dm.Segment("walk", 4.0)], seed=2))
+    tty = Tty()
+    monkeypatch.setattr(sys, "stderr", tty)
+    monkeypatch.delenv("CI", raising=False)
+    monkeypatch.setenv("TERM", "xterm")
+    assert cli.main(["segment", str(a), str(b), "--out-dir", str(tmp_path / "D")]) == 0
+    err = tty.getvalue()
+    assert "\r\033[Ksegment [##########----------] 1/2" in err
+    assert f"\r\033[K[2/2] {b}: " in err and err.endswith("\r\033[K")
+    assert sorted(p.name for p in (tmp_path / "D").iterdir()) == ["a.json", "b.json"]

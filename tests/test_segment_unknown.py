@@ -156,7 +156,8 @@ def test_lying_person_is_unknown(rep):
     assert not np.any(res.label == sg.UNKNOWN)
     # and with the rule off the lying person is forced into the repertoire, as before
     off = sg.SegmentationConfig(unknown_similarity=None, unknown_link_similarity=None,
-                                unknown_forearm_level=None, unknown_thigh_forward=None)
+                                unknown_forearm_level=None, unknown_thigh_forward=None,
+                                unknown_bow_trunk=None, unknown_hands_forward=None)
     forced = sg.segment_recording(lying_rec, rep, off)
     assert not np.any(forced.label == sg.UNKNOWN)
 
@@ -180,7 +181,8 @@ def test_carrying_and_squatting_are_unknown(rep):
     """Motions the robot does not have, built from the demonstrator: standing with both hands
     held in front (carrying) and walking so (forearm rule); a deep squat held still (thigh
     rule). Labelled unknown with the defaults; forced into the repertoire with both rules off."""
-    off = sg.SegmentationConfig(unknown_forearm_level=None, unknown_thigh_forward=None)
+    off = sg.SegmentationConfig(unknown_forearm_level=None, unknown_thigh_forward=None,
+                                unknown_hands_forward=None)
     for script in ([dm.Segment("stand", 4.0)], [dm.Segment("walk", 5.0, period=1.1)]):
         carry = demo_recording(_carrying(dm.demonstrate(script, seed=3)), "carry")
         res = sg.segment_recording(carry, rep)
@@ -244,12 +246,17 @@ def test_clip_under_a_voting_window_is_refused(rep):
                     reason="shared mocap data not present")
 def test_real_short_msr_clip_is_labelled(rep):
     """MSR Action3D a11_s05_e02, a two-hand wave with 15 tracked frames over 0.93 s: labelled a
-    wave (either hand, as the benchmark counts a two-hand wave), no period."""
+    wave (either hand, as the benchmark counts a two-hand wave), no period, once the hands rule
+    is off. With the defaults the clip is unknown, a cost of that rule (docs/perf.md): in under
+    a second the hands rise and fall through the front, and the clip's 1 s box averages them as
+    held together in front (forearms forward 0.4-0.5, neither raised above 0.3 on average)."""
     rec = mocap.read(MOCAP_DIR / "msr_action3d" / "a11_s05_e02_skeleton3D.txt")
     assert rec.duration < 1.0
-    res = sg.segment_recording(rec, rep)
+    no_hands = sg.SegmentationConfig(unknown_hands_forward=None)
+    res = sg.segment_recording(rec, rep, no_hands)
     assert np.all(np.isin(res.label, ["wave_right", "wave_left"]))
     assert all(s.period is None for s in res.segments)
+    assert np.all(sg.segment_recording(rec, rep).label == sg.UNKNOWN)
 
 
 # ------------------------------------------------------------------ a walk travels (issue 12)
@@ -284,10 +291,10 @@ def test_walk_without_travel_only_touches_walk_labels():
     cfg = sg.SegmentationConfig(unknown_walk_travel=0.12)
     label = np.array([0, 1, 1, 2, 3, 3, U, -1])
     travel = np.array([0.0, 0.05, 0.5, 0.0, 0.11, 0.12, 0.0, 0.0])
-    np.testing.assert_array_equal(segments_mod.walk_without_travel(label, travel, rep_, cfg),
+    np.testing.assert_array_equal(sg.walk_without_travel(label, travel, rep_, cfg),
                                   [False, True, False, False, True, False, False, False])
     off = sg.SegmentationConfig(unknown_walk_travel=None)
-    assert not segments_mod.walk_without_travel(label, travel, rep_, off).any()
+    assert not sg.walk_without_travel(label, travel, rep_, off).any()
 
 
 @pytest.mark.parametrize("value", [-0.1, float("nan"), "fast"])

@@ -596,6 +596,25 @@ def test_hold_until_interrupted_says_where_and_returns_on_ctrl_c():
     assert len(naps) == 3 and signal.getsignal(signal.SIGTERM) is before
 
 
+def _stacks_of(proc, lines) -> str:
+    """A hung subprocess's stacks: native ones by gdb where it is installed, then every Python
+    thread's (faulthandler on SIGABRT, PYTHONFAULTHANDLER=1), read from its stderr lines."""
+    import shutil
+    import signal
+    import subprocess
+    import time
+
+    out = []
+    if shutil.which("gdb"):
+        out.append(subprocess.run(["gdb", "-p", str(proc.pid), "-batch", "-ex", "thread apply all bt"],
+                                  capture_output=True, text=True, timeout=120).stdout[-20000:])
+    proc.send_signal(signal.SIGABRT)
+    time.sleep(3)
+    while not lines.empty():
+        out.append(lines.get())
+    return "".join(out)[-40000:]
+
+
 def test_view_serve_runs_until_ctrl_c(tmp_path, demo_file, grpc_receiver):
     """`view FILE --serve --save OUT` in a subprocess: it says its URL on stderr, a viewer that
     connects there gets the recording, and Ctrl-C ends it with exit code 0 and a complete .rrd."""
@@ -607,12 +626,16 @@ def test_view_serve_runs_until_ctrl_c(tmp_path, demo_file, grpc_receiver):
     import threading
 
     out = tmp_path / "served.rrd"
-    env = dict(os.environ, PYTHONPATH=str(PROJECT_ROOT), JAX_PLATFORMS="cpu")
+    # PYTHONFAULTHANDLER: a hang is reported with every thread's Python stack (SIGABRT below)
+    env = dict(os.environ, PYTHONPATH=str(PROJECT_ROOT), JAX_PLATFORMS="cpu", PYTHONFAULTHANDLER="1")
     proc = subprocess.Popen([sys.executable, "-m", "mjx_imitation", "view", str(demo_file), "--serve",
                              "--save", str(out), "--no-segmentation", "--quiet"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
     lines: queue.Queue = queue.Queue()
     threading.Thread(target=lambda: [lines.put(x) for x in proc.stderr], daemon=True).start()
+    stdout_chunks: list = []  # read as it comes, so a full pipe cannot block the child
+    reader = threading.Thread(target=lambda: stdout_chunks.append(proc.stdout.read()), daemon=True)
+    reader.start()
     try:
         seen = []
 
@@ -630,7 +653,13 @@ def test_view_serve_runs_until_ctrl_c(tmp_path, demo_file, grpc_receiver):
         _wait_for(lambda: _rows(received, "/demo/human/joints") == n, 60, "the served frames")
         assert proc.poll() is None  # still serving
         proc.send_signal(signal.SIGINT)
-        stdout, _ = proc.communicate(timeout=60)
+        try:
+            proc.wait(timeout=60)
+            reader.join(timeout=30)
+            stdout = "".join(stdout_chunks)
+        except subprocess.TimeoutExpired:
+            pytest.fail("view --serve did not end within 60 s of Ctrl-C; its stacks:\n"
+                        + _stacks_of(proc, lines))
     finally:
         if proc.poll() is None:
             proc.kill()
@@ -690,6 +719,58 @@ def test_live_run_logs_what_view_shows(tmp_path, run_dir, resumed_after):
                 == read_component(tmp_path / "view.rrd", k, "Scalars:scalars")), k
     assert got["__blueprints__"]["count"] == 1
     assert _blueprint_timelines(live_rrd) == [viz.UPDATE_TIMELINE]
+
+
+@pytest.mark.parametrize("walks", ["checkpoints", "end"])
+def test_live_run_walks_at_every_checkpoint(tmp_path, run_dir, walks):
+    """Progress dicts that mark evaluated updates 1 and 2 as checkpointed (the via-points of
+    learning updates 2 and 3), with theta: each group's best walk so far under checkpoint_walks/ on
+    the checkpoint_walk timeline, the second stretch after the first (trial + 1 s), one info line
+    per checkpoint naming the update; everything else as `view DIR`. walks="end": none."""
+    import shutil
+
+    path, doc, setup, state = run_dir
+    live_dir = tmp_path / "live" / path.name
+    shutil.copytree(path, live_dir)
+    (live_dir / "metrics.json").unlink()
+    rrd = tmp_path / "live.rrd"
+    theta = np.asarray(state["theta"])
+    with viz.recording(viz.check_sinks(rrd)) as stream:
+        live = viz.LiveRun(stream.rec, live_dir, walks=walks)
+        live.start()
+        for u in range(3):
+            live({"phase": "learn", "evaluated_update": u, "checkpoint": u in (1, 2),
+                  "theta": theta + 0.001 * u,
+                  "per_run": {f: state["metrics"][f][u] for f in viz_live._curve_fields()}})
+        shutil.copy(path / "metrics.json", live_dir / "metrics.json")
+        live.finish()
+    got = viz.summarize_rrd(rrd)
+    root = "/" + path.name
+    extra = sorted(k for k in got if k.startswith(f"{root}/checkpoint_walks"))
+    viz.save([path], tmp_path / "view.rrd")
+    want = viz.summarize_rrd(tmp_path / "view.rrd")
+    assert sorted(k for k in got if k.startswith(root) and k not in extra) == sorted(
+        k for k in want if k.startswith(root))
+    if walks == "end":
+        assert extra == []
+        return
+    seconds = setup.spec.seconds
+    groups = [viz.entity_part(g) for g in doc["groups"]]
+    info = got[f"{root}/checkpoint_walks/info"]
+    assert info["rows"] == 2 and info["timelines"] == [viz.CHECKPOINT_WALK_TIMELINE]
+    texts = [t[0] if isinstance(t, list) else t  # one text per row
+             for t in read_component(rrd, f"{root}/checkpoint_walks/info", "TextLog:text")]
+    assert [t.split(" (checkpoint)")[0] for t in texts] == ["learning update 2", "learning update 3"]
+    for g in groups:
+        d = got[f"{root}/checkpoint_walks/{g}/distance"]
+        steps = d["rows"] // 2  # two walks of equal length
+        assert d["rows"] == 2 * steps and d["timelines"] == [viz.CHECKPOINT_WALK_TIMELINE]
+        torso = got[f"{root}/checkpoint_walks/{g}/robot/bodies/torso"]
+        assert torso["rows"] == d["rows"]
+    times = got[f"{root}/checkpoint_walks/{groups[0]}/distance"]["times"][viz.CHECKPOINT_WALK_TIMELINE]
+    first, second = times[:len(times) // 2], times[len(times) // 2:]
+    assert max(first) <= seconds + 1e-6 and min(second) >= seconds + 1.0 - 1e-6
+    np.testing.assert_allclose(np.asarray(second) - (seconds + 1.0), first, atol=1e-6)
 
 
 def _blueprint_timelines(rrd) -> list:

@@ -5,7 +5,9 @@ from __future__ import annotations
 import sys
 
 from mjx_imitation.cli._common import add_physics_args, check_output_file, physics_from_args, write_json
+from mjx_imitation.cli._terminal import StatusBar
 from mjx_imitation.errors import UsageError
+from mjx_imitation.progress import status_text
 
 NAME = "bench"
 
@@ -35,13 +37,16 @@ def run(args) -> int:
         raise UsageError(f"--batch must be >= 1, got {args.batch}")
     if args.json and args.json != "-":
         check_output_file(args.json, "--json")  # before the measurement, not after it
-    progress = (lambda msg: print(msg, file=sys.stderr)) if not args.quiet else (lambda msg: None)
-    result = bench.run(
-        batch=args.batch,
-        seconds=args.seconds,
-        physics=physics_from_args(args),
-        mujoco_c=not args.no_mujoco_c,
-        progress=progress,
-    )
+    with StatusBar(enabled=False if args.quiet else None) as bar:  # a bar on a terminal only
+        progress = (lambda msg: bar.line(msg, sys.stderr)) if not args.quiet else (lambda msg: None)
+        result = bench.run(
+            batch=args.batch,
+            seconds=args.seconds,
+            physics=physics_from_args(args),
+            mujoco_c=not args.no_mujoco_c,
+            progress=progress,
+            status=lambda done, total, name, eta_s: bar.show(
+                status_text(f"bench ({name})", done, total, eta_s)),
+        )
     write_json(result, args.json)
     return 0

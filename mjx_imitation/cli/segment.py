@@ -9,8 +9,9 @@ from pathlib import Path
 
 from mjx_imitation.cli._common import (check_output_dir, check_output_file, output_errors, plural,
                                        write_json, write_text_atomic)
+from mjx_imitation.cli._terminal import StatusBar
 from mjx_imitation.errors import InputFileError, MjxImitationError, UsageError
-from mjx_imitation.progress import format_duration, remaining_s
+from mjx_imitation.progress import format_duration, remaining_s, status_text
 
 NAME = "segment"
 
@@ -82,32 +83,34 @@ def run(args) -> int:
     config = segmentation.SegmentationConfig()
     docs, results, refused = {}, [], {}
     file_seconds: list[float] = []  # per file, for the ETA (the first holds the compile)
-    for i, f in enumerate(files):
-        started = time.perf_counter()
-        try:
-            res = _segment_one(f, args.format, repertoire, config)
-        except MjxImitationError as err:
-            if len(files) == 1:
-                raise
-            # one bad file does not cost the batch: name it with its reason, go on, exit 2
-            reason = str(err) if str(f) in str(err) else f"{f}: {err}"
-            refused[str(f)] = reason
-            docs[str(f)] = {"error": reason}
-            print(f"error: {reason}", file=sys.stderr, flush=True)
+    with StatusBar(enabled=False if not progress else None) as status:
+        for i, f in enumerate(files):
+            started = time.perf_counter()
+            try:
+                res = _segment_one(f, args.format, repertoire, config)
+            except MjxImitationError as err:
+                if len(files) == 1:
+                    raise
+                # one bad file does not cost the batch: name it with its reason, go on, exit 2
+                reason = str(err) if str(f) in str(err) else f"{f}: {err}"
+                refused[str(f)] = reason
+                docs[str(f)] = {"error": reason}
+                status.line(f"error: {reason}", sys.stderr)
+                file_seconds.append(time.perf_counter() - started)
+                continue
+            doc = res.to_json()
+            docs[str(f)] = doc
+            results.append(res)
+            if args.out_dir:
+                write_text_atomic(Path(args.out_dir) / f"{f.stem}.json",
+                                  json.dumps(doc, indent=2) + "\n")
             file_seconds.append(time.perf_counter() - started)
-            continue
-        doc = res.to_json()
-        docs[str(f)] = doc
-        results.append(res)
-        if args.out_dir:
-            write_text_atomic(Path(args.out_dir) / f"{f.stem}.json",
-                              json.dumps(doc, indent=2) + "\n")
-        file_seconds.append(time.perf_counter() - started)
-        if progress:
-            eta = remaining_s(file_seconds, len(files) - i - 1)
-            print(f"[{i + 1}/{len(files)}] {f}: {plural(len(res.segments), 'segment')}, "
-                  f"{format_duration(file_seconds[-1])}"
-                  + (f"  ETA {format_duration(eta)}" if eta else ""), file=sys.stderr, flush=True)
+            if progress:
+                eta = remaining_s(file_seconds, len(files) - i - 1)
+                status.line(f"[{i + 1}/{len(files)}] {f}: {plural(len(res.segments), 'segment')}, "
+                            f"{format_duration(file_seconds[-1])}"
+                            + (f"  ETA {format_duration(eta)}" if eta else ""), sys.stderr)
+                status.show(status_text("segment", i + 1, len(files), eta))
     if args.plot and results:
         from mjx_imitation import plots
 

@@ -11,7 +11,9 @@ import textwrap
 from pathlib import Path
 
 from mjx_imitation.cli._common import check_output_dir, check_output_file, int_arg, output_errors
+from mjx_imitation.cli._terminal import StatusBar
 from mjx_imitation.errors import ConfigError, UsageError
+from mjx_imitation.progress import status_text
 
 NAME = "train"
 
@@ -43,9 +45,15 @@ def add_parser(subparsers):
                    "connect or connect:ADDR (a running viewer: PORT, HOST:PORT or its gRPC URL; "
                    "default rerun+http://127.0.0.1:9876/proxy), serve (gRPC + web viewer here; "
                    "serves on after the run until Ctrl-C) or spawn (needs a display). After every "
-                   "learning update the learning curves per w_S (as `view DIR`); at the end the "
-                   "final trial and each group's best walk (one MuJoCo C trial per group). "
-                   "Needs rerun-sdk")
+                   "learning update the learning curves per w_S (as `view DIR`); at every "
+                   "checkpoint each group's best walk so far (timeline checkpoint_walk; see "
+                   "--rerun-walks); at the end the final trial and each group's best walk (one "
+                   "MuJoCo C trial per group). Needs rerun-sdk")
+    p.add_argument("--rerun-walks", choices=("checkpoints", "end"), default=None,
+                   help="with --rerun: replay the best walks at every checkpoint and at the end "
+                   "(checkpoints, the default: one MuJoCo C trial per group and checkpoint, in the "
+                   "training loop: about 0.1 s per walking step and group on a 2-core CPU), or "
+                   "only at the end (end)")
     p.add_argument("--quiet", action="store_true",
                    help="no progress lines (compile notices, updates, ETA); warnings and errors "
                    "still go to stderr")
@@ -63,8 +71,10 @@ def run(args) -> int:
     if devices is not None:
         overrides.append(f"devices={devices}")
     check_output_dir(args.out, "--out")
-    quiet = {"log": train.quiet_log} if args.quiet else {}  # progress on stdout unless --quiet
     sinks = None
+    if args.rerun_walks is not None and not args.rerun:
+        raise UsageError("train: --rerun-walks needs --rerun SINK (it says when a streamed run "
+                         "replays its walks)")
     if args.rerun:
         from mjx_imitation import devices
 
@@ -75,10 +85,14 @@ def run(args) -> int:
     try:
         # --rerun: the recording stays open while the report is drawn, then gets the final trial
         # and the best walks (and, with serve, is served until Ctrl-C)
-        with output_errors(args.out), _live(sinks, args.out) as live:
-            extra = {} if live is None else {"progress_fn": live}  # no --rerun: train's defaults
-            train.train(config_source(args.config), args.out, overrides=overrides, resume=args.resume,
-                        **quiet, **extra)
+        with output_errors(args.out), _live(sinks, args.out, args.rerun_walks or "checkpoints") as live:
+            # progress lines on stdout unless --quiet; on a terminal a bar under them (stderr)
+            with StatusBar(enabled=False if args.quiet else None) as status:
+                log = train.quiet_log if args.quiet else (lambda m: status.line(m, sys.stdout))
+                progress_fn = _progress(status if status.enabled else None, live)
+                extra = {} if progress_fn is None else {"progress_fn": progress_fn}
+                train.train(config_source(args.config), args.out, overrides=overrides,
+                            resume=args.resume, log=log, **extra)
             if not args.no_report:
                 _write_report(args.out)
     except train.Terminated:
@@ -89,6 +103,23 @@ def run(args) -> int:
     report = "" if args.no_report else ", report.md"
     print(f"run directory: {args.out} (metrics.json{report}, checkpoints/)")
     return 0
+
+
+def _progress(status, live):
+    """train's ``progress_fn``: the terminal's bar (``status``, or None) and the live rerun
+    recording (``live``, or None); None when neither."""
+    if status is None and live is None:
+        return None
+
+    def progress_fn(info: dict) -> None:
+        if status is not None:
+            learn = info["phase"] == "learn"
+            status.show(status_text("learn" if learn else "baseline fit", info["update"], info["of"],
+                                    info.get("launch_eta_s" if learn else "phase_eta_s")))
+        if live is not None:
+            live(info)
+
+    return progress_fn
 
 
 def _write_report(out) -> None:
@@ -136,7 +167,7 @@ def rerun_sinks(specs: list[str], out):
     return sinks
 
 
-def _live(sinks, out):
+def _live(sinks, out, walks: str = "checkpoints"):
     """The live rerun recording of ``train --rerun`` (viz.live_training), or nothing."""
     if sinks is None:
         return contextlib.nullcontext(None)
@@ -145,7 +176,7 @@ def _live(sinks, out):
     def say(line: str) -> None:
         print(line, file=sys.stderr, flush=True)
 
-    return viz.live_training(sinks, out, say=say,
+    return viz.live_training(sinks, out, say=say, walks=walks,
                              hold=lambda served: viz.hold_until_interrupted(served, say,
                                                                             what="the training run"))
 
