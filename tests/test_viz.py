@@ -596,6 +596,34 @@ def test_hold_until_interrupted_says_where_and_returns_on_ctrl_c():
     assert len(naps) == 3 and signal.getsignal(signal.SIGTERM) is before
 
 
+def test_hold_stops_on_ctrl_c_even_where_sigint_was_ignored_and_blocked():
+    """A process started with SIGINT ignored and blocked (inherited from its parent) still stops
+    holding on Ctrl-C; the disposition and the mask are put back afterwards."""
+    import os
+    import signal
+
+    before_handler = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    before_mask = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    naps = []
+
+    def sleep(s):
+        naps.append(s)
+        if len(naps) == 1:
+            os.kill(os.getpid(), signal.SIGINT)
+        if len(naps) > 20:
+            raise AssertionError("Ctrl-C did not reach the hold")
+
+    try:
+        viz.hold_until_interrupted({"grpc": "rerun+http://127.0.0.1:1/proxy"}, lambda line: None,
+                                   sleep=sleep)
+        assert signal.getsignal(signal.SIGINT) is signal.SIG_IGN
+        assert signal.SIGINT in signal.pthread_sigmask(signal.SIG_BLOCK, set())
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, before_mask)
+        signal.signal(signal.SIGINT, before_handler)
+    assert len(naps) <= 2
+
+
 def _stacks_of(proc, lines) -> str:
     """A hung subprocess's stacks: native ones by gdb where it is installed, then every Python
     thread's (faulthandler on SIGABRT, PYTHONFAULTHANDLER=1), read from its stderr lines."""
