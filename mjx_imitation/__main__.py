@@ -2,6 +2,10 @@
 
 import sys
 
-from mjx_imitation.cli import main
+try:
+    from mjx_imitation.cli import main
+except KeyboardInterrupt:  # Ctrl-C while the command line loads: the same line as later on
+    print("interrupted", file=sys.stderr)
+    sys.exit(130)
 
 sys.exit(main())

@@ -318,3 +318,56 @@ def test_train_rerun_errors_are_one_line_before_any_work(tmp_path, monkeypatch, 
     err = capsys.readouterr().err
     assert err == f"error: {message.format(tmp=tmp_path, out=out)}\n"
     assert not out.exists() and not list(tmp_path.iterdir())
+
+
+def test_in_gc_callback_sees_the_collectors_callbacks():
+    import gc
+    import sys
+
+    from mjx_imitation.cli import _in_gc_callback
+
+    seen = []
+
+    def callback(phase, info):
+        seen.append(_in_gc_callback(sys._getframe()))
+
+    gc.callbacks.append(callback)
+    try:
+        gc.collect()
+    finally:
+        gc.callbacks.remove(callback)
+    assert seen and all(seen)
+    assert not _in_gc_callback(sys._getframe())
+
+
+@pytest.mark.parametrize("delay_s", [0.3, 0.7, 1.2])
+def test_ctrl_c_in_the_first_second_interrupts_the_command(tmp_path, delay_s):
+    """Ctrl-C while the command loads and imports JAX (whose garbage-collector callback used to
+    swallow the KeyboardInterrupt, so the command ran to the end): exit 130, one line
+    `interrupted`, no output written."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    from mjx_imitation import demonstrator as dm
+
+    demo = tmp_path / "demo.csv"
+    dm.write(demo, dm.demonstrate([dm.Segment("stand", 3.0)], seed=1))
+    out = tmp_path / "out.json"
+    env = dict(os.environ, JAX_PLATFORMS="cpu")
+
+    def as_from_a_terminal():  # SIGINT deliverable, whatever this test process inherited
+        signal.signal(signal.SIGINT, signal.SIG_DFL)
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+
+    proc = subprocess.Popen([sys.executable, "-m", "mjx_imitation", "segment", str(demo), "--json", str(out)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
+                            preexec_fn=as_from_a_terminal)
+    time.sleep(delay_s)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    assert err.endswith("interrupted\n") and "Traceback" not in err, err
+    assert not out.exists()
