@@ -55,8 +55,6 @@ __all__ = [
 ]
 
 
-
-
 class ExportRefusedError(MjxImitationError, ValueError):
     """The motion breaks a joint range, the servo speed limit or a servo's range.
 
@@ -347,8 +345,8 @@ def export(
     viaset, deg, times_ms, period_ms = export_viaset(ckpt, index)
 
     violations, checks = check_motion(viaset, ckpt.joint_ranges_deg, smap, step_ms)
-    saturated = [v for v in violations if allow_saturation and v.kind == "servo speed"]
-    violations = [v for v in violations if not (allow_saturation and v.kind == "servo speed")]
+    saturated = [v for v in violations if v.kind == "servo speed"] if allow_saturation else []
+    violations = [v for v in violations if v not in saturated]
     if violations:
         raise ExportRefusedError(refusal_message(str(source), label, violations, step_ms), violations)
     if allow_saturation:

@@ -69,5 +69,5 @@ def grid_falls(setup, theta, friction_scales=DEFAULT_SCALES, gain_scales=DEFAULT
     from mjx_imitation.export_viapoints import exported_viaset
 
     viaset, _, _, _ = exported_viaset(setup.layout, np.asarray(theta, np.float32),
-                                             robot.joint_ranges_deg(setup.model))
+                                      robot.joint_ranges_deg(setup.model))
     return viaset_grid_falls(setup.cfg.physics, viaset, setup.spec.seconds, friction_scales, gain_scales)

@@ -96,12 +96,17 @@ def pelvis_travel_speed(joints, mask, rate_hz: float, window_s: float) -> np.nda
     return np.linalg.norm(p[hi] - p[lo], axis=1) * rate_hz / np.maximum(hi - lo, 1)
 
 
-def _motion_of_label(label, repertoire: Repertoire, motion: str) -> np.ndarray:
-    """[T] bool: the label index (module, or UNKNOWN_INDEX / NO_VOTE_INDEX < 0) is a module of
-    ``motion`` (any of its styles)."""
+def _per_label(module_flags, label) -> np.ndarray:
+    """[T] bool: ``module_flags`` [M] (one per module) at each label index; False where the label
+    is no module (UNKNOWN_INDEX, NO_VOTE_INDEX < 0)."""
+    flags = np.array(list(module_flags) + [False], bool)
     label = np.asarray(label)
-    is_m = np.array([m == motion for m in repertoire.module_motions] + [False], bool)
-    return is_m[np.where(label >= 0, label, len(is_m) - 1)]
+    return flags[np.where(label >= 0, label, len(flags) - 1)]
+
+
+def _motion_of_label(label, repertoire: Repertoire, motion: str) -> np.ndarray:
+    """[T] bool: the label is a module of ``motion`` (any of its styles)."""
+    return _per_label([m == motion for m in repertoire.module_motions], label)
 
 
 def walk_without_travel(label, travel, repertoire: Repertoire, config: SegmentationConfig):
@@ -199,7 +204,7 @@ def periodic_hands_in_front(label, hands: HandsFeatures, repertoire: Repertoire,
     label = np.asarray(label)
     if None in (config.unknown_hands_forward, config.unknown_hands_raised, config.unknown_hands_gap):
         return np.zeros(label.shape, bool)
-    per = np.array(list(repertoire.periodic) + [False], bool)[np.where(label >= 0, label, -1)]
+    per = _per_label(repertoire.periodic, label)
     return (per & (hands.forward > config.unknown_hands_forward)
             & (hands.raised < config.unknown_hands_raised) & (hands.gap < config.unknown_hands_gap))
 

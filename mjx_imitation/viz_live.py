@@ -32,7 +32,6 @@ closes it with :func:`live_training`.
 from __future__ import annotations
 
 import contextlib
-import dataclasses
 import math
 from pathlib import Path
 from typing import Callable, Iterator
@@ -41,14 +40,11 @@ import numpy as np
 
 from mjx_imitation.errors import UsageError
 from mjx_imitation.viz_blueprint import blueprint, run_summary
-from mjx_imitation.viz_geometry import _color, robot_geometry, simulate_poses
-from mjx_imitation.viz_log import (
-    _check_scale, _duration_col, _log_robot_poses, _log_robot_static, _rr, _send_scalars,
-    entity_part,
-)
+from mjx_imitation.viz_geometry import robot_geometry
+from mjx_imitation.viz_log import _check_scale, _duration_col, _rr, entity_part
 from mjx_imitation.viz_run import (
     DEFAULT_LANE_M, DEFAULT_RUN_ROBOT_SCALE, SIM_TIMELINE, UPDATE_TIMELINE, _log_curve_means,
-    _log_run_walks,
+    _log_run_walks, _log_walk, _run_viaset, _walk_outcome,
 )
 from mjx_imitation.viz_sinks import Sinks, recording, serving_line
 
@@ -153,24 +149,13 @@ class LiveRun:
             r = best.get(g)
             if r is None:
                 continue
-            viaset = dataclasses.replace(setup.layout.base, angles=setup.layout.angles_of(theta[r]),
-                                         name=f"{setup.layout.base.name} ({g}, run {r})")
-            sim = simulate_poses(model, viaset, seconds, setup.cfg.physics)
-            base = f"{root}/{entity_part(g)}"
-            if not self._checkpoint_walks:  # the lanes, bodies and series style: once
-                self.rec.log(f"{base}/robot", rr.Transform3D(
-                    translation=[0.0, -gi * self.lane_m * self.robot_scale, 0.0],
-                    scale=float(self.robot_scale)), static=True)
-                _log_robot_static(self.rec, f"{base}/robot", model, geometry)
-                self.rec.log(f"{base}/distance", rr.SeriesLines(names=[g], colors=[_color(gi)]),
-                             static=True)
-            t = t0 + np.asarray(sim["time"], float)
-            _log_robot_poses(self.rec, f"{base}/robot", model, t, sim, CHECKPOINT_WALK_TIMELINE)
-            _send_scalars(self.rec, f"{base}/distance", CHECKPOINT_WALK_TIMELINE, t, sim["distance"])
-            fell_at = np.flatnonzero(sim["fell"])
-            d = float(sim["distance"][fell_at[0]] if fell_at.size else sim["distance"][-1])
+            sim = _log_walk(self.rec, f"{root}/{entity_part(g)}", model, geometry,
+                            _run_viaset(setup.layout, theta[r], g, r), g, gi, seconds,
+                            setup.cfg.physics, self.robot_scale, self.lane_m,
+                            CHECKPOINT_WALK_TIMELINE, t0=t0, static=not self._checkpoint_walks)
+            d, fall_time_s = _walk_outcome(sim)
             lines.append(f"{g}: run {r} {d:.3f} m"
-                         + (f", fell at {float(sim['time'][fell_at[0]]):.2f} s" if fell_at.size else ""))
+                         + (f", fell at {fall_time_s:.2f} s" if fall_time_s is not None else ""))
         text = (f"learning update {u + 1} (checkpoint), best walks replayed (MuJoCo C, "
                 f"{seconds:.2f} s): " + "; ".join(lines))
         self.rec.send_columns(f"{root}/info", indexes=[_duration_col(CHECKPOINT_WALK_TIMELINE, [t0])],

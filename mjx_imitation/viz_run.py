@@ -164,27 +164,17 @@ def _log_run_walks(rec, root, run_dir, doc, groups, scale, lane_m, seconds, summ
         r = best.get(g)
         if r is None:
             continue
-        viaset = dataclasses.replace(layout.base, angles=layout.angles_of(theta[r]),
-                                     name=f"{layout.base.name} ({g}, run {r})")
-        sim = simulate_poses(model, viaset, seconds, physics)
         base = f"{root}/walks/{entity_part(g)}"
-        robot_root = f"{base}/robot"
-        rec.log(robot_root, rr.Transform3D(translation=[0.0, -gi * lane_m * scale, 0.0],
-                                           scale=float(scale)), static=True)
-        _log_robot_static(rec, robot_root, model, geometry)
-        _log_robot_poses(rec, robot_root, model, sim["time"], sim, SIM_TIMELINE)
+        sim = _log_walk(rec, base, model, geometry, _run_viaset(layout, theta[r], g, r), g, gi,
+                        seconds, physics, scale, lane_m, SIM_TIMELINE)
         # On the update timeline the robot stands in its first pose (with its limbs), so the 3D
         # view is not empty beside the learning curves; it walks on sim_time.
         first = {k: v[:1] for k, v in sim.items()}
-        _log_robot_poses(rec, robot_root, model, [0], first, UPDATE_TIMELINE, sequence=True)
-        rec.log(f"{base}/distance", rr.SeriesLines(names=[g], colors=[_color(gi)]), static=True)
-        _send_scalars(rec, f"{base}/distance", SIM_TIMELINE, sim["time"], sim["distance"])
-        fell_at = np.flatnonzero(sim["fell"])
+        _log_robot_poses(rec, f"{base}/robot", model, [0], first, UPDATE_TIMELINE, sequence=True)
+        distance_m, fall_time_s = _walk_outcome(sim)
         run_row = doc["runs"][r]
         info = {"run": int(r), "seed": int(run_row["seed"]), "w_s": run_row["w_s"], "update": u,
-                "distance_m": float(sim["distance"][-1] if not fell_at.size else sim["distance"][fell_at[0]]),
-                "fell": bool(fell_at.size),
-                "fall_time_s": float(sim["time"][fell_at[0]]) if fell_at.size else None}
+                "distance_m": distance_m, "fell": fall_time_s is not None, "fall_time_s": fall_time_s}
         if measured is not None:
             info["final_trial"] = {f: measured[f][r] for f in ("distance", "fell", "e_m", "similarity")}
         text = (f"{g}: best run {r} (seed {info['seed']}), via-points of learning update {u}"
@@ -199,6 +189,41 @@ def _log_run_walks(rec, root, run_dir, doc, groups, scale, lane_m, seconds, summ
         summary["best"][g] = info
     summary["robot_scale"] = float(scale)
     summary["walk_seconds"] = float(seconds)
+
+
+def _run_viaset(layout, theta_run, group: str, run: int):
+    """The via-point set of one run's parameters ``theta_run`` [P] (rad), named after it."""
+    return dataclasses.replace(layout.base, angles=layout.angles_of(theta_run),
+                               name=f"{layout.base.name} ({group}, run {run})")
+
+
+def _log_walk(rec, base: str, model, geometry, viaset, group: str, lane: int, seconds: float,
+              physics, scale: float, lane_m: float, timeline: str, t0: float = 0.0,
+              static: bool = True) -> dict:
+    """Play ``viaset`` for ``seconds`` in MuJoCo C (:func:`simulate_poses`) and log the walk: the
+    robot's poses under ``base/robot`` and its forward distance (m) at ``base/distance``, on
+    ``timeline`` from ``t0`` s; with ``static``, also the lane (``lane`` x ``lane_m``, scaled),
+    the robot's bodies and the series' name and colour. Returns the simulation."""
+    rr = _rr()
+    sim = simulate_poses(model, viaset, seconds, physics)
+    robot_root = f"{base}/robot"
+    if static:
+        rec.log(robot_root, rr.Transform3D(translation=[0.0, -lane * lane_m * scale, 0.0],
+                                           scale=float(scale)), static=True)
+        _log_robot_static(rec, robot_root, model, geometry)
+        rec.log(f"{base}/distance", rr.SeriesLines(names=[group], colors=[_color(lane)]), static=True)
+    t = t0 + np.asarray(sim["time"], np.float64)
+    _log_robot_poses(rec, robot_root, model, t, sim, timeline)
+    _send_scalars(rec, f"{base}/distance", timeline, t, sim["distance"])
+    return sim
+
+
+def _walk_outcome(sim: dict) -> tuple[float, float | None]:
+    """(distance m at the fall, or at the end; the fall's time s, or None) of a simulated walk."""
+    fell_at = np.flatnonzero(sim["fell"])
+    if fell_at.size:
+        return float(sim["distance"][fell_at[0]]), float(sim["time"][fell_at[0]])
+    return float(sim["distance"][-1]), None
 
 
 def _num(v) -> str:
