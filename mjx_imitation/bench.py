@@ -6,12 +6,14 @@ call that compiles. All three run the stock walk from the same standing start:
     ceiling for any MJX trainer at this batch;
   * ``playback_sps``: :func:`mjx_imitation.rollout.batched_rollout` (Hermite targets, servo speed
     limit, fall and NaN guard, link postures every control step);
-  * ``mujoco_c_sps``: ``mujoco.rollout`` on all host cores with the same command sequence.
+  * ``mujoco_c_sps``: ``mujoco.rollout`` on all host cores with the same command sequence;
+  * ``c_engine_sps``: the MuJoCo C training engine (:class:`mjx_imitation.sweep_mujoco.MujocoUpdate`
+    ``.evaluate``: servo commands, mujoco.rollout, observation and trial evaluation) on the same
+    batch, threads and trial length: what training gets of ``mujoco_c_sps``.
 """
 
 from __future__ import annotations
 
-import os
 import time
 
 import jax
@@ -20,7 +22,8 @@ import mujoco
 import numpy as np
 from mjx_imitation._mjx import mjx
 
-from mjx_imitation import playback, resources, robot, rollout, viapoints, xla_cpu
+from mjx_imitation import config as config_lib
+from mjx_imitation import engine_mujoco, playback, resources, robot, rollout, sweep, sweep_mujoco, viapoints, xla_cpu
 from mjx_imitation.progress import format_duration
 
 
@@ -40,7 +43,7 @@ def _time(fn, *args, repeats: int = 2) -> tuple[float, float]:
 
 
 def run(batch: int = 128, seconds: float = 1.0, physics: robot.PhysicsConfig | None = None,
-        mujoco_c: bool = True, progress=print, status=None) -> dict:
+        mujoco_c: bool = True, progress=print, status=None, threads: int = 0, mjx_phases: bool = True) -> dict:
     """Measure the three throughputs; returns the ``bench`` JSON dict.
 
     ``progress`` gets the progress lines; ``status(done, phases, name, eta_s)``, if given, is
@@ -74,9 +77,41 @@ def run(batch: int = 128, seconds: float = 1.0, physics: robot.PhysicsConfig | N
     )
     physics_steps = spec.physics_steps
 
-    phases = 3 if mujoco_c else 2
+    threads = threads or engine_mujoco.default_threads()
+    phases = (2 if mjx_phases else 0) + (2 if mujoco_c else 0)
     status = status or (lambda done, total, name, eta_s: None)
     progress(f"bench: batch {batch}, {seconds} s simulated = {physics_steps} physics steps each")
+    start, commands = jax.jit(jax.vmap(lambda v: rollout.commands_for(v, spec)))(viasets)
+    result = {
+        "device": f"{jax.devices()[0].platform}:{jax.devices()[0].device_kind}",
+        "batch": batch, "sim_seconds": spec.seconds, "physics_steps_per_rollout": physics_steps,
+        "mjx_step_sps": None, "playback_sps": None, "playback_fraction_of_mjx_step": None,
+        "mujoco_c_sps": None, "mujoco_c_threads": threads, "c_engine_sps": None,
+        "c_engine_fraction_of_mujoco_c": None,
+        "lapack_split_avoided": xla_cpu.lapack_deadlock_avoided(),
+        "jax_version": jax.__version__, "mujoco_version": mujoco.__version__,
+    }
+    if mjx_phases:
+        result.update(_bench_mjx(mx, statics, viasets, spec, batch, start, progress, status, phases))
+    if mujoco_c:
+        progress(f"  mujoco C rollout: {batch} rollouts twice on {threads} threads ...")
+        status(phases - 2, phases, "mujoco C", None)
+        layout, thetas = _perturbed_walks(model, walk, batch)
+        c_start, c_commands = jax.jit(jax.vmap(lambda th: rollout.commands_for(layout.viaset(th), spec)))(thetas)
+        raw = _bench_mujoco_c(model, np.asarray(c_start), np.asarray(c_commands), spec, threads)
+        progress(f"  mujoco C rollout ({threads} threads): {raw:,.0f} steps/s")
+        progress(f"  C training engine: the same {batch} trials (commands, rollout, evaluation) ...")
+        status(phases - 1, phases, "C engine", None)
+        engine_sps = _bench_c_engine(model, walk, spec, layout, thetas, threads)
+        progress(f"  C training engine ({threads} threads): {engine_sps:,.0f} steps/s = "
+                 f"{engine_sps / raw:.0%} of the raw rollout")
+        result.update(mujoco_c_sps=raw, c_engine_sps=engine_sps, c_engine_fraction_of_mujoco_c=engine_sps / raw)
+    return result
+
+
+def _bench_mjx(mx, statics, viasets, spec, batch, start, progress, status, phases) -> dict:
+    """The MJX playback and plain mjx.step at the batch: their steps/s."""
+    physics_steps = spec.physics_steps
     progress("  playback: compiling the batched rollout, then timing it (3 calls) ...")
     status(0, phases, "playback", None)
     play_fn = jax.jit(lambda v: rollout.batched_rollout(mx, statics, v, spec).distance[:, -1])
@@ -89,8 +124,6 @@ def run(batch: int = 128, seconds: float = 1.0, physics: robot.PhysicsConfig | N
     # plain mjx.step compiles and runs about as long as the playback (a guess, marked ~)
     progress(f"  mjx.step: compiling and timing, ETA ~{format_duration(playback_total)} ...")
     status(1, phases, "mjx.step", playback_total)
-
-    start, commands = jax.jit(jax.vmap(lambda v: rollout.commands_for(v, spec)))(viasets)
     data0 = jax.jit(jax.vmap(lambda q: rollout.initial_data(mx, statics, q)))(start)
 
     def plain(d):
@@ -104,30 +137,30 @@ def run(batch: int = 128, seconds: float = 1.0, physics: robot.PhysicsConfig | N
     mjx_step_sps = batch * physics_steps / t_plain
     progress(f"  mjx.step: {t_plain:.3f} s -> {mjx_step_sps:,.0f} steps/s "
              f"(compile + first call {format_duration(first_plain)})")
-
-    mujoco_c_sps = None
-    if mujoco_c:
-        progress(f"  mujoco C rollout: {batch} rollouts twice on {os.cpu_count()} threads ...")
-        status(2, phases, "mujoco C", None)
-        mujoco_c_sps = _bench_mujoco_c(model, np.asarray(start), np.asarray(commands), spec)
-        progress(f"  mujoco C rollout ({os.cpu_count()} threads): {mujoco_c_sps:,.0f} steps/s")
-    return {
-        "device": f"{jax.devices()[0].platform}:{jax.devices()[0].device_kind}",
-        "batch": batch,
-        "sim_seconds": spec.seconds,
-        "physics_steps_per_rollout": physics_steps,
-        "mjx_step_sps": mjx_step_sps,
-        "playback_sps": playback_sps,
-        "playback_fraction_of_mjx_step": playback_sps / mjx_step_sps,
-        "mujoco_c_sps": mujoco_c_sps,
-        "mujoco_c_threads": os.cpu_count(),
-        "lapack_split_avoided": xla_cpu.lapack_deadlock_avoided(),
-        "jax_version": jax.__version__,
-        "mujoco_version": mujoco.__version__,
-    }
+    return {"mjx_step_sps": mjx_step_sps, "playback_sps": playback_sps,
+            "playback_fraction_of_mjx_step": playback_sps / mjx_step_sps}
 
 
-def _bench_mujoco_c(model, start, commands, spec) -> float:
+def _perturbed_walks(model, walk, batch: int):
+    """The training layout of the walk and ``batch`` parameter vectors perturbed by +-2 deg as the
+    policy gradient perturbs them: (layout, thetas [batch, P] float32)."""
+    layout = sweep.ParameterLayout.of(walk, model, playback.listed_joints("walk"))
+    signs = np.random.default_rng(0).integers(-1, 2, size=(batch, layout.size))
+    thetas = np.clip(layout.theta0() + signs * np.radians(2.0), layout.lower, layout.upper)
+    return layout, thetas.astype(np.float32)
+
+
+def _bench_c_engine(model, walk, spec, layout, thetas, threads: int) -> float:
+    """Steps/s of the C training engine's evaluate on the parameter vectors ``thetas`` (best of 2
+    calls after a warm-up that compiles its jitted steps)."""
+    cfg = config_lib.load(None, [f"engine_threads={threads}"])
+    target = engine_mujoco.play_mujoco(model, walk, spec)["link_postures"]
+    with sweep_mujoco.MujocoUpdate(model, layout, spec, target, cfg, threads=threads) as update:
+        _, best = _time(update.evaluate, thetas)
+    return len(thetas) * spec.physics_steps / best
+
+
+def _bench_mujoco_c(model, start, commands, spec, threads: int) -> float:
     """mujoco.rollout over the same batch: commands held for each control interval."""
     from mujoco import rollout as mj_rollout
 
@@ -142,11 +175,12 @@ def _bench_mujoco_c(model, start, commands, spec) -> float:
         mujoco.mj_forward(model, data)
         mujoco.mj_getState(model, data, init[b], mujoco.mjtState.mjSTATE_FULLPHYSICS)
     control = np.repeat(commands.astype(np.float64), spec.physics_steps_per_control, axis=1)
-    threads = os.cpu_count() or 1
     datas = [mujoco.MjData(model) for _ in range(threads)]
     with mj_rollout.Rollout(nthread=threads) as r:
         r.rollout([model] * batch, datas, init, control)  # warm-up
-        t0 = time.perf_counter()
-        r.rollout([model] * batch, datas, init, control)
-        dt = time.perf_counter() - t0
-    return batch * spec.physics_steps / dt
+        best = float("inf")
+        for _ in range(2):
+            t0 = time.perf_counter()
+            r.rollout([model] * batch, datas, init, control)
+            best = min(best, time.perf_counter() - t0)
+    return batch * spec.physics_steps / best

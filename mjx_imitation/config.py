@@ -47,6 +47,11 @@ class LearningConfig:
       |A+ - A-| exceeds significance_z standard errors). The former "normalised" (length
       eta * sqrt(P)) is gone: asking for it is an error that names "kohl_stone".
     significance_z: z of "significant": a parameter moves only where |A+ - A-| > z SE(A+ - A-).
+    servo_limits: keep every via-point set learning plays or steps to inside the servo's speed
+      limit and the joint ranges at every instant (mjx_imitation.servo_limits: perturbations and
+      steps shortened joint by joint as far as the limits require). false: only the joint-range
+      clip of the via-points themselves (the curve between them may break either limit, and the
+      simulation then rate-limits the servo commands).
     joints: names of the learned joints; empty = every joint the motion file lists.
     viapoints: indices of the learned via-points; empty = all.
     """
@@ -57,6 +62,7 @@ class LearningConfig:
     eta_deg: float = 1.0
     step_rule: str = "paper"
     significance_z: float = 2.0
+    servo_limits: bool = True
     joints: tuple = ()
     viapoints: tuple = ()
 
@@ -137,6 +143,15 @@ class TrainConfig:
       runs (devices.ChunkProgram); 8 (the default) gives bitwise the same results on 1 to 8
       devices; 1 is one batch of every run, the widest batch a single GPU can take, whose results
       differ in the last bits from other chunk counts. Part of what a run computes, like seed.
+      The MJX engine's setting; the MuJoCo C engine ignores it.
+    engine: what plays the trials: "mjx" (MJX, one batched JAX program: fast on a GPU), "mujoco"
+      (MuJoCo C through mujoco.rollout, one thread per core: fast on a CPU) or "auto" (the
+      default: mjx when JAX sees a GPU, mujoco otherwise). A run's config.yaml records the engine
+      it ran on, never "auto" (mjx_imitation.engines).
+    engine_threads: the MuJoCo C engine's threads; 0 = one per core. The results do not depend
+      on it, bit for bit.
+    engine_memory_gb: the most trajectory memory (controls and sensor data, GB) the MuJoCo C
+      engine holds at once; the trials of an update go through it in chunks that fit.
     """
 
     seed: int = 0
@@ -144,6 +159,9 @@ class TrainConfig:
     checkpoint_every: int = 10
     devices: Any = 1
     chunks: int = 8  # = devices.CHUNKS (config is read before jax is imported)
+    engine: str = "auto"
+    engine_threads: int = 0
+    engine_memory_gb: float = 2.0
     physics: robot.PhysicsConfig = dataclasses.field(default_factory=robot.PhysicsConfig)
     trial: TrialConfig = dataclasses.field(default_factory=TrialConfig)
     learning: LearningConfig = dataclasses.field(default_factory=LearningConfig)
@@ -163,6 +181,7 @@ def _to_plain(obj):
     return obj
 
 
+ENGINES = ("auto", "mjx", "mujoco")
 INT_MIN, INT_MAX = -(2**31), 2**31 - 1
 MAX_CONFIG_FILE_BYTES = 1 << 20  # a config is a few hundred bytes; this bounds what is read
 
@@ -248,6 +267,11 @@ def validate(cfg: TrainConfig) -> TrainConfig:
         (E.fall_penalty_m >= 0, f"evaluation.fall_penalty_m: must be >= 0, got {E.fall_penalty_m}"),
         (cfg.checkpoint_every >= 1, f"checkpoint_every: must be >= 1, got {cfg.checkpoint_every}"),
         (cfg.chunks >= 1, f"chunks: must be >= 1, got {cfg.chunks}"),
+        (cfg.engine in ENGINES, f"engine: expected one of {', '.join(ENGINES)}, got {cfg.engine!r}"),
+        (0 <= cfg.engine_threads <= 4096, f"engine_threads: must be 0 (one per core) or a thread count "
+                                          f"up to 4096, got {cfg.engine_threads}"),
+        (0.001 <= cfg.engine_memory_gb <= 65536, f"engine_memory_gb: must be in [0.001, 65536] GB, "
+                                                 f"got {cfg.engine_memory_gb}"),
     ]
     for ok, message in checks:
         if not ok:

@@ -22,7 +22,7 @@ from pathlib import Path
 import jax.numpy as jnp
 import numpy as np
 
-from mjx_imitation import robot, rollout, viapoints
+from mjx_imitation import engine_mujoco, robot, rollout, viapoints
 from mjx_imitation.errors import ConfigError
 
 PHASE_BINS = 60
@@ -81,7 +81,7 @@ def robot_cycle(walk: viapoints.ViaPointSet, physics: robot.PhysicsConfig | None
     model = robot.load_model(physics)
     period = float(walk.period) - float(walk.times[0])
     spec = rollout.RolloutSpec.from_seconds((settle_cycles + 1) * period, physics)
-    traj = rollout.play_mujoco(model, walk, spec)
+    traj = engine_mujoco.play_mujoco(model, walk, spec)
     t = (np.arange(spec.num_control_steps) + 1) * spec.control_dt
     keep = t > settle_cycles * period
     return fold(traj["link_postures"][keep], (t[keep] / period) % 1.0, bins)

@@ -16,7 +16,7 @@ import jax
 import numpy as np
 from mjx_imitation._mjx import mjx
 
-from mjx_imitation import robot, rollout, viapoint_files, viapoints
+from mjx_imitation import engine_mujoco, robot, rollout, viapoint_files, viapoints
 from mjx_imitation.errors import InputFileError
 
 REPERTOIRE = ("stand", "walk", "bow", "wave_right", "wave_left")
@@ -166,7 +166,7 @@ def play(
         traj = jax.device_get(programs.run_rollout(physics, spec, viaset, progress))
         traj = {k: np.asarray(v) for k, v in traj._asdict().items()}
     elif engine == "mujoco":
-        traj = rollout.play_mujoco(model, viaset, spec)
+        traj = engine_mujoco.play_mujoco(model, viaset, spec)
     else:
         raise ValueError(f"engine must be 'mjx' or 'mujoco', got {engine!r}")
     return summarize(viaset, traj, spec, engine)

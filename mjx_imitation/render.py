@@ -3,7 +3,7 @@
 What ``mjx-imitation render`` does, as a library:
 
   motion / via-point file / a training run's learned walk --(source)--> model, via-point set
-    --rollout.play_mujoco(on_frame=...)--> one MjData per control step (MuJoCo C, the same
+    --engine_mujoco.play_mujoco(on_frame=...)--> one MjData per control step (MuJoCo C, the same
       playback as ``play --engine mujoco``)
     --every ``stride``-th frame: mujoco.Renderer with a camera that follows the robot--> RGB
       images [H, W, 3] uint8 --> FILE.mp4 (H.264, yuv420p, ``fps`` frames per second: real time)
@@ -448,7 +448,7 @@ def render_viaset(
     png: str | Path | None | bool = True,
     backend: str | None = None,
 ) -> RenderResult:
-    """Play ``viaset`` in MuJoCo C (rollout.play_mujoco) and write what the camera sees.
+    """Play ``viaset`` in MuJoCo C (engine_mujoco.play_mujoco) and write what the camera sees.
 
     Args:
       model: the robot's MjModel (robot.load_model(physics)); :func:`open_renderer` changes
@@ -458,7 +458,7 @@ def render_viaset(
       backend: OpenGL backend (None: :func:`select_gl_backend`).
     Returns a :class:`RenderResult`; the video has len(frame_steps(T, stride)) frames.
     """
-    from mjx_imitation import playback, rollout
+    from mjx_imitation import engine_mujoco, playback, rollout
 
     settings = settings or RenderSettings()
     stride = settings.stride(1.0 / spec.control_dt)
@@ -472,7 +472,7 @@ def render_viaset(
         with Mp4Writer(out, settings.width, settings.height, settings.fps) as writer:
             recorder = _FrameRecorder(renderer, writer, settings, stride, spec.control_dt,
                                       key_steps, model.body("torso").id)
-            traj = rollout.play_mujoco(model, viaset, spec, on_frame=recorder)
+            traj = engine_mujoco.play_mujoco(model, viaset, spec, on_frame=recorder)
             frames = writer.frames
     finally:
         renderer.close()

@@ -3,7 +3,7 @@
 What ``mjx-imitation render RECORDING`` does, as a library:
 
   recording (mocap.read) --segmentation.segment_recording--> segments (motion, module, start, end)
-    --per segment: the module's via-points played in MuJoCo C (rollout.mujoco_frames, the one
+    --per segment: the module's via-points played in MuJoCo C (engine_mujoco.mujoco_frames, the one
       playback loop), for the segment's duration--> robot qpos per control step
     --per video frame (the recording's clock, ``fps`` frames per second): the robot's pose of
       the segment playing at that time, and the person's skeleton of the nearest frame, drawn
@@ -111,12 +111,12 @@ def _robot_tracks(model, segs, ends, physics) -> list[dict]:
     step, ``physics.control_dt``; x, y shifted to go on from the previous track's last pose),
     'segment': the Segment}. The commands are ``viz_geometry.segment_commands``' (as the rerun
     view's robot plays them)."""
-    from mjx_imitation import rollout
+    from mjx_imitation import engine_mujoco, rollout
     from mjx_imitation.viz_geometry import segment_commands
 
     tracks, offset = [], np.zeros(2)
     for s, e, (start, commands, spec) in zip(segs, ends, segment_commands(model, segs, ends, physics)):
-        qpos = np.array([f.data.qpos.copy() for f in rollout.mujoco_frames(model, start, commands, spec)])
+        qpos = np.array([f.data.qpos.copy() for f in engine_mujoco.mujoco_frames(model, start, commands, spec)])
         qpos[:, :2] += offset - qpos[0, :2]  # go on from where the last segment left the robot
         offset = qpos[-1, :2].copy()
         tracks.append({"start": s.start, "end": e, "qpos": qpos, "segment": s})

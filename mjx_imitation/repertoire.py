@@ -106,7 +106,7 @@ def _pad_stack(seqs: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
 
 def _record(names: tuple[str, ...], cycles: int) -> Repertoire:
     """Play every module's via-point file in MuJoCo C and stack the link postures."""
-    from mjx_imitation import playback, robot, rollout
+    from mjx_imitation import engine_mujoco, playback, robot, rollout
 
     physics = robot.PhysicsConfig()
     model = robot.load_model(physics)
@@ -120,7 +120,7 @@ def _record(names: tuple[str, ...], cycles: int) -> Repertoire:
             period = float(viaset.duration())
             frames = int(round(period / dt))
             spec = rollout.RolloutSpec.from_seconds(cycles * period, physics)
-            lp = np.asarray(rollout.play_mujoco(model, viaset, spec)["link_postures"])
+            lp = np.asarray(engine_mujoco.play_mujoco(model, viaset, spec)["link_postures"])
             # control step k holds the state at time (k + 1) dt: the last whole cycle, frame 0
             # at robot time (cycles - 1) P == 0 (mod P).
             start = (cycles - 1) * frames - 1
@@ -132,7 +132,7 @@ def _record(names: tuple[str, ...], cycles: int) -> Repertoire:
         else:
             duration = float(viaset.times[-1])
             spec = rollout.RolloutSpec.from_seconds(duration, physics)
-            lp = np.asarray(rollout.play_mujoco(model, viaset, spec)["link_postures"])
+            lp = np.asarray(engine_mujoco.play_mujoco(model, viaset, spec)["link_postures"])
             mot.append(lp)
             mot_d.append(len(lp) * dt)
             mot_idx.append(i)
@@ -163,7 +163,7 @@ def build_repertoire(names: Sequence[str] | None = None, *, cycles: int = 3) -> 
     """The repertoire modules, recorded by playing each via-point file on the simulated robot.
 
     Every via-point file in ``assets/motions`` is a module (``playback.repertoire_names()``), or
-    only ``names``. Each motion is played with MuJoCo C (``rollout.play_mujoco``, 50 Hz control
+    only ``names``. Each motion is played with MuJoCo C (``engine_mujoco.play_mujoco``, 50 Hz control
     steps) from its first via-point's stance; a loop motion plays ``cycles`` cycles and its LAST
     cycle (steady state) is the module, with its period P; a non-periodic motion plays once to its
     last via-point and the whole of it is the module.

@@ -2,7 +2,7 @@
 
 The stock walk still walks with the floor friction and the servo gains each at +-20%
 (README "The robot"); a learned walk that falls there has learned the one simulated world, not a
-walk. :func:`grid_falls` plays one via-point set in MuJoCo C (``rollout.play_mujoco``, the one C
+walk. :func:`grid_falls` plays one via-point set in MuJoCo C (``engine_mujoco.play_mujoco``, the one C
 playback) for every (friction_scale, gain_scale) of the grid, for the trial's length, and reports
 which fell (:func:`grid_falls` for a run's parameters, :func:`viaset_grid_falls` for any
 via-point set). MuJoCo C, not MJX: each grid point is another model, and nine single rollouts on a CPU
@@ -16,7 +16,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from mjx_imitation import playback, robot, rollout
+from mjx_imitation import engine_mujoco, playback, robot, rollout
 
 DEFAULT_SCALES = (0.8, 1.0, 1.2)
 
@@ -50,7 +50,7 @@ def viaset_grid_falls(physics: robot.PhysicsConfig, viaset, seconds: float,
             scaled = dataclasses.replace(physics, friction_scale=float(f), gain_scale=float(g))
             model = robot.load_model(scaled)
             spec = rollout.RolloutSpec.from_seconds(seconds, scaled)
-            traj = rollout.play_mujoco(model, viaset, spec)
+            traj = engine_mujoco.play_mujoco(model, viaset, spec)
             fallen, end = playback.fall_end(traj["fell"])
             fr.append(float(f)); ga.append(float(g))
             fell.append(fallen); dist.append(float(traj["distance"][end]))

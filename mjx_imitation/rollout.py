@@ -9,10 +9,8 @@ Data flow of one rollout (all pure JAX, jitted, vmapped by the caller where it b
 
 The servo speed limit depends only on the previous command and the new target, not on the
 simulated state, so the command sequence is computed once, before the physics scan, and the very
-same sequence drives MuJoCo C in :func:`play_mujoco` (the reference the MJX path is tested
-against). The MuJoCo C step loop itself is :func:`mujoco_frames`, a generator of per-step frames
-that ``play_mujoco`` records and other callers (rendering, viewers) read as the robot moves; its
-commands come from :func:`mujoco_commands`.
+same sequence drives MuJoCo C (:mod:`mjx_imitation.engine_mujoco`, the other trial engine and the
+reference the MJX path is tested against; its commands come from :func:`mujoco_commands`).
 
 Batching: :func:`rollout` is written for ONE via-point set and ONE model; the batched versions are
 made where they are needed with ``jax.vmap`` (:func:`batched_rollout` over via-point sets, and
@@ -22,8 +20,7 @@ over per-rollout friction/gain scales through :func:`scaled_model`).
 from __future__ import annotations
 
 import dataclasses
-import math
-from typing import Callable, Iterator, NamedTuple
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -259,109 +256,3 @@ def batched_rollout(mx, statics, viasets, spec, friction_scale=None, gain_scale=
     fs = jnp.ones((batch,)) if friction_scale is None else jnp.asarray(friction_scale)
     gs = jnp.ones((batch,)) if gain_scale is None else jnp.asarray(gain_scale)
     return jax.vmap(lambda v, f, g: rollout(scaled_model(mx, f, g), statics, v, spec))(viasets, fs, gs)
-
-
-# ----------------------------------------------------------------------------- MuJoCo C path
-
-
-class MujocoFrame(NamedTuple):
-    """One frame of a MuJoCo C playback, as :func:`mujoco_frames` yields it.
-
-    step: control steps done (0: the initial pose, before the first command).
-    time: step * control_dt (s).
-    data: the simulator's live ``mujoco.MjData``, valid until the next frame (copy what you keep).
-    distance: forward distance (m) of the torso along the starting heading since t = 0.
-    fell: latched fall flag (robot.fallen), judged after each control step as the MJX rollout
-      does (so False at step 0).
-    """
-
-    step: int
-    time: float
-    data: mujoco.MjData
-    distance: float
-    fell: bool
-
-
-def mujoco_frames(
-    model: mujoco.MjModel,
-    start: np.ndarray,
-    commands: np.ndarray,
-    spec: RolloutSpec,
-    statics: RobotStatics | None = None,
-) -> Iterator[MujocoFrame]:
-    """The MuJoCo C playback loop (mj_step), the only one: every MuJoCo C path goes through it.
-
-    The robot is set down at ``start`` [J] (rad, robot.standing_qpos), then each command row of
-    ``commands`` [T, J] (rad) is held for ``spec.physics_steps_per_control`` mj_step calls.
-    Yields T + 1 frames: the initial state (step 0), then the state after each control step.
-    """
-    statics = statics if statics is not None else RobotStatics.of(model)
-    data = mujoco.MjData(model)
-    data.qpos[:] = robot.standing_qpos(model, np.asarray(start, dtype=np.float64))
-    data.ctrl[:] = start
-    mujoco.mj_forward(model, data)
-    tb = statics.torso_body
-    hip = statics.site_ids[skeleton.JOINT_INDEX["HIP_CENTER"]]
-    base0 = data.xpos[tb].copy()
-    heading0 = math.atan2(data.xmat[tb][3], data.xmat[tb][0])
-    fwd = np.array([math.cos(heading0), math.sin(heading0)])
-
-    def distance() -> float:
-        return float(np.dot(data.xpos[tb][:2] - base0[:2], fwd))
-
-    yield MujocoFrame(0, 0.0, data, distance(), False)
-    fell = False
-    for k in range(len(commands)):
-        data.ctrl[:] = commands[k]
-        for _ in range(spec.physics_steps_per_control):
-            mujoco.mj_step(model, data)
-        # MuJoCo C resets a diverged state itself and raises a warning: count it as non-finite.
-        finite = bool(
-            np.all(np.isfinite(data.qpos))
-            and data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number == 0
-        )
-        up_z = data.xmat[tb].reshape(3, 3)[2, 2]
-        fell = fell or bool(robot.fallen(up_z, data.site_xpos[hip, 2], finite))
-        yield MujocoFrame(k + 1, (k + 1) * spec.control_dt, data, distance(), fell)
-
-
-def play_mujoco(
-    model: mujoco.MjModel,
-    viaset: viapoints.ViaPointSet,
-    spec: RolloutSpec,
-    on_frame: Callable[[MujocoFrame], None] | None = None,
-) -> dict:
-    """Play the same servo commands in MuJoCo C with mj_step (the reference for MJX).
-
-    ``on_frame``, if given, is called with every :class:`MujocoFrame` (the initial state, then
-    after each control step; T + 1 calls) before the frame is recorded, e.g. to render it; it must
-    not change the simulator state.
-
-    Returns numpy arrays with the fields of :class:`Trajectory` (T = spec.num_control_steps rows,
-    the states after each control step).
-    """
-    statics = RobotStatics.of(model)
-    start, commands = mujoco_commands(viaset, spec)
-    tb = statics.torso_body
-    T = spec.num_control_steps
-    out = {
-        "base_pos": np.zeros((T, 3)),
-        "heading": np.zeros(T),
-        "distance": np.zeros(T),
-        "fell": np.zeros(T, dtype=bool),
-    }
-    sites = np.zeros((T, skeleton.NUM_JOINTS, 3))
-    for frame in mujoco_frames(model, start, commands, spec, statics):
-        if on_frame is not None:
-            on_frame(frame)
-        if frame.step == 0:
-            continue
-        k, data = frame.step - 1, frame.data
-        mat = data.xmat[tb].reshape(3, 3)
-        out["base_pos"][k] = data.xpos[tb]
-        out["heading"][k] = math.atan2(mat[1, 0], mat[0, 0])
-        out["distance"][k] = frame.distance
-        out["fell"][k] = frame.fell
-        sites[k] = data.site_xpos[statics.site_ids]
-    out["link_postures"] = np.asarray(skeleton.link_postures(sites))
-    return out

@@ -86,6 +86,30 @@ class RunDirLockedError(RunDirError):
 # the setup of a run
 
 
+def _check_inside_servo_limits(motion, layout, model) -> None:
+    """Learning starts from the motion's own curve and projects every step from there, so that
+    curve must keep the servo's limits itself (ConfigError naming the first joint that does not)."""
+    import math
+
+    from mjx_imitation import robot, servo_limits
+    from mjx_imitation.errors import ConfigError
+
+    limits = servo_limits.limits_of(model)
+    viaset = layout.viaset(layout.theta0())
+    ok = np.asarray(servo_limits.feasible(viaset, limits))
+    if ok.all():
+        return
+    ext = servo_limits.extremes(viaset)
+    j = int(np.flatnonzero(~ok)[0])
+    name = robot.JOINT_NAMES[j]
+    raise ConfigError(
+        f"motion: {motion!r} does not keep the servo's limits at {name} (speed up to "
+        f"{math.degrees(float(ext.max_speed[j])):.1f} deg/s of {math.degrees(float(limits.max_speed[j])):.1f}, "
+        f"angle {math.degrees(float(ext.min_angle[j])):.2f} to {math.degrees(float(ext.max_angle[j])):.2f} deg of "
+        f"{math.degrees(float(limits.lower[j])):.2f} to {math.degrees(float(limits.upper[j])):.2f}); learning "
+        "starts inside them: fix the motion or set learning.servo_limits=false")
+
+
 @dataclasses.dataclass(frozen=True, eq=False)
 class Setup:
     """What a config builds, once: the robot model, the walk, the learned parameters and the runs.
@@ -114,6 +138,8 @@ class Setup:
                                           cfg.learning.viapoints)
         spec = rollout.RolloutSpec.from_seconds(playback.default_seconds(walk, cfg.trial.walking_steps),
                                                 cfg.physics)
+        if cfg.learning.servo_limits:
+            _check_inside_servo_limits(cfg.motion, layout, model)
         return cls(cfg, model, walk, layout, sweep.Runs.of(cfg), spec)
 
     @property
@@ -524,6 +550,7 @@ def build_metrics(setup: Setup, state: dict, demo_summary: dict, timing: dict) -
 
     return {
         "schema_version": SCHEMA_VERSION,
+        "engine": cfg.engine,
         "config": cfg.to_dict(),
         "completed_updates": done_learn,
         "num_updates": U,
@@ -558,6 +585,7 @@ def build_metrics(setup: Setup, state: dict, demo_summary: dict, timing: dict) -
             "mean_update_s": float(np.mean(update_s)) if update_s else None,
             "device": f"{jax.devices()[0].platform}:{jax.devices()[0].device_kind}",
             "devices": timing.get("devices"),
+            "engine_threads": timing.get("engine_threads"),
         },
     }
 

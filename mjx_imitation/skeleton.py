@@ -12,6 +12,7 @@ or robot standing upright).
 from __future__ import annotations
 
 import jax.numpy as jnp
+import numpy as np
 
 # Kinect v1 joint names, minus the hands and feet (Kinect v1 has 20; the paper uses 16).
 JOINT_NAMES: tuple[str, ...] = (
@@ -67,13 +68,13 @@ MIRROR_JOINT = tuple(
 _EPS = 1e-9
 
 
-def _safe_normalize(v, axis=-1):
+def _safe_normalize(v, axis=-1, xp=jnp):
     """Unit vectors along ``axis``; a zero vector stays zero instead of becoming NaN."""
-    norm = jnp.linalg.norm(v, axis=axis, keepdims=True)
-    return v / jnp.maximum(norm, _EPS)
+    norm = xp.sqrt(xp.sum(v * v, axis=axis, keepdims=True)) if xp is np else jnp.linalg.norm(v, axis=axis, keepdims=True)
+    return v / xp.maximum(norm, _EPS)
 
 
-def robot_frame(joints):
+def robot_frame(joints, xp=jnp):
     """The paper's robot frame (Fig. 4) from world positions with z up.
 
     Args:
@@ -81,16 +82,18 @@ def robot_frame(joints):
     Returns:
       (origin [..., 3], rotation [..., 3, 3]) with the frame's x, y, z axes as the ROWS of
       ``rotation``, so ``rotation @ (p - origin)`` gives p in the robot frame.
+    xp: the array module, jax.numpy (default) or numpy (float64, each row computed alone, so a
+      row's value does not depend on the batch it is in).
     """
-    joints = jnp.asarray(joints)
+    joints = xp.asarray(joints)
     hip_l = joints[..., JOINT_INDEX["HIP_LEFT"], :]
     hip_r = joints[..., JOINT_INDEX["HIP_RIGHT"], :]
     origin = 0.5 * (hip_l + hip_r)
     across = hip_r - hip_l
-    x_axis = _safe_normalize(across * jnp.asarray([1.0, 1.0, 0.0], dtype=across.dtype))
-    z_axis = jnp.broadcast_to(jnp.asarray([0.0, 0.0, 1.0], dtype=x_axis.dtype), x_axis.shape)
-    y_axis = jnp.cross(z_axis, x_axis)
-    rotation = jnp.stack([x_axis, y_axis, z_axis], axis=-2)
+    x_axis = _safe_normalize(across * xp.asarray([1.0, 1.0, 0.0], dtype=across.dtype), xp=xp)
+    z_axis = xp.broadcast_to(xp.asarray([0.0, 0.0, 1.0], dtype=x_axis.dtype), x_axis.shape)
+    y_axis = xp.cross(z_axis, x_axis)
+    rotation = xp.stack([x_axis, y_axis, z_axis], axis=-2)
     return origin, rotation
 
 
@@ -101,7 +104,7 @@ def to_robot_frame(joints):
     return jnp.einsum("...ij,...kj->...ki", rotation, joints - origin[..., None, :])
 
 
-def link_postures(joints):
+def link_postures(joints, xp=jnp):
     """Link postures (Eq. 1): unit vectors from joint l to joint m of each link, in the robot frame.
 
     phi_i = R (p_m - p_l) / ||p_m - p_l||, with R the robot frame's rotation. Translation does not
@@ -109,14 +112,17 @@ def link_postures(joints):
 
     Args:
       joints: [..., 16, 3] positions (metres) in a z-up world frame, ordered as JOINT_NAMES.
+      xp: jax.numpy (default) or numpy (see :func:`robot_frame`).
     Returns:
       [..., 11, 3] unit vectors (dimensionless), ordered as LINKS.
     """
-    joints = jnp.asarray(joints)
-    _, rotation = robot_frame(joints)
-    tails = joints[..., jnp.asarray(LINK_FROM), :]
-    heads = joints[..., jnp.asarray(LINK_TO), :]
-    world_dirs = _safe_normalize(heads - tails)
+    joints = xp.asarray(joints)
+    _, rotation = robot_frame(joints, xp=xp)
+    tails = joints[..., xp.asarray(LINK_FROM), :]
+    heads = joints[..., xp.asarray(LINK_TO), :]
+    world_dirs = _safe_normalize(heads - tails, xp=xp)
+    if xp is np:  # elementwise products summed per row: no batched matrix product
+        return np.sum(rotation[..., None, :, :] * world_dirs[..., :, None, :], axis=-1)
     return jnp.einsum("...ij,...kj->...ki", rotation, world_dirs)
 
 

@@ -25,7 +25,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from mjx_imitation import devices, evaluation, policy_gradient, robot, rollout, viapoints
+from mjx_imitation import devices, evaluation, policy_gradient, robot, rollout, servo_limits, viapoints
 from mjx_imitation.config import TrainConfig
 from mjx_imitation.errors import ConfigError
 
@@ -78,6 +78,10 @@ class ParameterLayout:
             self.base, times=jnp.asarray(self.base.times, jnp.float32), angles=angles,
             period=None if self.base.period is None else jnp.asarray(self.base.period, jnp.float32),
         )
+
+    def theta_of(self, viaset: viapoints.ViaPointSet):
+        """The parameters [P] of a via-point set of this layout (jnp; vmappable)."""
+        return jnp.asarray(viaset.angles)[self.viapoint_index, self.joint_index]
 
     def angles_of(self, theta) -> np.ndarray:
         """[K, J] angles (rad, numpy) for parameters theta [P]."""
@@ -278,24 +282,35 @@ def control_similarity(results: evaluation.TrialResult, frames: str):
     return s_upright * results.upright_fraction
 
 
-def make_update(mx, statics, layout: ParameterLayout, spec: rollout.RolloutSpec, target_phi,
-                cfg: TrainConfig, num_policies: int | None = None, *, eta_deg: float | None = None):
-    """Build ``update(state, run_params, keys[R]) -> (state, UpdateMetrics)``.
+class Learner(NamedTuple):
+    """The learning of one run, engine-free, as an ask/tell pair of pure functions (evosax's shape):
 
-    run_params: a :class:`RunParams` of [R] arrays (Runs.learning_params / Runs.fit_params).
-    num_policies: M (default cfg.learning.num_policies; the baseline's fit uses its own).
-    eta_deg: the step (default cfg.learning.eta_deg; the baseline's fit may use its own).
-    The update takes host or device arrays with any number of runs R and returns numpy arrays with
-    the R runs. The runs go in chunks of C = devices.chunk_size(R, cfg.chunks) through one jitted vmap over C
-    runs (every run's M + 1 trials on one device, no cross-device reduction), compiled for each
-    device as a one-device program: one chunk after another on one device, n side by side on n
-    devices, R padded to whole rounds with copies of the last run. So the results do not depend on
-    the device count, bit for bit. The update runs on the default device;
-    ``update.on(placement)`` (a :class:`mjx_imitation.devices.Placement`) is the same update on
-    other devices, sharing the compiled programs.
+    ask(theta [P], key) -> (thetas [M + 1, P], signs [M, P]): the parameters to play this update,
+      the current ones first, then the M perturbed ones (Eqs. 8-9).
+    tell(theta [P], cumulative_falls, params: RunParams, signs [M, P], results: TrialResult [M + 1])
+      -> (theta [P], cumulative_falls, UpdateMetrics): E_L (Eq. 11) or a control's, E_M (Eq. 12),
+      the step (Eq. 10 or the configured rule) and the update's metrics.
 
-    The metrics' current-trial fields are of ``state.theta`` as passed in (before the step); the
-    returned state holds the stepped parameters.
+    What plays ``thetas`` and returns their :class:`~mjx_imitation.evaluation.TrialResult` is the
+    engine's concern: MJX inside the same program (:func:`make_update`), or MuJoCo C between a
+    jitted ask and a jitted tell (:func:`make_mujoco_update`).
+    """
+
+    ask: object
+    tell: object
+    num_policies: int
+
+
+def make_learner(layout: ParameterLayout, cfg: TrainConfig, num_policies: int | None = None, *,
+                 eta_deg: float | None = None, limits: servo_limits.Limits | None = None) -> Learner:
+    """The :class:`Learner` of a config (num_policies: M, default cfg.learning.num_policies;
+    eta_deg: the step, default cfg.learning.eta_deg).
+
+    limits: the servo's speed limit and the joint ranges (servo_limits.limits_of); with
+    ``learning.servo_limits`` (the default) every perturbed set the learner asks for and every
+    step it takes is projected into them (servo_limits.project_toward, from the current
+    via-points, which are inside by induction), so each curve learning plays or steps to stays
+    inside the limits at every instant. None with ``learning.servo_limits`` is an error.
     """
     L, E = cfg.learning, cfg.evaluation
     M = num_policies or L.num_policies
@@ -306,19 +321,23 @@ def make_update(mx, statics, layout: ParameterLayout, spec: rollout.RolloutSpec,
         lower=jnp.asarray(layout.lower, jnp.float32), upper=jnp.asarray(layout.upper, jnp.float32),
         significance_z=jnp.float32(L.significance_z),
     )
-    target = jnp.asarray(target_phi, jnp.float32)
-    rule = L.step_rule
-    kind, frames = E.similarity, E.similarity_frames
+    rule, frames = L.step_rule, E.similarity_frames
+    if L.servo_limits and limits is None:
+        raise ValueError("make_learner: learning.servo_limits needs the robot's limits")
 
-    def trial(theta):
-        return evaluation.trial(mx, statics, layout.viaset(theta), spec, target, kind, frames)
+    def inside(theta, proposal):
+        """The proposal [P] projected into the servo's limits from theta [P] (feasible)."""
+        if not L.servo_limits:
+            return proposal
+        return layout.theta_of(servo_limits.project_toward(layout.viaset(theta), layout.viaset(proposal), limits))
 
-    trials = jax.vmap(trial)  # over the M + 1 parameter vectors of one run
+    def ask(theta, key):
+        candidates, signs = policy_gradient.ask(key, policy_gradient.KohlStoneState(theta), pg_params, M)
+        candidates = jax.vmap(lambda c: inside(theta, c))(candidates)
+        return jnp.concatenate([theta[None], candidates], axis=0), signs
 
-    def run_update(theta, cumulative_falls, params: RunParams, key):
+    def tell(theta, cumulative_falls, params: RunParams, signs, results: evaluation.TrialResult):
         state = policy_gradient.KohlStoneState(theta)
-        candidates, signs = policy_gradient.ask(key, state, pg_params, M)
-        results = trials(jnp.concatenate([theta[None], candidates], axis=0))
         eval_params = evaluation.EvaluationParams(
             distance_scale_m=jnp.float32(E.distance_scale_m),
             fall_penalty=params.fall_penalty,
@@ -331,12 +350,13 @@ def make_update(mx, statics, layout: ParameterLayout, spec: rollout.RolloutSpec,
                                              w_d=params.w_d)
         e_m = evaluation.motion_evaluation(results, eval_params)
         new_state, info = policy_gradient.tell(state, signs, e_l[1:], pg_params, rule)
+        new_theta = inside(theta, new_state.theta)
         fell = results.fell[1:]
         falls = jnp.sum(fell.astype(jnp.int32))
         upright = jnp.logical_not(fell)
         posture_mean, posture_std = _upright_mean_std(results.posture_similarity[1:], upright)
         motion_mean, motion_std = _upright_mean_std(results.motion_similarity[1:], upright)
-        step = info.step
+        step = new_theta - theta  # the step taken, after the projection
         metrics = UpdateMetrics(
             distance=results.distance[0], similarity=results.similarity[0],
             posture_similarity=results.posture_similarity[0], motion_similarity=results.motion_similarity[0],
@@ -351,7 +371,45 @@ def make_update(mx, statics, layout: ParameterLayout, spec: rollout.RolloutSpec,
             moved_up=jnp.sum(step > 0), moved_down=jnp.sum(step < 0), stayed=jnp.sum(step == 0),
             diff_se=_finite_mean(info.averages.diff_se),
         )
-        return new_state.theta, cumulative_falls + falls, metrics
+        return new_theta, cumulative_falls + falls, metrics
+
+    return Learner(ask, tell, M)
+
+
+def make_update(mx, statics, layout: ParameterLayout, spec: rollout.RolloutSpec, target_phi,
+                cfg: TrainConfig, num_policies: int | None = None, *, eta_deg: float | None = None,
+                limits: servo_limits.Limits | None = None):
+    """Build the MJX engine's ``update(state, run_params, keys[R]) -> (state, UpdateMetrics)``.
+
+    run_params: a :class:`RunParams` of [R] arrays (Runs.learning_params / Runs.fit_params).
+    num_policies: M (default cfg.learning.num_policies; the baseline's fit uses its own).
+    eta_deg: the step (default cfg.learning.eta_deg; the baseline's fit may use its own).
+    limits: the servo's limits (make_learner).
+    The learner's ask, the M + 1 MJX trials and its tell are one program. The update takes host
+    or device arrays with any number of runs R and returns numpy arrays with
+    the R runs. The runs go in chunks of C = devices.chunk_size(R, cfg.chunks) through one jitted vmap over C
+    runs (every run's M + 1 trials on one device, no cross-device reduction), compiled for each
+    device as a one-device program: one chunk after another on one device, n side by side on n
+    devices, R padded to whole rounds with copies of the last run. So the results do not depend on
+    the device count, bit for bit. The update runs on the default device;
+    ``update.on(placement)`` (a :class:`mjx_imitation.devices.Placement`) is the same update on
+    other devices, sharing the compiled programs.
+
+    The metrics' current-trial fields are of ``state.theta`` as passed in (before the step); the
+    returned state holds the stepped parameters.
+    """
+    learner = make_learner(layout, cfg, num_policies, eta_deg=eta_deg, limits=limits)
+    target = jnp.asarray(target_phi, jnp.float32)
+    kind, frames = cfg.evaluation.similarity, cfg.evaluation.similarity_frames
+
+    def trial(theta):
+        return evaluation.trial(mx, statics, layout.viaset(theta), spec, target, kind, frames)
+
+    trials = jax.vmap(trial)  # over the M + 1 parameter vectors of one run
+
+    def run_update(theta, cumulative_falls, params: RunParams, key):
+        thetas, signs = learner.ask(theta, key)
+        return learner.tell(theta, cumulative_falls, params, signs, trials(thetas))
 
     # Over the C runs of one chunk: one jitted program, compiled per device, through which every run
     # goes on one device or many, so its arithmetic does not depend on the device count.

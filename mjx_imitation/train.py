@@ -35,7 +35,7 @@ import numpy as np
 
 from mjx_imitation import config as config_lib
 from mjx_imitation import demonstration as demo_lib
-from mjx_imitation import devices, resources, rollout, rundir, sweep
+from mjx_imitation import devices, engine_mujoco, engines, resources, rollout, rundir, servo_limits, sweep, sweep_mujoco
 from mjx_imitation._mjx import mjx
 from mjx_imitation.errors import ConfigError, OutputError
 from mjx_imitation.progress import format_duration
@@ -56,18 +56,35 @@ class Programs:
     def __len__(self) -> int:
         return len(self._programs)
 
+    def close(self) -> None:
+        """Stop the MuJoCo C engines' threads (the MJX programs need no closing)."""
+        for program in self._programs.values():
+            if isinstance(program, sweep_mujoco.MujocoUpdate):
+                program.close()
+        self._programs.clear()
+
     def update(self, setup: rundir.Setup, target, num_policies: int, eta_deg: float | None = None,
                placement=None):
         cfg = setup.cfg
         target_np = np.asarray(target)
-        key = (cfg.physics, cfg.motion, setup.spec, cfg.learning, cfg.evaluation, cfg.chunks,
-               setup.layout.names, num_policies, eta_deg, target_np.shape, target_np.tobytes())
+        key = (cfg.engine, cfg.engine_threads, cfg.engine_memory_gb, cfg.physics, cfg.motion, setup.spec,
+               cfg.learning, cfg.evaluation, cfg.chunks, setup.layout.names, num_policies, eta_deg,
+               target_np.shape, target_np.tobytes())
+        if key not in self._programs and cfg.engine == "mujoco":
+            self._programs[key] = sweep_mujoco.MujocoUpdate(
+                setup.model, setup.layout, setup.spec, target, cfg, num_policies, eta_deg=eta_deg,
+                threads=cfg.engine_threads, memory_bytes=_memory_bytes(cfg))
         if key not in self._programs:
             mx = mjx.put_model(setup.model, device=devices.model_device())  # None: one process
             statics = rollout.RobotStatics.of(setup.model)
             self._programs[key] = sweep.make_update(mx, statics, setup.layout, setup.spec, target, cfg,
-                                                    num_policies, eta_deg=eta_deg)
+                                                    num_policies, eta_deg=eta_deg,
+                                                    limits=servo_limits.limits_of(setup.model))
         return self._programs[key].on(placement)
+
+
+def _memory_bytes(cfg: config_lib.TrainConfig) -> int:
+    return int(cfg.engine_memory_gb * 1024**3)
 
 
 def _check_demo(cfg: config_lib.TrainConfig) -> None:
@@ -163,13 +180,19 @@ def _prepare_out_dir(cfg, run_dir: rundir.RunDir, resume: bool) -> bool:
         old = run_dir.read_config().to_dict()
         new = cfg.to_dict()
         # `devices` changes where the runs are computed, not what they compute: it may differ.
-        diff = sorted(k for k in _diff_keys(old, new) if k != "devices")
+        diff = sorted(k for k in _diff_keys(old, new) if k not in _WHERE_KEYS)
         if diff:
             raise ConfigError(f"{out}: cannot resume, the config differs from the stored one at: "
                               + ", ".join(diff))
         return True
     run_dir.write_config(cfg)
     return False
+
+
+# Keys that change where or in what pieces a run is computed, not what it computes: a resume may
+# change them (the engine itself may not: MJX in float32 and MuJoCo C in float64 differ in the
+# last bits, and a resumed run must end as the uninterrupted one would).
+_WHERE_KEYS = ("devices", "engine_threads", "engine_memory_gb")
 
 
 def _diff_keys(a, b, prefix=""):
@@ -234,7 +257,8 @@ class _Loop:
         self.learn_params = runs.learning_params(cfg)
         self.fit_params = self.fit_runs.fit_params(cfg)
         self.history = setup.history_updates()
-        self.timing = {"first_update_s": {}, "update_s": [], "devices": devices.describe(placement)}
+        self.timing = {"first_update_s": {}, "update_s": [], "devices": devices.describe(placement),
+                       "engine_threads": getattr(getattr(update, "engine", None), "threads", None)}
         # This launch's update times after the first of each phase (which includes its compilation):
         # what the ETAs are made of.
         self.later_s: dict[str, list[float]] = {"fit": [], "learn": []}
@@ -261,7 +285,10 @@ class _Loop:
             what, runs, trials = "the baseline's fit update", self.fit_runs.count, cfg.sweep.baseline_fit_policies + 1
         else:
             what, runs, trials = "the learning update", setup.runs.count, cfg.learning.num_policies + 1
-        hint = "0.5-3 min on CPU, " if jax.default_backend() == "cpu" else ""
+        if cfg.engine == "mujoco":
+            hint = "a few seconds, "
+        else:
+            hint = "0.5-3 min on CPU, " if jax.default_backend() == "cpu" else ""
         return (f"compiling {what} ({_plural(runs, 'run')} x {_plural(trials, 'trial')} of "
                 f"{_plural(cfg.trial.walking_steps, 'step')}; {hint}once per launch) ...")
 
@@ -382,23 +409,33 @@ def train(source=None, out_dir=None, *, overrides=(), resume: bool = False,
     from mjx_imitation import xla_cpu
 
     xla_cpu.avoid_lapack_deadlock()  # idempotent; CPU lowerings only (docs/cpu_deadlock.md)
-    cfg = config_lib.load(source, overrides)
+    cfg, engine_why = engines.resolved_config(config_lib.load(source, overrides))
     _check_demo(cfg)
     # The devices (jax.distributed first, when the environment asks): a ConfigError before compiling.
     placement = devices.placement_for(cfg.devices)
     # Several processes: process 0 writes out_dir, the others a scratch copy (devices.py).
     run_dir = rundir.RunDir(out_dir if devices.is_primary() else devices.scratch_dir(out_dir))
     setup = rundir.Setup.of(cfg)
-    resources.check_launch(setup, placement)  # a launch that cannot fit is refused before compiling
-    with _sigterm_saves(), _launch_dir(cfg, run_dir, resume) as resuming:
-        return _run(setup, run_dir, resuming, placement, progress_fn, log, programs)
+    # a launch that cannot fit is refused before compiling
+    if cfg.engine == "mujoco":
+        engine_mujoco.chunk_trials(setup.model, setup.spec, _memory_bytes(cfg))
+    else:
+        resources.check_launch(setup, placement)
+    own = programs is None
+    programs = programs if programs is not None else Programs()
+    try:
+        with _sigterm_saves(), _launch_dir(cfg, run_dir, resume) as resuming:
+            log(engines.describe(cfg, engine_why))
+            return _run(setup, run_dir, resuming, placement, progress_fn, log, programs)
+    finally:
+        if own:
+            programs.close()
 
 
 def _run(setup: rundir.Setup, run_dir: rundir.RunDir, resuming: bool, placement, progress_fn, log,
          programs) -> dict:
     """The launch in its prepared, locked run directory (:func:`train`)."""
     cfg = setup.cfg
-    programs = programs if programs is not None else Programs()
     demo = prepare_demonstration(cfg, run_dir.path, setup.walk, log)
     target = demo_lib.target_sequence(demo.cycle, demo.robot_period_s, setup.spec.num_control_steps,
                                       setup.spec.control_dt)

@@ -96,7 +96,7 @@ def robot_geometry(model) -> list[dict]:
 def _commands(viaset, spec):
     """(start [J], commands [T, J]) rad of a via-point set, as float64 numpy
     (``rollout.mujoco_commands``)."""
-    from mjx_imitation import rollout
+    from mjx_imitation import engine_mujoco, rollout
 
     start, cmds = rollout.mujoco_commands(viaset, spec)
     return np.asarray(start, np.float64), np.asarray(cmds, np.float64)
@@ -105,13 +105,13 @@ def _commands(viaset, spec):
 def segment_commands(model, segs, ends, physics) -> list[tuple[np.ndarray, np.ndarray, object]]:
     """Per segment, what the robot plays over it: (start [J], commands [n - 1, J] rad, spec) of
     the segment's module from the segment's start to ``ends`` (s): n = the control steps (of
-    ``physics.control_dt``) at s.start + k dt < end, at least 1 (``rollout.mujoco_frames`` then
+    ``physics.control_dt``) at s.start + k dt < end, at least 1 (``engine_mujoco.mujoco_frames`` then
     yields n frames).
 
     One command sequence per module, for its longest segment; commands are causal, so a shorter
     segment plays a prefix: one compilation per module, not per segment.
     """
-    from mjx_imitation import playback, rollout
+    from mjx_imitation import engine_mujoco, playback, rollout
 
     dt = physics.control_dt
     longest: dict[str, float] = {}
@@ -130,7 +130,7 @@ def segment_commands(model, segs, ends, physics) -> list[tuple[np.ndarray, np.nd
 
 
 class _PoseRecorder:
-    """An ``on_frame`` hook of the MuJoCo C playback (``rollout.mujoco_frames``) that keeps every
+    """An ``on_frame`` hook of the MuJoCo C playback (``engine_mujoco.mujoco_frames``) that keeps every
     body's pose, the KINECT-named sites, the distance and the fall latch of each frame."""
 
     def __init__(self, model, frames: int, control_dt: float):
@@ -158,7 +158,7 @@ class _PoseRecorder:
 def simulate_poses(model, viaset, seconds: float, physics=None) -> dict:
     """Play a via-point set in MuJoCo C and record every body's pose per control step.
 
-    The playback is :func:`mjx_imitation.rollout.play_mujoco` itself (its per-frame hook records
+    The playback is :func:`mjx_imitation.engine_mujoco.play_mujoco` itself (its per-frame hook records
     the poses), so the distance and the fall are the ones ``play --engine mujoco`` reports. Row 0
     is the initial pose (t = 0), row k the state after k control steps (t = k control_dt).
 
@@ -166,22 +166,22 @@ def simulate_poses(model, viaset, seconds: float, physics=None) -> dict:
     sites [T+1, 16, 3] (the KINECT-named sites), distance [T+1] (m, forward along the start
     heading), fell [T+1] (latched, robot.fallen; False at t = 0).
     """
-    from mjx_imitation import robot, rollout
+    from mjx_imitation import engine_mujoco, robot, rollout
 
     physics = physics or robot.PhysicsConfig()
     spec = rollout.RolloutSpec.from_seconds(max(seconds, physics.control_dt), physics)
     recorder = _PoseRecorder(model, spec.num_control_steps + 1, spec.control_dt)
-    rollout.play_mujoco(model, viaset, spec, on_frame=recorder)
+    engine_mujoco.play_mujoco(model, viaset, spec, on_frame=recorder)
     return recorder.out
 
 
 def _simulate(model, start, commands, spec) -> dict:
-    """:func:`simulate_poses` for servo commands already made (``rollout.mujoco_frames``, the
+    """:func:`simulate_poses` for servo commands already made (``engine_mujoco.mujoco_frames``, the
     playback loop of ``play_mujoco``): start [J], commands [T, J] rad; T + 1 rows."""
-    from mjx_imitation import rollout
+    from mjx_imitation import engine_mujoco
 
     recorder = _PoseRecorder(model, len(commands) + 1, spec.control_dt)
-    for frame in rollout.mujoco_frames(model, start, commands, spec):
+    for frame in engine_mujoco.mujoco_frames(model, start, commands, spec):
         recorder(frame)
     return recorder.out
 

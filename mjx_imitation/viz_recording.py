@@ -26,7 +26,7 @@ Entity layout of a recording FILE (timeline ``file_time``: seconds on the file's
 
 Each segment of the segmentation is played from the motion's first via-point, standing on the
 floor, for the segment's duration, by the MuJoCo C playback loop of
-:func:`mjx_imitation.rollout.play_mujoco` (``rollout.mujoco_frames``, with the servo commands of
+:func:`mjx_imitation.engine_mujoco.play_mujoco` (``engine_mujoco.mujoco_frames``, with the servo commands of
 :func:`mjx_imitation.rollout.commands_for`); at the next segment the robot is set down afresh
 beside the human, facing the human's way at that moment (the robot model faces its +x). Over an
 unlabelled stretch it holds its last pose.

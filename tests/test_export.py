@@ -22,7 +22,7 @@ import numpy as np
 import pytest
 
 from mjx_imitation import config as config_lib
-from mjx_imitation import export, playback, robot, rollout, rundir, viapoint_files, viapoints
+from mjx_imitation import engine_mujoco, export, playback, robot, rollout, rundir, viapoint_files, viapoints
 from mjx_imitation.cli import export as export_cli
 from mjx_imitation.errors import ConfigError, InputFileError, MjxImitationError
 
@@ -215,13 +215,13 @@ def test_playing_the_export_is_playing_the_checkpoint(run_dir, tmp_path):
     played = playback.play(out, engine="mujoco", steps=2)
     model = robot.load_model()
     spec = rollout.RolloutSpec.from_seconds(playback.default_seconds(ck, 2), robot.PhysicsConfig())
-    want_traj = rollout.play_mujoco(model, ck, spec)
+    want_traj = engine_mujoco.play_mujoco(model, ck, spec)
     want = playback.summarize(ck, want_traj, spec, "mujoco")
     assert played["motion"] == "walk-w_S=0.6-seed1"
     for key, value in want.items():
         if key != "motion":
             assert played[key] == pytest.approx(value, abs=1e-6), key
-    got_traj = rollout.play_mujoco(model, playback.load_motion(out, model), spec)
+    got_traj = engine_mujoco.play_mujoco(model, playback.load_motion(out, model), spec)
     for key in ("base_pos", "heading", "distance", "link_postures"):
         np.testing.assert_allclose(got_traj[key], want_traj[key], atol=1e-6, err_msg=key)
     np.testing.assert_array_equal(got_traj["fell"], want_traj["fell"])

@@ -11,7 +11,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from mjx_imitation import playback, robot, rollout, viapoints
+from mjx_imitation import engine_mujoco, playback, robot, rollout, viapoints
 from mjx_imitation._mjx import mjx
 
 SCALES = [(f, g) for f in (0.8, 1.0, 1.2) for g in (0.8, 1.0, 1.2)]
@@ -105,7 +105,7 @@ def test_mjx_and_mujoco_c_agree_over_the_first_second(mjx_batch):
     """Same commands, same model: base trajectories agree within 5 mm over the first second
     (MJX runs float32 on CPU/GPU, MuJoCo C float64; contact solver details differ slightly)."""
     walk, spec, model, traj = mjx_batch
-    ref = rollout.play_mujoco(model, walk, spec)
+    ref = engine_mujoco.play_mujoco(model, walk, spec)
     one_second = int(round(1.0 / spec.control_dt))
     diff = np.abs(traj["base_pos"][STOCK, :one_second] - ref["base_pos"][:one_second])
     assert diff.max() < 5e-3, diff.max()

@@ -15,7 +15,7 @@ import os
 import numpy as np
 import pytest
 
-from mjx_imitation import render, robot, rollout
+from mjx_imitation import engine_mujoco, render, robot, rollout
 from mjx_imitation.cli import render as render_cli
 from mjx_imitation.errors import ConfigError, MjxImitationError, RenderUnavailableError
 
@@ -239,7 +239,7 @@ def test_rendering_does_not_change_the_physics(rendered):
     walk, _ = rendered
     src, result = walk
     spec = rollout.RolloutSpec.from_seconds(SECONDS, robot.PhysicsConfig())
-    ref = rollout.play_mujoco(robot.load_model(), src.viaset, spec)
+    ref = engine_mujoco.play_mujoco(robot.load_model(), src.viaset, spec)
     for key, value in ref.items():
         np.testing.assert_array_equal(result.trajectory[key], value, err_msg=key)
     assert result.summary["distance_m"] == float(ref["distance"][-1])

@@ -51,7 +51,7 @@ from mjx_imitation.errors import ConfigError
 FAKE_DEVICES = 4
 QUICK_YAML = PROJECT_ROOT / "configs" / "quick.yaml"
 # The baseline's fit at the learning phase's M, so that both phases share one program.
-QUICK = ["learning.num_updates=3", "trial.walking_steps=2", "learning.num_policies=6",
+QUICK = ["engine=mjx", "learning.num_updates=3", "trial.walking_steps=2", "learning.num_policies=6",
          "sweep.baseline_fit_policies=6"]  # M = 6: 8 runs x 7 trials, a small program per device count
 
 _CHILD = r'''

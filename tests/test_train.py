@@ -18,6 +18,7 @@ from mjx_imitation.errors import ConfigError
 TINY = [
     "sweep.w_s=[0.0, 1.0]", "sweep.runs_per_weight=1", "sweep.baseline=false",
     "learning.num_policies=3", "learning.num_updates=3", "trial.walking_steps=1", "checkpoint_every=1",
+    "engine=mjx",  # the MJX engine on CPU, as CI tests it (tests/test_train_mujoco.py: the C engine)
 ]
 QUICK = PROJECT_ROOT / "configs" / "quick.yaml"
 PROGRAMS = train.Programs()

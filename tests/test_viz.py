@@ -20,7 +20,7 @@ import pytest
 pytest.importorskip("rerun")
 
 from mjx_imitation import demonstrator as dm  # noqa: E402
-from mjx_imitation import mocap, playback, robot, skeleton, viz  # noqa: E402
+from mjx_imitation import engine_mujoco, mocap, playback, robot, skeleton, viz  # noqa: E402
 from mjx_imitation import (  # noqa: E402
     viz_blueprint, viz_geometry, viz_live, viz_log, viz_recording, viz_run, viz_sinks,
 )
@@ -236,7 +236,7 @@ def test_simulate_poses_matches_play_mujoco():
     model = robot.load_model(physics)
     viaset = playback.load_motion("walk", model)
     sim = viz.simulate_poses(model, viaset, 0.4, physics)
-    ref = rollout.play_mujoco(model, viaset, rollout.RolloutSpec.from_seconds(0.4, physics))
+    ref = engine_mujoco.play_mujoco(model, viaset, rollout.RolloutSpec.from_seconds(0.4, physics))
     torso = model.body("torso").id
     assert sim["xpos"].shape == (21, model.nbody, 3)
     np.testing.assert_allclose(sim["xpos"][1:, torso], ref["base_pos"], atol=1e-9)
@@ -283,12 +283,12 @@ def test_run_learning_curves_and_best_walks(tmp_path, run_dir):
     assert report.best_runs(doc) == {"w_S=0.0": 0, "w_S=0.6": 3, "w_S=1.0": 5,
                                      "control w_S=0.6": 7, "baseline": 9}
     assert {g: b["run"] for g, b in info["best"].items()} == report.best_runs(doc)
-    # each walk is the best run's final via-points, replayed by rollout.play_mujoco
+    # each walk is the best run's final via-points, replayed by engine_mujoco.play_mujoco
     model = robot.load_model()
     r = info["best"]["w_S=0.6"]["run"]
     viaset = dataclasses.replace(setup.layout.base, angles=setup.layout.angles_of(state["theta"][r]))
     spec = rollout.RolloutSpec.from_seconds(info["walk_seconds"], robot.PhysicsConfig())
-    ref = rollout.play_mujoco(model, viaset, spec)
+    ref = engine_mujoco.play_mujoco(model, viaset, spec)
     replayed = [v[0] for v in read_component(out, f"{root}/walks/w_S_0.6/distance", "Scalars:scalars")]
     np.testing.assert_allclose(replayed[1:], ref["distance"], atol=1e-12)
     assert info["best"]["w_S=0.6"]["final_trial"]["e_m"] == doc["final"]["per_run"]["e_m"][r]

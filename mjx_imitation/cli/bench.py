@@ -17,12 +17,16 @@ def add_parser(subparsers):
         NAME,
         help="physics steps per second: plain mjx.step, via-point playback, MuJoCo C",
         description="Measure physics steps/s of plain vmapped mjx.step, of the batched via-point "
-        "playback at the same batch, and of mujoco.rollout on all host cores, on the stock walk. "
-        "JSON: device, batch, mjx_step_sps, playback_sps, mujoco_c_sps.",
+        "playback at the same batch, of mujoco.rollout on the host's cores, and of the MuJoCo C "
+        "training engine on the same trials, on the stock walk. JSON: device, batch, mjx_step_sps, "
+        "playback_sps, mujoco_c_sps, c_engine_sps, c_engine_fraction_of_mujoco_c.",
     )
     p.add_argument("--batch", type=int, default=128, help="rollouts at once (default 128)")
     p.add_argument("--seconds", type=float, default=1.0, help="simulated seconds per rollout (default 1)")
-    p.add_argument("--no-mujoco-c", action="store_true", help="skip the MuJoCo C measurement")
+    p.add_argument("--no-mujoco-c", action="store_true", help="skip the MuJoCo C measurements")
+    p.add_argument("--no-mjx", action="store_true", help="skip the MJX measurements (no compilation)")
+    p.add_argument("--threads", type=int, default=0,
+                   help="MuJoCo C threads (default 0: one per core)")
     p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
     p.add_argument("--json", metavar="OUT", help="also write the JSON to this file")
     add_physics_args(p)
@@ -35,6 +39,8 @@ def run(args) -> int:
 
     if args.batch < 1:
         raise UsageError(f"--batch must be >= 1, got {args.batch}")
+    if not 0 <= args.threads <= 4096:
+        raise UsageError(f"--threads must be 0 (one per core) or a thread count up to 4096, got {args.threads}")
     if args.json and args.json != "-":
         check_output_file(args.json, "--json")  # before the measurement, not after it
     with StatusBar(enabled=False if args.quiet else None) as bar:  # a bar on a terminal only
@@ -44,6 +50,8 @@ def run(args) -> int:
             seconds=args.seconds,
             physics=physics_from_args(args),
             mujoco_c=not args.no_mujoco_c,
+            mjx_phases=not args.no_mjx,
+            threads=args.threads,
             progress=progress,
             status=lambda done, total, name, eta_s: bar.show(
                 status_text(f"bench ({name})", done, total, eta_s)),

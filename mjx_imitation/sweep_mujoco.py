@@ -1,0 +1,101 @@
+"""The learning update on the MuJoCo C engine (``engine: mujoco``).
+
+The same :class:`mjx_imitation.sweep.Learner` as the MJX update, in three jitted steps around the
+engine:
+
+  theta [R, P], keys [R] --ask (jit, vmap over runs)--> thetas [R, M + 1, P], signs [R, M, P]
+    --per chunk of trials: servo commands (jit, rollout.commands_for: the MJX rollout's own)
+      --> MujocoEngine.play (mujoco.rollout, one thread per core) --> Observation
+      --> TrialResult (jit, evaluation.summarize_trial: the MJX trial's own reduction)-->
+    results [R, M + 1] --tell (jit, vmap over runs)--> theta [R, P], UpdateMetrics [R]
+
+Every run's M + 1 trials of an update go to the engine together (R x (M + 1) trials), cut into
+chunks of at most ``engine_memory_gb`` of trajectories. The jitted steps see arrays of one fixed
+chunk shape (the last chunk is padded with copies of its last trial for them, never for the
+physics), so a launch compiles each once.
+"""
+
+from __future__ import annotations
+
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from mjx_imitation import engine_mujoco, evaluation, rollout, servo_limits, sweep
+from mjx_imitation.config import TrainConfig
+
+
+class MujocoUpdate:
+    """``update(state, run_params, keys[R]) -> (state, UpdateMetrics)``, as sweep.make_update's,
+    with the trials played in MuJoCo C. ``len(update.program)``: the jitted steps compiled so far.
+    ``update.on(placement)`` is the update itself (the C engine uses the host's cores, not JAX
+    devices). Close it to stop the engine's threads."""
+
+    def __init__(self, model, layout: sweep.ParameterLayout, spec: rollout.RolloutSpec, target_phi,
+                 cfg: TrainConfig, num_policies: int | None = None, *, eta_deg: float | None = None,
+                 threads: int = 0, memory_bytes: int = engine_mujoco.DEFAULT_MEMORY_BYTES):
+        limits = servo_limits.limits_of(model)
+        self.learner = sweep.make_learner(layout, cfg, num_policies, eta_deg=eta_deg, limits=limits)
+        self.engine = engine_mujoco.MujocoEngine(model, spec, threads=threads, memory_bytes=memory_bytes)
+        target = jnp.asarray(target_phi, jnp.float32)
+        kind, frames, dt = cfg.evaluation.similarity, cfg.evaluation.similarity_frames, spec.control_dt
+        self._ask = jax.jit(jax.vmap(self.learner.ask))
+        self._tell = jax.jit(jax.vmap(self.learner.tell))
+        self._commands = jax.jit(jax.vmap(lambda th: rollout.commands_for(layout.viaset(th), spec)))
+        self._summarize = jax.jit(jax.vmap(
+            lambda traj: evaluation.summarize_trial(traj, target, dt, kind, frames)))
+        self.program = self
+        self._calls = 0
+
+    def __len__(self) -> int:
+        return 4 if self._calls else 0  # ask, commands, summarize, tell: compiled by the first call
+
+    def on(self, placement):
+        del placement
+        return self
+
+    def close(self) -> None:
+        self.engine.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    def evaluate(self, thetas) -> evaluation.TrialResult:
+        """Play parameter vectors thetas [N, P] (rad) and evaluate them: TrialResult of [N]."""
+        thetas = np.asarray(thetas, np.float32)
+        n = len(thetas)
+        count = max(1, math.ceil(n / self.engine.chunk))
+        size = math.ceil(n / count)  # balanced chunks: at most count - 1 padded rows in all
+        parts = []
+        for lo in range(0, n, size):
+            real = min(size, n - lo)
+            chunk = _pad(thetas[lo:lo + real], size)
+            start, commands = jax.device_get(self._commands(chunk))
+            obs = self.engine.play(start[:real], commands[:real])
+            traj = rollout.Trajectory(*(_pad(np.asarray(getattr(obs, f)), size)
+                                        for f in rollout.Trajectory._fields))
+            parts.append(jax.tree_util.tree_map(lambda a: np.asarray(a)[:real], self._summarize(traj)))
+        return jax.tree_util.tree_map(lambda *xs: np.concatenate(xs), *parts)
+
+    def __call__(self, state: sweep.RunState, params: sweep.RunParams, keys):
+        thetas, signs = self._ask(jnp.asarray(state.theta), jnp.asarray(keys))
+        R, K, P = thetas.shape
+        results = self.evaluate(np.asarray(thetas).reshape(R * K, P))
+        results = jax.tree_util.tree_map(lambda a: a.reshape(R, K), results)
+        theta, cumulative, metrics = self._tell(jnp.asarray(state.theta), jnp.asarray(state.cumulative_falls),
+                                                params, signs, results)
+        self._calls += 1
+        return (sweep.RunState(np.asarray(theta), np.asarray(cumulative)),
+                jax.tree_util.tree_map(np.asarray, metrics))
+
+
+def _pad(a: np.ndarray, size: int) -> np.ndarray:
+    """a with its leading axis padded to ``size`` rows by copies of its last row."""
+    if len(a) == size:
+        return a
+    return np.concatenate([a, np.repeat(a[-1:], size - len(a), axis=0)])
