@@ -83,6 +83,9 @@ class EvaluationConfig:
     similarity_frames: "before_fall" (S_m over the control steps before a fall, so a fall is
       priced once, by P_L) or "all" (the paper-literal mean over the whole trial, where the
       frames of a lying robot count too).
+    fall_term: how P_L prices a fall (evaluation.fall_term): "binary" (the paper's: P_L for any
+      fall) or "graded" (P_L x (1 - upright fraction / 2): a later fall costs less, so trials
+      that fall are ranked by when, and a fall-penalty control still has a gradient).
     """
 
     distance_scale_m: float = 0.16
@@ -90,6 +93,7 @@ class EvaluationConfig:
     fall_penalty_m: float = 0.16
     similarity: str = "posture"
     similarity_frames: str = "before_fall"
+    fall_term: str = "binary"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -123,6 +127,24 @@ class SweepConfig:
 
 
 @dataclasses.dataclass(frozen=True)
+class RobustnessConfig:
+    """The robustness set a walk is replayed over (mjx_imitation.robustness): every combination of
+    the scales and delays below, each condition starting with its own noise on the joint angles.
+
+    friction, gain, mass: scales of the sliding friction, the servo gains and every body's mass and
+      inertia. delay_ticks: control delays in servo updates. initial_noise_deg: standard deviation
+      of the start's joint-angle noise (degrees). seed: the noise's seed.
+    """
+
+    friction: tuple = (0.8, 1.0, 1.2)
+    gain: tuple = (0.8, 1.0, 1.2)
+    mass: tuple = (0.9, 1.1)
+    delay_ticks: tuple = (0, 1)
+    initial_noise_deg: float = 0.5
+    seed: int = 0
+
+
+@dataclasses.dataclass(frozen=True)
 class DemoConfig:
     """The human demonstration whose walk biases learning.
 
@@ -152,6 +174,8 @@ class TrainConfig:
       on it, bit for bit.
     engine_memory_gb: the most trajectory memory (controls and sensor data, GB) the MuJoCo C
       engine holds at once; the trials of an update go through it in chunks that fit.
+    evaluate_robustness: at the end of training, replay every run's final walk over the
+      robustness set (robustness.run_replays, MuJoCo C) into metrics.json's ``robustness``.
     """
 
     seed: int = 0
@@ -162,12 +186,14 @@ class TrainConfig:
     engine: str = "auto"
     engine_threads: int = 0
     engine_memory_gb: float = 2.0
+    evaluate_robustness: bool = True
     physics: robot.PhysicsConfig = dataclasses.field(default_factory=robot.PhysicsConfig)
     trial: TrialConfig = dataclasses.field(default_factory=TrialConfig)
     learning: LearningConfig = dataclasses.field(default_factory=LearningConfig)
     evaluation: EvaluationConfig = dataclasses.field(default_factory=EvaluationConfig)
     sweep: SweepConfig = dataclasses.field(default_factory=SweepConfig)
     demo: DemoConfig = dataclasses.field(default_factory=DemoConfig)
+    robustness: RobustnessConfig = dataclasses.field(default_factory=RobustnessConfig)
 
     def to_dict(self) -> dict:
         return _to_plain(self)
@@ -199,7 +225,7 @@ def _coerce(value, hint, key: str):
     if hint is int:
         if isinstance(value, bool) or not isinstance(value, int):
             raise ConfigError(f"{key}: expected an integer, got {value!r}")
-        lo, lo_text = (0, "0") if key == "seed" else (INT_MIN, "-2**31")
+        lo, lo_text = (0, "0") if key in ("seed", "robustness.seed") else (INT_MIN, "-2**31")
         if not lo <= value <= INT_MAX:  # they go into int32 arrays and PRNG seeds
             raise ConfigError(f"{key}: must be an integer in [{lo_text}, 2**31 - 1], got {value}")
         return value
@@ -277,6 +303,7 @@ def validate(cfg: TrainConfig) -> TrainConfig:
         if not ok:
             raise ConfigError(message)
     _validate_evaluation(cfg)
+    _validate_robustness(cfg.robustness)
     for i, w in enumerate(S.w_s):
         if isinstance(w, bool) or not isinstance(w, (int, float)) or not 0.0 <= w <= 1.0:
             raise ConfigError(f"sweep.w_s[{i}]: w_S must be a number in [0, 1], got {w!r}")
@@ -308,6 +335,9 @@ def _validate_evaluation(cfg: TrainConfig) -> None:
     if E.similarity_frames not in evaluation.SIMILARITY_FRAMES:
         raise ConfigError(f"evaluation.similarity_frames: expected one of "
                           f"{', '.join(evaluation.SIMILARITY_FRAMES)}, got {E.similarity_frames!r}")
+    if E.fall_term not in evaluation.FALL_TERMS:
+        raise ConfigError(f"evaluation.fall_term: expected one of {', '.join(evaluation.FALL_TERMS)}, "
+                          f"got {E.fall_term!r}")
     for i, w in enumerate(S.controls):
         if isinstance(w, bool) or not isinstance(w, (int, float)) or not 0.0 < w <= 1.0:
             raise ConfigError(f"sweep.controls[{i}]: a control's w_S must be a number in (0, 1], got {w!r}")
@@ -316,6 +346,27 @@ def _validate_evaluation(cfg: TrainConfig) -> None:
     if not S.baseline_fit_eta_deg >= 0:  # finite: _coerce refuses inf and nan
         raise ConfigError(f"sweep.baseline_fit_eta_deg: must be >= 0 (0 = learning.eta_deg), "
                           f"got {S.baseline_fit_eta_deg}")
+
+
+def _validate_robustness(r: RobustnessConfig) -> None:
+    for name, values, lo, hi in (("friction", r.friction, 0.05, 20.0), ("gain", r.gain, 0.05, 20.0),
+                                 ("mass", r.mass, 0.05, 20.0)):
+        if not values:
+            raise ConfigError(f"robustness.{name}: give at least one scale")
+        for i, v in enumerate(values):
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not (lo <= v <= hi):
+                raise ConfigError(f"robustness.{name}[{i}]: a scale must be a number in [{lo}, {hi}], got {v!r}")
+    if not r.delay_ticks:
+        raise ConfigError("robustness.delay_ticks: give at least one delay")
+    for i, v in enumerate(r.delay_ticks):
+        if isinstance(v, bool) or not isinstance(v, int) or not 0 <= v <= 50:
+            raise ConfigError(f"robustness.delay_ticks[{i}]: a delay must be an integer in [0, 50] servo "
+                              f"updates, got {v!r}")
+    if not 0 <= r.initial_noise_deg <= 10:
+        raise ConfigError(f"robustness.initial_noise_deg: must be in [0, 10] degrees, got {r.initial_noise_deg}")
+    count = len(r.friction) * len(r.gain) * len(r.mass) * len(r.delay_ticks)
+    if count > 4096:
+        raise ConfigError(f"robustness: {count} conditions, more than the 4096 a replay may have")
 
 
 def parse_override(text: str) -> tuple[list[str], Any]:

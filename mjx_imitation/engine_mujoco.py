@@ -36,6 +36,7 @@ on the thread count or the chunking, bit for bit.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 from typing import Callable, Iterator, NamedTuple, Sequence
@@ -109,8 +110,9 @@ class Observation(NamedTuple):
 
     The fields of :class:`mjx_imitation.rollout.Trajectory` (base_pos [N, T, 3] m, heading [N, T]
     rad, distance [N, T] m, fell [N, T] bool latched, link_postures [N, T, 11, 3]); with
-    ``states=True`` also state [N, T, nstate], MuJoCo's full physics state after each control step
-    (mj_getState, mjSTATE_FULLPHYSICS), else None.
+    ``states=True`` also state [N, T, nstate], MuJoCo's full physics state (mj_getState,
+    mjSTATE_FULLPHYSICS) that each control step's observation was read at: the state before its
+    last physics step, whose kinematics (mj_forward) give exactly the observed positions; else None.
     """
 
     base_pos: np.ndarray
@@ -236,7 +238,11 @@ class MujocoEngine:
         del sensors
         first = np.stack([self._first_observation(init[i], cond[i]) for i in range(n)])  # [n, 57]
         obs = observe(frames, first)
-        return obs._replace(state=None if state_out is None else state_out[:, S - 1::S].copy())
+        if state_out is None:
+            return obs
+        # full[:, j]: the state after j physics steps; step k's sensors were read at S k - 1
+        full = np.concatenate([init[:, None], state_out], axis=1)
+        return obs._replace(state=full[:, S - 1::S][:, :T].copy())
 
     def _first_observation(self, state, condition) -> np.ndarray:
         """The sensors at the initial state (the reference of distance and heading): [57]."""
@@ -307,8 +313,10 @@ class MujocoFrame(NamedTuple):
 
 def play_commands(model: mujoco.MjModel, start, commands, spec: rollout.RolloutSpec,
                   states: bool = False) -> Observation:
-    """One trial of servo commands (start [J], commands [T, J] rad) in MuJoCo C, on the calling
-    thread: the engine's definition of a trial for a single playback. Leading axis N = 1."""
+    """One trial of servo commands (start [J], commands [T, J] rad; T sets the trial's length,
+    spec its physics steps per command) in MuJoCo C, on the calling thread: the engine's
+    definition of a trial for a single playback. Leading axis N = 1."""
+    spec = dataclasses.replace(spec, num_control_steps=len(commands))
     with MujocoEngine(model, spec, threads=1) as engine:
         return engine.play(np.asarray(start)[None], np.asarray(commands)[None], states=states)
 
@@ -316,7 +324,8 @@ def play_commands(model: mujoco.MjModel, start, commands, spec: rollout.RolloutS
 def mujoco_frames(model: mujoco.MjModel, start: np.ndarray, commands: np.ndarray,
                   spec: rollout.RolloutSpec, statics=None) -> Iterator[MujocoFrame]:
     """The frames of one MuJoCo C playback (:func:`play_commands`): the initial state (step 0),
-    then the state after each control step; T + 1 frames. statics: unused (kept for callers)."""
+    then each control step's state as observed (Observation.state: its positions are the observed
+    ones); T + 1 frames, T = len(commands). statics: unused (kept for callers)."""
     del statics
     obs = play_commands(model, start, commands, spec, states=True)
     data = mujoco.MjData(model)
@@ -324,7 +333,7 @@ def mujoco_frames(model: mujoco.MjModel, start: np.ndarray, commands: np.ndarray
     data.ctrl[:] = start
     mujoco.mj_forward(model, data)
     yield MujocoFrame(0, 0.0, data, 0.0, False)
-    for k in range(spec.num_control_steps):
+    for k in range(len(commands)):
         mujoco.mj_setState(model, data, obs.state[0, k], _FULL)
         data.ctrl[:] = commands[k]
         mujoco.mj_forward(model, data)

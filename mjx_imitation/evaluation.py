@@ -38,6 +38,7 @@ from mjx_imitation import rollout, similarity
 
 SIMILARITY_KINDS = ("posture", "motion")
 SIMILARITY_FRAMES = ("before_fall", "all")
+FALL_TERMS = ("binary", "graded")
 
 
 class TrialResult(NamedTuple):
@@ -63,11 +64,15 @@ class TrialResult(NamedTuple):
 
 
 class EvaluationParams(NamedTuple):
-    """Traced evaluation constants (see config.EvaluationConfig): scalars or per-run arrays."""
+    """Traced evaluation constants (see config.EvaluationConfig): scalars or per-run arrays.
+
+    graded_fall: 1.0 for the graded fall term of E_L (:func:`fall_term`), 0.0 for the binary one.
+    """
 
     distance_scale_m: jax.Array
     fall_penalty: jax.Array
     fall_penalty_m: jax.Array
+    graded_fall: jax.Array = 0.0
 
 
 def posture_similarity(robot_phi, target_phi, weights):
@@ -135,14 +140,24 @@ def trial(mx, statics, viaset, spec: rollout.RolloutSpec, target_phi,
     return summarize_trial(traj, target_phi, spec.control_dt, kind, frames)
 
 
+def fall_term(result: TrialResult, params: EvaluationParams):
+    """What a fall costs in E_L, as a fraction of P_L: 0 without a fall; with one, 1 (``binary``,
+    the paper's) or 1 - upright_fraction / 2 (``graded``: a fall at the start costs P_L, one at the
+    very end P_L / 2), so that falling later is better than falling sooner and a learner whose
+    other terms are constant (a control at w_S = 1, w_D = 0) still ranks its trials."""
+    graded = 1.0 - 0.5 * result.upright_fraction
+    return jnp.where(result.fell, jnp.where(params.graded_fall > 0, graded, 1.0), 0.0)
+
+
 def learning_evaluation(result: TrialResult, w_s, params: EvaluationParams, w_d=None):
-    """E_L = w_S S_m + w_D D / distance_scale - P_L (Eq. 11); w_D = 1 - w_S unless given.
+    """E_L = w_S S_m + w_D D / distance_scale - P_L x fall_term (Eq. 11); w_D = 1 - w_S unless
+    given. With the binary fall term (the default) this is the paper's Eq. 11.
 
     w_d is given apart only for the fall-penalty controls of the sweep (``sweep.Runs``), which
     drop the similarity term but keep the distance weight of their w_S.
     """
     w_d = 1.0 - w_s if w_d is None else w_d
-    penalty = jnp.where(result.fell, params.fall_penalty, 0.0)
+    penalty = params.fall_penalty * fall_term(result, params)
     return w_s * result.similarity + w_d * result.distance / params.distance_scale_m - penalty
 
 

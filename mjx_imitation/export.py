@@ -5,8 +5,8 @@ run (``--run`` selector, default the best final E_M), turns its parameters into 
 exactly as the file will describe it, refuses a motion that breaks a limit
 (:mod:`mjx_imitation.export_checks`), maps the angles to servo units
 (:mod:`mjx_imitation.servo_map`) and writes JSON or CSV (:mod:`mjx_imitation.export_files`), with
-the trial that measured exactly these via-points and their robustness on the friction x servo-gain
-grid. The file formats: ``docs/export_format.md``.
+the trial that measured exactly these via-points, their replay over the config's robustness set
+(:mod:`mjx_imitation.robustness`) and over a longer horizon. The file formats: ``docs/export_format.md``.
 """
 
 from __future__ import annotations
@@ -284,6 +284,40 @@ def export_viaset(ckpt: Checkpoint, run: int) -> tuple[viapoints.ViaPointSet, np
     return exported_viaset(ckpt.layout, ckpt.state["theta"][run], ckpt.joint_ranges_deg, name)
 
 
+# The longer horizon every export also plays: a walk that learned on short trials may fall later.
+HORIZON_MIN_SECONDS = 5.0
+HORIZON_MIN_STEPS = 10
+
+
+def trial_seconds(ckpt: Checkpoint) -> float:
+    """The length (s) of the trials the run learned on (``trial.walking_steps`` of its walk)."""
+    from mjx_imitation import playback
+
+    return playback.default_seconds(ckpt.layout.base, ckpt.cfg.trial.walking_steps)
+
+
+def horizon_seconds(ckpt: Checkpoint) -> float:
+    """The export's longer horizon (s): at least HORIZON_MIN_STEPS walking steps and
+    HORIZON_MIN_SECONDS, and never shorter than the trial."""
+    from mjx_imitation import playback
+
+    steps = max(HORIZON_MIN_STEPS, ckpt.cfg.trial.walking_steps)
+    return max(HORIZON_MIN_SECONDS, playback.default_seconds(ckpt.layout.base, steps))
+
+
+def play_horizon(physics, viaset, seconds: float) -> dict:
+    """``metadata.horizon``: the walk played for ``seconds`` in MuJoCo C from the standing start:
+    {seconds, fell, fall_time_s (None without a fall), distance_m (at the fall or the end)}."""
+    from mjx_imitation import engine_mujoco, playback, rollout
+
+    spec = rollout.RolloutSpec.from_seconds(seconds, physics)
+    traj = engine_mujoco.play_mujoco(robot.load_model(physics), viaset, spec)
+    fell, end = playback.fall_end(traj["fell"])
+    return {"seconds": round(spec.seconds, 6), "fell": fell,
+            "fall_time_s": round((end + 1) * spec.control_dt, 6) if fell else None,
+            "distance_m": round(float(traj["distance"][end]), 6)}
+
+
 def _format_for(out: Path, fmt: str | None) -> str:
     suffix = out.suffix.lower()
     if fmt is None:
@@ -352,10 +386,12 @@ def export(
     if allow_saturation:
         checks["servo_speed_saturated"] = [v.describe() for v in saturated]
 
-    from mjx_imitation import playback, robustness, rundir
+    from mjx_imitation import robustness, rundir
 
-    seconds = playback.default_seconds(ckpt.layout.base, ckpt.cfg.trial.walking_steps)
-    grid = robustness.viaset_grid_falls(ckpt.cfg.physics, viaset, seconds)
+    seconds = trial_seconds(ckpt)
+    grid = robustness.replay(ckpt.cfg.physics, viaset, seconds, ckpt.cfg.robustness,
+                             threads=ckpt.cfg.engine_threads)
+    horizon = play_horizon(ckpt.cfg.physics, viaset, horizon_seconds(ckpt))
     units = smap.to_units(deg)
     servo_info = smap.describe()
     metadata = {
@@ -365,7 +401,9 @@ def export(
         "servo": {**servo_info, "viapoints": [[_plain_number(u) for u in row] for row in units]},
         "checks": checks,
         "provenance": _provenance(ckpt, index, how),
-        "robustness": {"seconds": seconds, **grid.to_json()},
+        "trial": {"seconds": seconds, "walking_steps": ckpt.cfg.trial.walking_steps},
+        "robustness": grid.to_json(),
+        "horizon": horizon,
     }
     if fmt == "json":
         text = _json_text(viaset, deg, times_ms, period_ms, metadata)
@@ -380,6 +418,7 @@ def export(
         "out": str(out),
         "format": fmt,
         "run": label,
+        "run_index": index,
         "selected_by": how,
         "step": ckpt.step,
         "update": ckpt.learn_updates,
@@ -393,8 +432,11 @@ def export(
         "distance_m": None if ckpt.metrics is None else _jsonable(float(ckpt.metrics["distance"][index])),
         "fell": None if ckpt.metrics is None else bool(ckpt.metrics["fell"][index] > 0.5),
         "metrics_source": ckpt.metrics_source,
+        "trial_seconds": seconds,
+        "horizon": horizon,
         "robustness_fall_fraction": grid.fall_fraction,
         "robustness_points": int(grid.fell.size),
+        "robustness_summary": grid.summary(),
         "saturated_joints": [v.joint for v in saturated],
     }
 

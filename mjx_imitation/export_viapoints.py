@@ -34,7 +34,7 @@ def exported_viaset(layout, theta, joint_ranges_deg: Mapping[str, tuple], name: 
     """The via-point set that an export of parameters ``theta`` [P] (rad) writes, with its degrees
     [K, J], times (ms) [K] and period (ms, None unless a loop): float64, angles rounded as exported
     (:func:`export_angles_deg`), times through their ms form. The one builder of it, so the
-    report's robustness grid (``robustness.grid_falls``) plays what ``export`` writes and plays."""
+    report's robustness replay (``robustness.replay_theta``) plays what ``export`` writes and plays."""
     base = layout.base
     deg = export_angles_deg(layout.angles_of(theta), joint_ranges_deg)
     times_ms = np.array([_ms(t) for t in np.asarray(base.times, np.float64)])

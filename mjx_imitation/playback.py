@@ -76,6 +76,22 @@ def default_seconds(viaset: viapoints.ViaPointSet, steps: int | None = None) -> 
     return float(viaset.times[-1]) + 2.0
 
 
+def file_trial_seconds(motion: str | Path) -> float | None:
+    """The trial length (s) an exported via-point file records (``metadata.trial.seconds``: the
+    trial its run learned on), or None for a file without one and for repertoire motions."""
+    import yaml
+
+    path = motion_path(motion)
+    if path.parent == robot.MOTIONS_DIR:
+        return None
+    data = yaml.safe_load(path.read_text())
+    trial = (data.get("metadata") or {}).get("trial") if isinstance(data, dict) else None
+    seconds = trial.get("seconds") if isinstance(trial, dict) else None
+    if isinstance(seconds, bool) or not isinstance(seconds, (int, float)) or not (0 < seconds < 1e6):
+        return None
+    return float(seconds)
+
+
 def steps_taken(viaset: viapoints.ViaPointSet, seconds: float) -> int | None:
     """Walking steps completed in ``seconds`` of a walk; None for motions that are not walks."""
     if not (viaset.loop and viaset.steps_per_cycle):
@@ -160,6 +176,8 @@ def play(
     programs = programs if programs is not None else Programs()
     model = programs.model(physics)
     viaset = load_motion(motion, model)
+    if seconds is None and steps is None:
+        seconds = file_trial_seconds(motion)  # an exported walk plays the trial it learned on
     sim_seconds = seconds if seconds is not None else default_seconds(viaset, steps)
     spec = rollout.RolloutSpec.from_seconds(sim_seconds, physics)
     if engine == "mjx":

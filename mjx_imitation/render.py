@@ -504,6 +504,7 @@ class Source:
     physics: object
     label: str
     how: str | None = None
+    trial_seconds: float | None = None  # the trial a run (or an exported walk) learned on
 
 
 def learned_walk(source, run: str | None = None):
@@ -517,7 +518,7 @@ def learned_walk(source, run: str | None = None):
     ckpt = export.load_checkpoint(source)
     index, how = export.select_run(ckpt, run)
     viaset, _, _, _ = export.export_viaset(ckpt, index)
-    return ckpt.cfg.physics, viaset, export.run_label(ckpt.runs, index), how
+    return ckpt.cfg.physics, viaset, export.run_label(ckpt.runs, index), how, export.trial_seconds(ckpt)
 
 
 VIAPOINT_SUFFIXES = (".json", ".yaml", ".yml")  # viapoint_files' formats
@@ -544,15 +545,15 @@ def load_source(source, *, run: str | None = None, physics=None) -> Source:
         if physics is not None:
             raise ConfigError("render: physics options apply to a motion or a via-point file; "
                               "a training run plays on its own config's physics")
-        phys, viaset, label, how = learned_walk(path, run)
-        return Source(robot.load_model(phys), viaset, phys, label, how)
+        phys, viaset, label, how, trial = learned_walk(path, run)
+        return Source(robot.load_model(phys), viaset, phys, label, how, trial)
     if run is not None:
         raise ConfigError(f"render: --run selects a run of a training run directory; {source} is "
                           "a motion or a via-point file")
     physics = physics or robot.PhysicsConfig()
     model = robot.load_model(physics)
     viaset = playback.load_motion(source, model)
-    return Source(model, viaset, physics, viaset.name)
+    return Source(model, viaset, physics, viaset.name, trial_seconds=playback.file_trial_seconds(source))
 
 
 def render(
@@ -567,7 +568,8 @@ def render(
 ) -> tuple[Source, RenderResult]:
     """Render a motion, a via-point file or a training run's walk (what the CLI does).
 
-    ``seconds`` defaults to playback.default_seconds (a walk: 10 steps).
+    ``seconds`` defaults to the trial a run learned on (a run directory, or an exported walk's
+    ``metadata.trial``), else playback.default_seconds (a walk: 10 steps).
     """
     from mjx_imitation import playback, rollout
 
@@ -579,7 +581,9 @@ def render(
     settings = settings or RenderSettings()
     backend = select_gl_backend()  # before the (slow) source, so a bare machine fails at once
     src = load_source(source, run=run, physics=physics)
-    sim_seconds = seconds if seconds is not None else playback.default_seconds(src.viaset)
+    if seconds is None:
+        seconds = src.trial_seconds if src.trial_seconds is not None else playback.default_seconds(src.viaset)
+    sim_seconds = seconds
     spec = rollout.RolloutSpec.from_seconds(sim_seconds, src.physics)
     result = render_viaset(src.model, src.viaset, spec, out, settings=settings, png=png,
                            backend=backend)

@@ -39,6 +39,7 @@ from typing import Callable, NamedTuple
 
 import numpy as np
 
+from mjx_imitation import report_declared
 from mjx_imitation import rundir
 from mjx_imitation.report_figures import (curve_figure, draw_figures, learning_figure,
                                           summary_figure)
@@ -896,17 +897,21 @@ def robustness_of(run_dir, a: Analysis, grid_falls: Callable | None = None) -> d
     """The robustness of each group's best final walk: {"rows": [{group, run, seed, distance_m,
     fall_fraction}], "stock": fraction} or {"message": why it was not computed}.
 
-    grid_falls(setup, theta [P] rad) -> the fraction of falls over the +-20 % friction x servo-gain
-    grid (default: :func:`mjx_imitation.robustness.grid_falls`); theta is the final checkpoint's
-    (the exported via-points), the best run the one ``export`` picks (:func:`best_runs`).
+    grid_falls(setup, theta [P] rad) -> the walk's replay over the config's robustness set
+    (default: :func:`mjx_imitation.robustness.replay_theta`, a robustness.Replay) or a plain fall
+    fraction; theta is the final checkpoint's (the exported via-points), the best run the one
+    ``export`` picks (:func:`best_runs`).
     """
     if not a.finished:
         return {"message": "not computed: the run has no final trial yet"}
+    stored = a.doc.get("robustness")
+    if stored and grid_falls is None:  # replayed by training: nothing to simulate here
+        return _stored_robustness(a, stored)
     if grid_falls is None:
         try:
-            from mjx_imitation.robustness import grid_falls
+            from mjx_imitation.robustness import replay_theta as grid_falls
         except ImportError as err:
-            return {"message": f"not computed: mjx_imitation.robustness.grid_falls(setup, theta) is "
+            return {"message": f"not computed: mjx_imitation.robustness.replay_theta(setup, theta) is "
                                f"not available in this installation ({err})"}
     try:
         run = rundir.restore(run_dir)
@@ -915,23 +920,39 @@ def robustness_of(run_dir, a: Analysis, grid_falls: Callable | None = None) -> d
     if run.learning_update != a.num_updates:
         return {"message": f"not computed: the latest checkpoint is learning update "
                            f"{run.learning_update}, not the final {a.num_updates}"}
-    def fraction(theta) -> tuple[float, int | None]:
+    def replayed(theta) -> dict:
         res = grid_falls(run.setup, np.asarray(theta))
-        if hasattr(res, "fall_fraction"):  # robustness.GridResult
-            return float(res.fall_fraction), len(res.fell)
-        return float(res), None
+        if hasattr(res, "fall_fraction"):  # robustness.Replay
+            return {"fall_fraction": float(res.fall_fraction), "points": len(res.fell),
+                    "fall_fraction_se": float(res.fall_fraction_se),
+                    "set_distance_m": float(res.distance_mean), "set_distance_se_m": float(res.distance_se)}
+        return {"fall_fraction": float(res), "points": None}
 
     theta = np.asarray(run.state["theta"])
     best = best_runs(a.doc)
-    stock, points = fraction(run.setup.layout.theta0())
-    out = {"stock": stock, "points": points, "rows": []}
+    stock = replayed(run.setup.layout.theta0())
+    out = {"stock": stock["fall_fraction"], "points": stock["points"], "stock_replay": stock, "rows": []}
     for g in a.groups:
         r = best[g.label]
         out["rows"].append({"group": g.label, "run": r, "seed": int(a.doc["runs"][r]["seed"]),
                             "distance_m": float(_final(a.doc, "distance")[r]),
-                            "e_m": float(_final(a.doc, "e_m")[r]),
-                            "fall_fraction": fraction(theta[r])[0]})
+                            "e_m": float(_final(a.doc, "e_m")[r]), **replayed(theta[r])})
     return out
+
+
+def _stored_robustness(a: Analysis, stored: dict) -> dict:
+    """robustness_of's rows from metrics.json's ``robustness`` (robustness.run_replays)."""
+    per = stored["per_run"]
+    best = best_runs(a.doc)
+    rows = []
+    for g in a.groups:
+        r = best[g.label]
+        rows.append({"group": g.label, "run": r, "seed": int(a.doc["runs"][r]["seed"]),
+                     "distance_m": float(_final(a.doc, "distance")[r]), "e_m": float(_final(a.doc, "e_m")[r]),
+                     "fall_fraction": per["fall_fraction"][r], "points": stored["conditions"],
+                     "fall_fraction_se": per["fall_fraction_se"][r],
+                     "set_distance_m": per["distance_mean_m"][r], "set_distance_se_m": per["distance_se_m"][r]})
+    return {"stock": stored["stock"]["fall_fraction"], "points": stored["conditions"], "rows": rows}
 
 
 def _robustness_lines(a: Analysis) -> list[str]:
@@ -940,14 +961,20 @@ def _robustness_lines(a: Analysis) -> list[str]:
         return ["Not computed (`write_report(..., robustness=False)`)."]
     if "message" in r:
         return [r["message"].capitalize() + "."]
-    points = f" ({r['points']} points)" if r.get("points") else ""
+    points = f" ({r['points']} conditions)" if r.get("points") else ""
     lines = [f"For the best final walk of each group (the run with the highest final E_M, the one "
-             f"`export` picks), played in MuJoCo C for one trial: the fraction of falls over the "
-             f"±20 % floor friction x servo gain grid{points}. The stock walk: "
-             f"{_f(r['stock'], 3)}.", ""]
-    return lines + _md_table(["group", "run (seed)", "final D (m)", "final E_M (m)", "grid falls"],
+             f"`export` picks), replayed in MuJoCo C for one trial over the config's robustness set"
+             f"{points}: friction x servo gain x mass x control delay, each with its own start noise. "
+             f"The stock walk falls in {_f(r['stock'], 3)} of them.", ""]
+
+    def dist(x):
+        if x.get("set_distance_m") is None:
+            return "n/a"
+        return f"{_f(x['set_distance_m'])} ± {_f(x['set_distance_se_m'])}"
+
+    return lines + _md_table(["group", "run (seed)", "final D (m)", "final E_M (m)", "set falls", "set D (m)"],
                              [[x["group"], f"{x['run']} ({x['seed']})", _f(x["distance_m"]),
-                               _f(x["e_m"]), _f(x["fall_fraction"], 3)] for x in r["rows"]])
+                               _f(x["e_m"]), _f(x["fall_fraction"], 3), dist(x)] for x in r["rows"]])
 
 
 # ---------------------------------------------------------------------------------------------
@@ -1053,13 +1080,14 @@ def render_markdown(a: Analysis) -> str:
           "values are mean ± sample standard deviation over the runs (no ± with one run). S_m "
           f"is the configured kind ({_kind_label(a.similarity_kind)}) over {frames}.",
           ""]
-    L += ["## Claims of the paper's section 5.2", "",
-          "Verdicts are what this simulation shows, not what the paper reports; each claim "
-          "gives the numbers and the mechanism behind them.", "",
-          "| # | claim | verdict |", "|---|---|---|"]
+    L += report_declared.declared_lines() + report_declared.verdict_lines(a.doc)
+    L += ["## The single final trial, claim by claim (descriptive: it decides nothing)", "",
+          "What the trial of the final via-points alone would say of each claim, with the numbers "
+          "and the mechanism behind them; the verdicts above are the declared tests'.", "",
+          "| # | claim | reading of the final trial |", "|---|---|---|"]
     L += [f"| {c.number} | {c.statement} | {c.verdict} |" for c in a.claims] + [""]
     for c in a.claims:
-        L += [f"### Claim {c.number}: {c.statement}", "", f"**Verdict: {c.verdict}.**", ""]
+        L += [f"### Claim {c.number}: {c.statement}", "", f"**Reading of the final trial: {c.verdict}.**", ""]
         L += _blocks(c.evidence)
     L += ["## Groups at the end of learning", "",
           f"The final via-points' trial (learning update {a.num_updates}); falls per perturbed "

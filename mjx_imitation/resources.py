@@ -133,12 +133,31 @@ def launch_rollouts(setup) -> list[tuple[str, int]]:
     return out
 
 
+def trial_host_bytes(setup) -> int:
+    """Estimated bytes one trial of an update holds on the host with the MuJoCo C engine, besides
+    its trajectory (bounded apart by engine_memory_gb): its parameters, perturbation signs and the
+    servo-limit projection's via-point arrays (float32)."""
+    K, J = setup.walk.num_viapoints, setup.walk.num_joints
+    return 4 * (8 * setup.layout.size + 40 * K * J)
+
+
+def per_rollout_bytes(setup) -> int:
+    """One rollout's estimated peak bytes in a launch of the config's engine."""
+    if setup.cfg.engine == "mujoco":
+        return trial_host_bytes(setup)
+    return rollout_bytes(setup.model, setup.spec)
+
+
 def launch_bytes(setup) -> tuple[int, str, int]:
-    """(estimated peak bytes on one device, the key of the largest program, its rollouts)."""
+    """(estimated peak bytes on one device, the key of the largest program, its rollouts).
+
+    The MuJoCo C engine (``engine: mujoco``) adds its trajectory memory, at most
+    ``engine_memory_gb``, to the per-trial host arrays."""
     key, rollouts = max(launch_rollouts(setup), key=lambda kr: kr[1])
     state = 4 * setup.runs.count * (setup.layout.size * (len(setup.history_updates()) + 2)
                                     + 32 * setup.total_updates)  # the host-side state, float32
-    return BASE_BYTES + rollouts * rollout_bytes(setup.model, setup.spec) + state, key, rollouts
+    extra = int(setup.cfg.engine_memory_gb * 1024**3) if setup.cfg.engine == "mujoco" else 0
+    return BASE_BYTES + extra + rollouts * per_rollout_bytes(setup) + state, key, rollouts
 
 
 def available_bytes(device=None) -> tuple[int | None, str]:
@@ -220,6 +239,6 @@ def check_launch(setup, placement=None) -> int:
         value = cfg.learning.num_policies if key == "learning.num_policies" else cfg.sweep.baseline_fit_policies
         raise ConfigError(
             f"{key}={value}: this launch needs about {_size(need)} of memory ({rollouts} rollouts at once "
-            f"x {_size(rollout_bytes(setup.model, setup.spec))} each, plus {_size(BASE_BYTES)}), more than "
+            f"x {_size(per_rollout_bytes(setup))} each, plus {_size(BASE_BYTES)}), more than "
             f"the {_size(have)} of {what}; lower {key}, the runs or trial.walking_steps")
     return need

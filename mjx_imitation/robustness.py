@@ -1,73 +1,225 @@
-"""Robustness of a walk: falls over a grid of floor friction and servo gain (issue 10 item 8).
+"""A walk's outcome as a distribution: one via-point set replayed over a declared set of conditions.
 
-The stock walk still walks with the floor friction and the servo gains each at +-20%
-(README "The robot"); a learned walk that falls there has learned the one simulated world, not a
-walk. :func:`grid_falls` plays one via-point set in MuJoCo C (``engine_mujoco.play_mujoco``, the one C
-playback) for every (friction_scale, gain_scale) of the grid, for the trial's length, and reports
-which fell (:func:`grid_falls` for a run's parameters, :func:`viaset_grid_falls` for any
-via-point set). MuJoCo C, not MJX: each grid point is another model, and nine single rollouts on a CPU
-take about a second.
+A learned walk near a fall can turn on the last bits of its angles, so a single trial says little.
+The robustness set (the config's ``robustness:`` section, :class:`mjx_imitation.config.RobustnessConfig`)
+replays a walk under every combination of
+
+* floor and sole sliding friction x 0.8 / 1 / 1.2,
+* servo gain (kp and kv) x 0.8 / 1 / 1.2,
+* every body's mass and inertia x 0.9 / 1.1,
+* a control delay of 0 or 1 servo ticks (each command reaches the servo one update late),
+
+36 conditions by default, each also starting from the walk's first pose with its own small noise
+on the joint angles (normal, ``initial_noise_deg``, drawn from ``seed`` and the condition's index,
+so the set is the same for every walk and every engine). :func:`replay` reports every condition's
+fall and distance, the fall fraction and the distance's mean with its standard error, on MuJoCo C
+(the training engine's trial, :mod:`mjx_imitation.engine_mujoco`) or MJX (one vmapped program).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import itertools
+import math
 from typing import NamedTuple
 
 import numpy as np
 
 from mjx_imitation import engine_mujoco, playback, robot, rollout
 
-DEFAULT_SCALES = (0.8, 1.0, 1.2)
+
+@dataclasses.dataclass(frozen=True)
+class Condition:
+    """One condition of the set: model scales, a delay (servo ticks) and the start's noise [J] (rad)."""
+
+    friction: float
+    gain: float
+    mass: float
+    delay_ticks: int
+    noise: np.ndarray
 
 
-class GridResult(NamedTuple):
-    """friction_scale [G], gain_scale [G], fell [G] bool, distance [G] m; fall_fraction in [0, 1]."""
+def conditions(rcfg) -> list[Condition]:
+    """The set's conditions, in a fixed order (friction, gain, mass, delay: the last varies fastest)."""
+    out = []
+    combos = itertools.product(rcfg.friction, rcfg.gain, rcfg.mass, rcfg.delay_ticks)
+    for i, (f, g, m, d) in enumerate(combos):
+        rng = np.random.default_rng([int(rcfg.seed), i])
+        noise = rng.normal(0.0, math.radians(rcfg.initial_noise_deg), robot.NUM_ACTUATED)
+        out.append(Condition(float(f), float(g), float(m), int(d), noise))
+    return out
 
-    friction_scale: np.ndarray
-    gain_scale: np.ndarray
+
+def condition_model(physics: robot.PhysicsConfig, c: Condition):
+    """The robot compiled with the run's physics and the condition's friction, gain and mass."""
+    model = robot.load_model(dataclasses.replace(physics, friction_scale=physics.friction_scale * c.friction,
+                                                 gain_scale=physics.gain_scale * c.gain))
+    model.body_mass[:] *= c.mass
+    model.body_inertia[:] *= c.mass
+    return model
+
+
+def delayed(start: np.ndarray, commands: np.ndarray, ticks: int) -> np.ndarray:
+    """commands [T, J] reaching the servo ``ticks`` updates late (the start pose held meanwhile)."""
+    if ticks <= 0:
+        return commands
+    head = np.repeat(np.asarray(start)[None], ticks, axis=0)
+    return np.concatenate([head, commands[:-ticks]], axis=0)[: len(commands)]
+
+
+class Replay(NamedTuple):
+    """The set's outcome for one walk: per condition [C] its scales, delay, fall and distance (m,
+    at the fall or the end); the fall fraction; the distance's mean and standard error (m)."""
+
+    seconds: float
+    engine: str
+    friction: np.ndarray
+    gain: np.ndarray
+    mass: np.ndarray
+    delay_ticks: np.ndarray
     fell: np.ndarray
     distance: np.ndarray
-    fall_fraction: float
+
+    @property
+    def fall_fraction(self) -> float:
+        return float(np.mean(self.fell))
+
+    @property
+    def fall_fraction_se(self) -> float:
+        p, n = self.fall_fraction, len(self.fell)
+        return math.sqrt(p * (1 - p) / n) if n > 1 else float("nan")
+
+    @property
+    def distance_mean(self) -> float:
+        return float(np.mean(self.distance))
+
+    @property
+    def distance_se(self) -> float:
+        n = len(self.distance)
+        return float(np.std(self.distance, ddof=1) / math.sqrt(n)) if n > 1 else float("nan")
 
     def to_json(self) -> dict:
+        """``metadata.robustness`` of an export, the report's and the viewer's figures."""
         return {
-            "friction_scale": self.friction_scale.tolist(), "gain_scale": self.gain_scale.tolist(),
+            "seconds": round(self.seconds, 6), "engine": self.engine, "conditions": int(len(self.fell)),
+            "friction_scale": self.friction.tolist(), "gain_scale": self.gain.tolist(),
+            "mass_scale": self.mass.tolist(), "delay_ticks": self.delay_ticks.astype(int).tolist(),
             "fell": [bool(f) for f in self.fell], "distance_m": [round(float(d), 6) for d in self.distance],
-            "fall_fraction": float(self.fall_fraction),
+            "fall_fraction": round(self.fall_fraction, 6),
+            "fall_fraction_se": round(self.fall_fraction_se, 6),
+            "distance_mean_m": round(self.distance_mean, 6), "distance_se_m": round(self.distance_se, 6),
         }
 
-
-def viaset_grid_falls(physics: robot.PhysicsConfig, viaset, seconds: float,
-               friction_scales=DEFAULT_SCALES, gain_scales=DEFAULT_SCALES) -> GridResult:
-    """Play ``viaset`` for ``seconds`` at every friction x gain scale (MuJoCo C).
-
-    physics: the run's PhysicsConfig (its own friction/gain scales are replaced by the grid's).
-    """
-    fr, ga, fell, dist = [], [], [], []
-    for f in friction_scales:
-        for g in gain_scales:
-            scaled = dataclasses.replace(physics, friction_scale=float(f), gain_scale=float(g))
-            model = robot.load_model(scaled)
-            spec = rollout.RolloutSpec.from_seconds(seconds, scaled)
-            traj = engine_mujoco.play_mujoco(model, viaset, spec)
-            fallen, end = playback.fall_end(traj["fell"])
-            fr.append(float(f)); ga.append(float(g))
-            fell.append(fallen); dist.append(float(traj["distance"][end]))
-    fell_arr = np.asarray(fell)
-    return GridResult(np.asarray(fr), np.asarray(ga), fell_arr, np.asarray(dist), float(fell_arr.mean()))
+    def summary(self) -> str:
+        """``falls in 3 of 36 conditions (8.3% +- 4.6%), D 0.412 +- 0.008 m``."""
+        falls = int(np.sum(self.fell))
+        return (f"falls in {falls} of {len(self.fell)} conditions ({self.fall_fraction:.1%} +- "
+                f"{self.fall_fraction_se:.1%}), D {self.distance_mean:.3f} +- {self.distance_se:.3f} m")
 
 
-def grid_falls(setup, theta, friction_scales=DEFAULT_SCALES, gain_scales=DEFAULT_SCALES) -> GridResult:
-    """:func:`viaset_grid_falls` of one run's parameters theta [P] (rad) for a rundir.Setup's trial.
+def _outcomes(fell_steps: np.ndarray, distance: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per trial: whether it fell, and its distance at the fall (or the end). fell_steps [N, T]."""
+    fell = fell_steps.any(axis=1)
+    end = np.where(fell, np.argmax(fell_steps, axis=1), fell_steps.shape[1] - 1)
+    return fell, distance[np.arange(len(end)), end]
 
-    The via-points played are the ones an export of theta writes (``exported_viaset``:
-    float64, rounded to 1e-6 deg), so the report's grid and ``export``'s are the same figure. A
-    learned walk near a fall can tell float32 and exported angles apart (a difference of ~1e-8
-    rad changed the outcome at one grid point of the paper sweep's best walk, docs/perf.md).
-    """
+
+def _inputs(conds, viaset, spec):
+    start, commands = rollout.mujoco_commands(viaset, spec)
+    starts = np.stack([start + c.noise for c in conds])
+    cmds = np.stack([delayed(start, commands, c.delay_ticks) for c in conds])
+    return starts, cmds
+
+
+def _result(conds, spec, engine, fell, distance) -> Replay:
+    col = lambda name: np.asarray([getattr(c, name) for c in conds])
+    return Replay(spec.seconds, engine, col("friction"), col("gain"), col("mass"), col("delay_ticks"),
+                  np.asarray(fell, bool), np.asarray(distance, np.float64))
+
+
+def replay_many(physics: robot.PhysicsConfig, viasets, seconds: float, rcfg, threads: int = 0) -> list[Replay]:
+    """:func:`replay` of several via-point sets on MuJoCo C, all their trials in one engine call."""
+    conds = conditions(rcfg)
+    spec = rollout.RolloutSpec.from_seconds(seconds, physics)
+    inputs = [_inputs(conds, v, spec) for v in viasets]
+    if not inputs:
+        return []
+    starts = np.concatenate([i[0] for i in inputs])
+    cmds = np.concatenate([i[1] for i in inputs])
+    models = [condition_model(physics, c) for c in conds]
+    with engine_mujoco.MujocoEngine(models, spec, threads=threads) as eng:
+        obs = eng.play(starts, cmds, np.tile(np.arange(len(conds)), len(inputs)))
+    fell, distance = _outcomes(obs.fell, obs.distance)
+    C = len(conds)
+    return [_result(conds, spec, "mujoco", fell[k * C:(k + 1) * C], distance[k * C:(k + 1) * C])
+            for k in range(len(inputs))]
+
+
+def replay(physics: robot.PhysicsConfig, viaset, seconds: float, rcfg, engine: str = "mujoco",
+           threads: int = 0) -> Replay:
+    """Play ``viaset`` for ``seconds`` under every condition of the set ``rcfg`` on ``engine``
+    ("mujoco" or "mjx")."""
+    if engine == "mujoco":
+        return replay_many(physics, [viaset], seconds, rcfg, threads)[0]
+    if engine != "mjx":
+        raise ValueError(f"engine must be 'mjx' or 'mujoco', got {engine!r}")
+    conds = conditions(rcfg)
+    spec = rollout.RolloutSpec.from_seconds(seconds, physics)
+    starts, cmds = _inputs(conds, viaset, spec)
+    fell, distance = _replay_mjx(physics, conds, starts, cmds, spec)
+    return _result(conds, spec, "mjx", fell, distance)
+
+
+def _replay_mjx(physics, conds, starts, cmds, spec):
+    """The set in MJX: one vmapped program over the conditions (rollout.play_commands on
+    rollout.scaled_model)."""
+    import jax
+    import jax.numpy as jnp
+
+    from mjx_imitation._mjx import mjx
+
+    model = robot.load_model(physics)
+    mx, statics = mjx.put_model(model), rollout.RobotStatics.of(model)
+    scales = {k: jnp.asarray([getattr(c, k) for c in conds], jnp.float32) for k in ("friction", "gain", "mass")}
+
+    def one(start, commands, f, g, m):
+        traj = rollout.play_commands(rollout.scaled_model(mx, f, g, m), statics, start, commands, spec)
+        return traj.fell, traj.distance
+
+    fell_steps, distance = jax.device_get(jax.jit(jax.vmap(one))(
+        jnp.asarray(starts, jnp.float32), jnp.asarray(cmds, jnp.float32),
+        scales["friction"], scales["gain"], scales["mass"]))
+    return _outcomes(np.asarray(fell_steps), np.asarray(distance))
+
+
+def run_replays(setup, thetas) -> dict:
+    """metrics.json's ``robustness``: every run's final via-points (thetas [R, P] rad, as exported)
+    and the stock walk replayed over the config's robustness set on MuJoCo C, for the run's trial
+    length: {seconds, conditions, engine, stock: {...}, per_run: {fall_fraction, fall_fraction_se,
+    distance_mean_m, distance_se_m: [R]}}."""
+    from mjx_imitation.export_viapoints import exported_viaset
+
+    ranges = robot.joint_ranges_deg(setup.model)
+    sets = [exported_viaset(setup.layout, np.asarray(t, np.float32), ranges)[0]
+            for t in [setup.layout.theta0(), *np.asarray(thetas)]]
+    seconds = playback.default_seconds(setup.walk, setup.cfg.trial.walking_steps)
+    reps = replay_many(setup.cfg.physics, sets, seconds, setup.cfg.robustness, setup.cfg.engine_threads)
+    fields = {"fall_fraction": "fall_fraction", "fall_fraction_se": "fall_fraction_se",
+              "distance_mean_m": "distance_mean", "distance_se_m": "distance_se"}
+    stock = reps[0].to_json()
+    return {"seconds": stock["seconds"], "conditions": stock["conditions"], "engine": "mujoco",
+            "stock": {k: stock[k] for k in fields},
+            "per_run": {k: [round(float(getattr(r, a)), 6) for r in reps[1:]] for k, a in fields.items()}}
+
+
+def replay_theta(setup, theta, engine: str = "mujoco") -> Replay:
+    """:func:`replay` of one run's parameters theta [P] (rad) over its config's robustness set, for
+    the run's trial length. The via-points played are the ones an export of theta writes
+    (``exported_viaset``: float64, rounded to 1e-6 deg), so report, view and export agree."""
     from mjx_imitation.export_viapoints import exported_viaset
 
     viaset, _, _, _ = exported_viaset(setup.layout, np.asarray(theta, np.float32),
                                       robot.joint_ranges_deg(setup.model))
-    return viaset_grid_falls(setup.cfg.physics, viaset, setup.spec.seconds, friction_scales, gain_scales)
+    seconds = playback.default_seconds(setup.walk, setup.cfg.trial.walking_steps)
+    return replay(setup.cfg.physics, viaset, seconds, setup.cfg.robustness, engine,
+                  threads=setup.cfg.engine_threads)

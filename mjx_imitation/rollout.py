@@ -138,12 +138,14 @@ def mujoco_commands(viaset: viapoints.ViaPointSet, spec: RolloutSpec) -> tuple[n
 # ----------------------------------------------------------------------------- model variants
 
 
-def scaled_model(mx: mjx.Model, friction_scale=1.0, gain_scale=1.0) -> mjx.Model:
-    """An MJX model with sliding friction and servo gains scaled (traced scalars, vmappable)."""
+def scaled_model(mx: mjx.Model, friction_scale=1.0, gain_scale=1.0, mass_scale=1.0) -> mjx.Model:
+    """An MJX model with sliding friction, servo gains and every body's mass and inertia scaled
+    (traced scalars, vmappable), as robustness.condition_model scales a MuJoCo C model."""
     friction = mx.geom_friction.at[:, 0].multiply(friction_scale)
     gainprm = mx.actuator_gainprm.at[:, 0].multiply(gain_scale)
     biasprm = mx.actuator_biasprm.at[:, 1:3].multiply(gain_scale)
-    return mx.replace(geom_friction=friction, actuator_gainprm=gainprm, actuator_biasprm=biasprm)
+    return mx.replace(geom_friction=friction, actuator_gainprm=gainprm, actuator_biasprm=biasprm,
+                      body_mass=mx.body_mass * mass_scale, body_inertia=mx.body_inertia * mass_scale)
 
 
 # ----------------------------------------------------------------------------- MJX rollout
@@ -217,6 +219,12 @@ def rollout(
     counted as a fall, so a diverged rollout never crashes a batch.
     """
     start, commands = commands_for(viaset, spec)
+    return play_commands(mx, statics, start, commands, spec)
+
+
+def play_commands(mx: mjx.Model, statics: RobotStatics, start, commands, spec: RolloutSpec) -> Trajectory:
+    """The physics of :func:`rollout` for given servo commands: the robot set down at start [J]
+    (rad), then commands [T, J] (rad) each held for ``spec.physics_steps_per_control`` steps."""
     data0 = initial_data(mx, statics, start)
     base0 = data0.xpos[statics.torso_body]
     mat0 = data0.xmat[statics.torso_body]

@@ -527,8 +527,10 @@ def as_stored(values) -> np.ndarray:
     return np.asarray(values, np.float64).round(6)
 
 
-def build_metrics(setup: Setup, state: dict, demo_summary: dict, timing: dict) -> dict:
-    """The metrics.json document of a state tree (:func:`empty_state`)."""
+def build_metrics(setup: Setup, state: dict, demo_summary: dict, timing: dict,
+                  robustness: dict | None = None) -> dict:
+    """The metrics.json document of a state tree (:func:`empty_state`); ``robustness``: the final
+    walks' replay over the robustness set (robustness.run_replays), once measured."""
     cfg, runs, layout = setup.cfg, setup.runs, setup.layout
     F, U = setup.fit_updates, cfg.learning.num_updates
     step = int(state["step"])
@@ -577,6 +579,7 @@ def build_metrics(setup: Setup, state: dict, demo_summary: dict, timing: dict) -
             "per_run": rows(state["fit_metrics"], done_fit) if F else {f: [] for f in fields},
         },
         "parameters": list(layout.names),
+        "robustness": robustness,
         "demonstration": demo_summary,
         "trial": {"seconds": setup.spec.seconds, "control_steps": setup.spec.num_control_steps,
                   "physics_steps": setup.spec.physics_steps},

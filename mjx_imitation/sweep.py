@@ -342,6 +342,7 @@ def make_learner(layout: ParameterLayout, cfg: TrainConfig, num_policies: int | 
             distance_scale_m=jnp.float32(E.distance_scale_m),
             fall_penalty=params.fall_penalty,
             fall_penalty_m=jnp.float32(E.fall_penalty_m),
+            graded_fall=jnp.float32(E.fall_term == "graded"),
         )
         is_control = params.control > 0
         s_used = jnp.where(is_control, control_similarity(results, frames), results.similarity)

@@ -35,7 +35,8 @@ import numpy as np
 
 from mjx_imitation import config as config_lib
 from mjx_imitation import demonstration as demo_lib
-from mjx_imitation import devices, engine_mujoco, engines, resources, rollout, rundir, servo_limits, sweep, sweep_mujoco
+from mjx_imitation import (devices, engine_mujoco, engines, resources, robustness, rollout, rundir,
+                           servo_limits, sweep, sweep_mujoco)
 from mjx_imitation._mjx import mjx
 from mjx_imitation.errors import ConfigError, OutputError
 from mjx_imitation.progress import format_duration
@@ -263,6 +264,7 @@ class _Loop:
         # what the ETAs are made of.
         self.later_s: dict[str, list[float]] = {"fit": [], "learn": []}
         self._compiles: dict[str, int] = {}  # compilations of a phase's program before its first update
+        self.robustness: dict | None = None  # metrics.json's robustness, once the final walks are replayed
 
     def _phase_of(self, step: int) -> str:
         return "fit" if step < self.setup.fit_updates else "learn"
@@ -375,7 +377,7 @@ class _Loop:
         tree["final_done"] = np.asarray(1, np.int32)
 
     def write_metrics(self, tree: dict) -> dict:
-        doc = rundir.build_metrics(self.setup, tree, self.demo.summary(), self.timing)
+        doc = rundir.build_metrics(self.setup, tree, self.demo.summary(), self.timing, self.robustness)
         self.run_dir.write_metrics(doc)
         return doc
 
@@ -419,8 +421,7 @@ def train(source=None, out_dir=None, *, overrides=(), resume: bool = False,
     # a launch that cannot fit is refused before compiling
     if cfg.engine == "mujoco":
         engine_mujoco.chunk_trials(setup.model, setup.spec, _memory_bytes(cfg))
-    else:
-        resources.check_launch(setup, placement)
+    resources.check_launch(setup, None if cfg.engine == "mujoco" else placement)
     own = programs is None
     programs = programs if programs is not None else Programs()
     try:
@@ -477,6 +478,10 @@ def _run(setup: rundir.Setup, run_dir: rundir.RunDir, resuming: bool, placement,
             if info["compiled"]:
                 log(_compiled_line(info))
             log(_progress_line(info))
+            if info["phase"] == "learn" and info["update"] == 1:
+                line = _stock_fall_line(loop, state_tree)
+                if line:
+                    log(line)
             checkpoint = step % cfg.checkpoint_every == 0 or step == total
             if progress_fn is not None:
                 # the via-points after this update, and whether they are checkpointed next
@@ -493,10 +498,38 @@ def _run(setup: rundir.Setup, run_dir: rundir.RunDir, resuming: bool, placement,
         log(f"interrupted at checkpoint {step} of {total}; saved: resume with --resume")
         raise
     ckpt.close()
+    if int(state_tree["final_done"]) and cfg.evaluate_robustness:
+        t0 = time.perf_counter()
+        loop.robustness = robustness.run_replays(setup, state_tree["theta"])
+        log(f"robustness set: every run's final walk over {loop.robustness['conditions']} conditions "
+            f"(MuJoCo C, {time.perf_counter() - t0:.1f} s); the stock walk falls in "
+            f"{loop.robustness['stock']['fall_fraction']:.1%}")
     doc = loop.write_metrics(state_tree)
     if doc["final"] is not None:
         log(_final_line(doc, runs))
     return doc
+
+
+# Where a fall rate of the stock walk's perturbed trials lets falls carry information: below it a
+# sweep sees too few falls to compare stability, above it most trials are falls.
+INFORMATIVE_FALLS = (0.05, 0.30)
+
+
+def _stock_fall_line(loop: "_Loop", tree: dict) -> str | None:
+    """The line after learning update 0: how often the perturbed trials of the stock walk fell
+    (every run but the baseline's starts from it), against INFORMATIVE_FALLS."""
+    setup = loop.setup
+    rows = np.flatnonzero(~setup.runs.baseline)
+    if not rows.size:
+        return None
+    M = setup.cfg.learning.num_policies
+    falls = int(np.sum(tree["metrics"]["trials_falls"][0][rows]))
+    n = M * rows.size
+    rate = falls / n
+    lo, hi = INFORMATIVE_FALLS
+    verdict = ("inside" if lo <= rate <= hi else "outside") + f" the {lo:.0%}-{hi:.0%} where falls carry information"
+    return (f"stock walk under epsilon = {setup.cfg.learning.epsilon_deg:g} deg: {falls} of {n} perturbed trials "
+            f"fell at update 0 ({rate:.1%}; {verdict})")
 
 
 def _apply_update(update_fn, tree: dict, prefix: str, u: int, params: sweep.RunParams, keys):

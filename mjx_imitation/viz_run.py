@@ -177,10 +177,18 @@ def _log_run_walks(rec, root, run_dir, doc, groups, scale, lane_m, seconds, summ
                 "distance_m": distance_m, "fell": fall_time_s is not None, "fall_time_s": fall_time_s}
         if measured is not None:
             info["final_trial"] = {f: measured[f][r] for f in ("distance", "fell", "e_m", "similarity")}
+        rob = (doc.get("robustness") or {}).get("per_run")
+        if rob is not None and measured is not None:
+            info["robustness"] = {k: rob[k][r] for k in rob}
+        engine = doc.get("engine", "mjx")
         text = (f"{g}: best run {r} (seed {info['seed']}), via-points of learning update {u}"
                 + ("" if measured is None else
-                   "; its final trial (MJX): " + ", ".join(
+                   f"; its final trial ({engine}): " + ", ".join(
                        f"{k} {_num(v)}" for k, v in info["final_trial"].items()))
+                + ("" if "robustness" not in info else
+                   f"; robustness set ({doc['robustness']['conditions']} conditions): falls "
+                   f"{info['robustness']['fall_fraction']:.1%}, D {info['robustness']['distance_mean_m']:.3f} ± "
+                   f"{info['robustness']['distance_se_m']:.3f} m")
                 + f"; replayed here (MuJoCo C) {seconds:.2f} s: distance {info['distance_m']:.3f} m"
                 + (f", fell at {info['fall_time_s']:.2f} s" if info["fell"] else ", no fall"))
         rec.send_columns(f"{base}/info", indexes=[_duration_col(SIM_TIMELINE, [0.0]),

@@ -1,21 +1,22 @@
-"""Trainer throughput: one update of a sweep, timed, next to plain mjx.step at the same batch.
+"""Trainer throughput: updates of a sweep, timed, next to the raw engine at the same batch.
 
-    python scripts/bench_train.py [--config configs/paper.yaml] [--updates 3] [--full] [--json OUT]
+    python scripts/bench_train.py [--config configs/paper.yaml] [--set engine=mujoco] [--updates 3]
+                                  [--fit] [--full] [--json OUT]
 
-It builds exactly what `mjx-imitation train` builds (demonstration, layout, the batched update of
-mjx_imitation.sweep), runs `--updates` learning updates of every run (after one warm-up update
-that compiles), and reports seconds per update and physics steps per second. `--full` runs the
-whole sweep (the baseline's fit updates on its runs, then all learning updates on every run) and
-times it end to end. Plain `jax.vmap(mjx.step)` under `lax.scan` at batch R x (M + 1) with the
-same trial length gives the ceiling; `mujoco.rollout` on all host cores the CPU reference.
-Checkpoints and metrics files are not written (that is the trainer's I/O, not its compute).
+It builds exactly what `mjx-imitation train` builds (demonstration, layout, the update of the
+config's engine: `engine: auto` is MuJoCo C on a CPU, MJX on a GPU), runs `--updates` learning
+updates of every run (after one warm-up update that compiles), and reports seconds per update and
+physics steps per second; `--fit` also times the baseline's fit update. `--full` runs the whole
+sweep (the baseline's fit updates on its runs, then all learning updates on every run) and times it
+end to end. The ceiling: for MJX, plain `jax.vmap(mjx.step)` under `lax.scan` at batch R x (M + 1)
+with the same trial length; for MuJoCo C, raw `mujoco.rollout` on the same threads. Checkpoints and
+metrics files are not written (that is the trainer's I/O, not its compute).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
 import tempfile
 import time
@@ -32,7 +33,7 @@ import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
-from mjx_imitation import bench, config, rollout, rundir, sweep, train  # noqa: E402
+from mjx_imitation import bench, config, engine_mujoco, engines, rollout, rundir, sweep, train  # noqa: E402
 from mjx_imitation import demonstration as demo_lib  # noqa: E402
 from mjx_imitation._mjx import mjx  # noqa: E402
 
@@ -66,10 +67,12 @@ def main() -> int:
     ap.add_argument("--only-full", action="store_true", help="only run and time the whole sweep")
     ap.add_argument("--run-dir", help="keep the --full run here (default: a temporary directory)")
     ap.add_argument("--no-mujoco-c", action="store_true")
+    ap.add_argument("--fit", action="store_true", help="also time the baseline's fit update")
     ap.add_argument("--json", help="write the results here")
     args = ap.parse_args()
 
-    cfg = config.load(args.config, args.set)
+    cfg, why = engines.resolved_config(config.load(args.config, args.set))
+    print(engines.describe(cfg, why))
     if args.only_full:
         return _full_only(cfg, args)
     setup = rundir.Setup.of(cfg)
@@ -79,7 +82,8 @@ def main() -> int:
     target = demo_lib.target_sequence(demo.cycle, demo.robot_period_s, spec.num_control_steps, spec.control_dt)
     mx = mjx.put_model(model)
     statics = rollout.RobotStatics.of(model)
-    update = sweep.make_update(mx, statics, layout, spec, target, cfg)
+    programs = train.Programs()
+    update = programs.update(setup, target, cfg.learning.num_policies)
 
     R, M = runs.count, cfg.learning.num_policies
     batch = R * (M + 1)
@@ -104,21 +108,44 @@ def main() -> int:
     per_update = float(np.median(times))
     trainer_sps = steps_per_update / per_update
 
-    # The ceiling: plain vmapped mjx.step at the same batch and trial length.
-    start, _ = jax.jit(jax.vmap(lambda th: rollout.commands_for(layout.viaset(th), spec)))(
-        jnp.tile(jnp.asarray(layout.theta0(), jnp.float32), (batch, 1)))
-    data0 = jax.jit(jax.vmap(lambda q: rollout.initial_data(mx, statics, q)))(start)
+    if cfg.engine == "mujoco":  # the ceiling: raw mujoco.rollout on the same threads and trials
+        threads = update.engine.threads
+        thetas = np.asarray(update._ask(jnp.asarray(state.theta), jnp.asarray(keys[-1]))[0]).reshape(batch, -1)
+        n = min(batch, 2000)
+        st, cmds = jax.jit(jax.vmap(lambda th: rollout.commands_for(layout.viaset(th), spec)))(thetas[:n])
+        ceiling_sps = bench._bench_mujoco_c(model, np.asarray(st), np.asarray(cmds), spec, threads)
+        ceiling = f"raw mujoco.rollout ({threads} threads, batch {n})"
+    else:  # the ceiling: plain vmapped mjx.step at the same batch and trial length
+        start, _ = jax.jit(jax.vmap(lambda th: rollout.commands_for(layout.viaset(th), spec)))(
+            jnp.tile(jnp.asarray(layout.theta0(), jnp.float32), (batch, 1)))
+        data0 = jax.jit(jax.vmap(lambda q: rollout.initial_data(mx, statics, q)))(start)
 
-    def plain(d):
-        def body(d, _):
-            return jax.vmap(lambda x: mjx.step(mx, x))(d), None
+        def plain(d):
+            def body(d, _):
+                return jax.vmap(lambda x: mjx.step(mx, x))(d), None
 
-        d, _ = jax.lax.scan(body, d, None, length=spec.physics_steps)
-        return d.qpos[:, 0]
+            d, _ = jax.lax.scan(body, d, None, length=spec.physics_steps)
+            return d.qpos[:, 0]
 
-    _, plain_s = bench._time(jax.jit(plain), data0, repeats=1)
-    mjx_step_sps = steps_per_update / plain_s
-    print(f"plain mjx.step at batch {batch}: {plain_s:.3f} s -> {mjx_step_sps:,.0f} steps/s")
+        _, plain_s = bench._time(jax.jit(plain), data0, repeats=1)
+        ceiling_sps = steps_per_update / plain_s
+        ceiling = f"plain mjx.step at batch {batch}"
+    mjx_step_sps = ceiling_sps if cfg.engine == "mjx" else None
+    print(f"{ceiling}: {ceiling_sps:,.0f} steps/s; the trainer reaches {trainer_sps / ceiling_sps:.1%} of it")
+    fit_s = None
+    if args.fit and cfg.sweep.baseline:
+        fit = programs.update(setup, target, cfg.sweep.baseline_fit_policies,
+                              eta_deg=cfg.sweep.baseline_fit_eta_deg or None)
+        fit_runs = runs.subset(np.flatnonzero(runs.baseline))
+        fstate = sweep.RunState(jnp.tile(jnp.asarray(layout.theta0(), jnp.float32), (fit_runs.count, 1)),
+                                jnp.zeros(fit_runs.count, jnp.int32))
+        fparams = fit_runs.fit_params(cfg)
+        fit(fstate, fparams, sweep.run_keys(cfg.seed, fit_runs, sweep.FIT_PHASE, 0))  # compiles
+        t0 = time.perf_counter()
+        jax.block_until_ready(fit(fstate, fparams, sweep.run_keys(cfg.seed, fit_runs, sweep.FIT_PHASE, 1)))
+        fit_s = time.perf_counter() - t0
+        print(f"baseline fit update ({fit_runs.count} runs x {cfg.sweep.baseline_fit_policies + 1} trials): {fit_s:.2f} s")
+    programs.close()
 
     F = cfg.sweep.baseline_fit_updates if cfg.sweep.baseline else 0
     nb = int(np.sum(runs.baseline))
@@ -128,22 +155,23 @@ def main() -> int:
         "device": f"{jax.devices()[0].platform}:{jax.devices()[0].device_kind}",
         "config": args.config, "overrides": args.set,
         "runs": R, "policies": M, "rollouts_per_update": batch, "physics_steps_per_trial": spec.physics_steps,
-        "compile_and_first_update_s": compile_s, "update_s": per_update,
-        "trainer_sps": trainer_sps, "mjx_step_sps": mjx_step_sps,
-        "trainer_fraction_of_mjx_step": trainer_sps / mjx_step_sps,
+        "engine": cfg.engine, "engine_threads": update.engine.threads if cfg.engine == "mujoco" else None,
+        "compile_and_first_update_s": compile_s, "update_s": per_update, "update_s_all": times,
+        "fit_update_s": fit_s,
+        "trainer_sps": trainer_sps, "ceiling": ceiling, "ceiling_sps": ceiling_sps,
+        "trainer_fraction_of_ceiling": trainer_sps / ceiling_sps, "mjx_step_sps": mjx_step_sps,
         "sweep_physics_steps": sweep_steps,
         # The fit's batch (nb x (Mf + 1)) is of the same order as the learning batch: same rate assumed.
         "sweep_estimated_s": sweep_steps / trainer_sps,
     }
-    if not args.no_mujoco_c:
-        from mjx_imitation import bench as b
-
+    if not args.no_mujoco_c and cfg.engine == "mjx":
         n = min(batch, 2000)
         st, cmds = jax.jit(jax.vmap(lambda th: rollout.commands_for(layout.viaset(th), spec)))(
             jnp.tile(jnp.asarray(layout.theta0(), jnp.float32), (n, 1)))
-        result["mujoco_c_sps"] = b._bench_mujoco_c(model, np.asarray(st), np.asarray(cmds), spec)
-        result["mujoco_c_threads"] = os.cpu_count()
-        print(f"mujoco.rollout ({os.cpu_count()} threads, batch {n}): {result['mujoco_c_sps']:,.0f} steps/s")
+        threads = engine_mujoco.default_threads()
+        result["mujoco_c_sps"] = bench._bench_mujoco_c(model, np.asarray(st), np.asarray(cmds), spec, threads)
+        result["mujoco_c_threads"] = threads
+        print(f"mujoco.rollout ({threads} threads, batch {n}): {result['mujoco_c_sps']:,.0f} steps/s")
     if args.full:
         with tempfile.TemporaryDirectory() as tmp:
             result["sweep_wall_s"] = _full_sweep(cfg, args.run_dir or Path(tmp) / "run")

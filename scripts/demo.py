@@ -79,9 +79,40 @@ def segment_demonstration() -> Path:
 
 def learn() -> Path:
     run = OUT / "run"
-    train.train(ROOT / "configs" / "quick.yaml", run, resume=True)
+    train.train(ROOT / "configs" / "quick.yaml", run, resume=True)  # engine: auto (says which)
     report.write_report(run)
     return run
+
+
+def present_best_walk(run: Path) -> Path | None:
+    """Export the best learned walk (the run export picks) and say plainly what it is: its own
+    trial, the longer horizon, the robustness set, and how far learning moved it."""
+    from mjx_imitation import export, rundir
+
+    out = OUT / "learned_walk.json"
+    try:
+        s = export.export(run, out)
+    except export.ExportRefusedError as err:
+        print(f"  the best learned walk was not exported: {err}")
+        return None
+    doc = rundir.read_metrics(run)
+    start = doc["per_run"]["distance"][s["run_index"]][0]
+    trial, h = s["trial_seconds"], s["horizon"]
+    fell = "falls" if s["fell"] else "does not fall"
+    print(f"  best learned walk: {s['run']} -> {out}")
+    print(f"  over its own {trial:g} s trial it walks {s['distance_m']:.3f} m and {fell} "
+          f"(at the start of learning: {start:.3f} m)")
+    if h["fell"]:
+        print(f"  over {h['seconds']:g} s it falls at {h['fall_time_s']:g} s: this small sweep learned on "
+              f"{trial:g} s trials only, and its walk is not stable beyond them")
+    else:
+        print(f"  over {h['seconds']:g} s it keeps walking ({h['distance_m']:.3f} m)")
+    print(f"  robustness set: {s['robustness_summary']}")
+    gain = s["distance_m"] - start
+    if abs(gain) < 0.01:
+        print(f"  learning moved its distance by {gain:+.3f} m: the quick sweep (M = 15, 6 updates) is too "
+              "small to learn much; configs/improved.yaml is the experiment at full scale")
+    return out
 
 
 def render_walks(run: Path, recording: Path) -> list[Path]:
@@ -137,6 +168,7 @@ def main() -> int:
     print(f"  ({time.perf_counter() - t0:.0f} s)")
     t0 = _step("3. Learning to walk biased by the demonstration: a small w_S sweep (configs/quick.yaml)")
     run = learn()
+    exported = present_best_walk(run)
     print(f"  ({time.perf_counter() - t0:.0f} s)")
     t0 = _step("4. Videos of the stock walk, the best learned walk and the demonstration (MuJoCo's "
                "offscreen renderer)")
@@ -147,7 +179,8 @@ def main() -> int:
     print(f"  ({time.perf_counter() - t0:.0f} s)")
     print("\n== Where to look")
     for p in [OUT / "play.json", OUT / "segmentation.json", OUT / "segmentation.png",
-              run / "report.md", *sorted(run.glob("fig*.png")), run / "metrics.json", *videos]:
+              run / "report.md", *sorted(run.glob("fig*.png")), run / "metrics.json",
+              *([exported] if exported else []), *videos]:
         print(f"  {p}")
     if rrd:
         print(f"  {rrd}   (open with: .venv/bin/rerun {rrd})")

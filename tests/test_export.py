@@ -314,17 +314,17 @@ def test_servo_saturation_allowed_on_request(run_dir, tmp_path, capsys):
     assert "servo saturation allowed: left_knee_pitch exceed the speed limit" in capsys.readouterr().out
 
 
-def test_robustness_grid_plays_the_exported_viapoints(run_dir, monkeypatch):
-    # the report's grid (robustness.grid_falls) and export's play one and the same via-point set
+def test_robustness_set_plays_the_exported_viapoints(run_dir, monkeypatch):
+    # the report's replay (robustness.replay_theta) and export's play one and the same via-point set
     from mjx_imitation import robustness
 
     seen = []
-    monkeypatch.setattr(robustness, "viaset_grid_falls",
-                        lambda physics, viaset, seconds, *grid: seen.append(viaset) or "played")
+    monkeypatch.setattr(robustness, "replay",
+                        lambda physics, viaset, seconds, *rest, **kw: seen.append(viaset) or "played")
     restored = rundir.restore(run_dir.path)
     ckpt = export.load_checkpoint(run_dir.path)
     for r in range(ckpt.runs.count):
-        assert robustness.grid_falls(restored.setup, np.asarray(restored.state["theta"])[r]) == "played"
+        assert robustness.replay_theta(restored.setup, np.asarray(restored.state["theta"])[r]) == "played"
         exported, _, _, _ = export.export_viaset(ckpt, r)
         np.testing.assert_array_equal(seen[-1].angles, exported.angles)
         np.testing.assert_array_equal(seen[-1].times, exported.times)

@@ -128,7 +128,7 @@ def test_paper_like_run_supports_every_claim_and_draws_the_figures(paper_like):
     path, doc, _, _ = paper_like
     md = report.write_report(path, robustness=False).read_text()
     for n in (1, 2, 3, 4, 5, 6):
-        assert "**Verdict: supported.**" in claim(md, n), claim(md, n)
+        assert "**Reading of the final trial: supported.**" in claim(md, n), claim(md, n)
         assert "Mechanism:" in claim(md, n)
     for name in report.FIGURES.values():
         png = path / name
@@ -173,7 +173,7 @@ def test_contrary_run_supports_no_claim(tmp_path):
     path, *_ = make_run(tmp_path / "run", CONTRARY)
     md = report.write_report(path, robustness=False).read_text()
     for n in (1, 2, 3, 4):
-        assert "**Verdict: not supported.**" in claim(md, n), claim(md, n)
+        assert "**Reading of the final trial: not supported.**" in claim(md, n), claim(md, n)
     assert "rho = +1.000" in md
 
 
@@ -278,12 +278,12 @@ def test_robustness_gets_the_exported_via_points_of_each_best_run(paper_like, mo
     for i, g in enumerate(a.groups, start=1):
         np.testing.assert_array_equal(seen[i], state["theta"][best[g.label]])
     text = section(report.render_markdown(a), "Robustness")
-    assert "The stock walk: 0.000." in text
-    assert re.search(r"\| w_S=0\.6 \| 5 \(1\) \| 0\.501 \| 0\.501 \| 0\.250 \|", text)
+    assert "The stock walk falls in 0.000 of them." in text
+    assert re.search(r"\| w_S=0\.6 \| 5 \(1\) \| 0\.501 \| 0\.501 \| 0\.250 \| n/a \|", text)
     # without the robustness module the report says so instead of failing
     monkeypatch.setitem(sys.modules, "mjx_imitation.robustness", None)
     r = report.robustness_of(path, a)
-    assert r["message"].startswith("not computed: mjx_imitation.robustness.grid_falls")
+    assert r["message"].startswith("not computed: mjx_imitation.robustness.replay_theta")
 
 
 def test_partial_run_single_run_no_baseline_and_nulls(tmp_path):

@@ -80,13 +80,21 @@ def run(args) -> int:
     if summary["saturated_joints"]:
         print(f"servo saturation allowed: {', '.join(summary['saturated_joints'])} exceed the "
               "speed limit (as measured: the simulation played them speed-limited)")
+    trial = summary["trial_seconds"]
     if summary["distance_m"] is not None:
         fell = "fell" if summary["fell"] else "no fall"
-        print(f"measured ({summary['metrics_source']}): D {summary['distance_m']:.4f} m, {fell}, "
-              f"E_M {summary['e_m']:.4f} m")
+        print(f"measured ({summary['metrics_source']}, a trial of {trial:g} s): D {summary['distance_m']:.4f} m, "
+              f"{fell}, E_M {summary['e_m']:.4f} m")
     else:
         print("measured: these via-points have not been played by the run yet (not its final checkpoint)")
-    falls = round(summary["robustness_fall_fraction"] * summary["robustness_points"])
-    print(f"robustness: falls at {falls} of {summary['robustness_points']} points of the "
-          f"friction x servo-gain grid (0.8, 1.0, 1.2 each; MuJoCo C)")
+    print(f"robustness set over the {trial:g} s trial: {summary['robustness_summary']} (friction x servo "
+          "gain x mass x control delay, each with start noise; MuJoCo C)")
+    h = summary["horizon"]
+    if h["fell"]:
+        beyond = (f", beyond the {trial:g} s it learned on" if h["fall_time_s"] > trial
+                  else f", within the {trial:g} s it learned on")
+        print(f"horizon {h['seconds']:g} s: falls at {h['fall_time_s']:g} s{beyond} (D {h['distance_m']:.3f} m "
+              "before the fall; MuJoCo C)")
+    else:
+        print(f"horizon {h['seconds']:g} s: no fall, D {h['distance_m']:.3f} m (MuJoCo C)")
     return 0

@@ -20,10 +20,11 @@ def add_parser(subparsers):
         "The MJX engine compiles its rollout first (about a minute on CPU) and says so on stderr.",
     )
     p.add_argument("motion", help="repertoire motion name or path to a .yaml/.json via-point file")
-    p.add_argument("--steps", type=int, help="walking steps to play (walks; default 10)")
+    p.add_argument("--steps", type=int, help="walking steps to play (walks; default: an exported "
+                   "walk's own trial length, metadata.trial, else 10)")
     p.add_argument("--seconds", type=float, help="seconds to simulate (overrides --steps)")
     p.add_argument("--engine", choices=("mjx", "mujoco"), default="mjx",
-                   help="mjx (JAX, jitted; default) or mujoco (MuJoCo C, mj_step)")
+                   help="mjx (JAX, jitted; default) or mujoco (MuJoCo C, the training engine's trial)")
     p.add_argument("--json", metavar="OUT", help="also write the JSON to this file")
     p.add_argument("--quiet", action="store_true",
                    help="no progress lines on stderr (the MJX engine's compile notice)")

@@ -1,13 +1,17 @@
-# The paper's experiment with the improvements of issue 10 (items 3-7), for a GPU:
+# The paper's experiment with these improvements:
+#  * every via-point set learning plays or steps to keeps the servo's speed limit and the joint
+#    ranges at every instant (learning.servo_limits, on by default);
 #  * S_m over the control steps before a fall (a fall is priced once, by P_L);
 #  * S_m of the motion (postures centred on each sequence's mean, evaluation.py), not Eq. 2's
 #    mean-posture-dominated value; the Eq. 2 value is still measured beside it;
 #  * Kohl & Stone's own normalised step (the adjustment vector scaled to a fixed length eta);
 #  * the baseline's fit with the fall penalty, so its S_m (before a fall) cannot be won by falling;
 #  * fall-penalty controls: for w_S = 0.2, 0.6, 1.0, runs that keep the distance weight and P_L
-#    but lose the similarity (is the bias more than a fall penalty?).
-# Six weights instead of eleven keep the launch (with its 15 control runs) inside the GPU time
-# of one session; the paper-settings sweep (paper.yaml) has all eleven.
+#    but lose the similarity (is the bias more than a fall penalty?);
+#  * a graded fall term (a later fall costs less), so that a control whose other terms are
+#    constant still ranks its trials by when they fall.
+# Six weights instead of eleven keep the launch (50 runs with the controls) near an hour on the
+# MuJoCo C engine of a 2-core CPU (docs/perf.md); the paper-settings sweep (paper.yaml) has all eleven.
 seed: 0
 motion: walk
 checkpoint_every: 10
@@ -17,7 +21,10 @@ trial:
 learning:
   num_policies: 100
   num_updates: 100
-  epsilon_deg: 1.0       # half the paper's: the stock walk falls in ~30% of +-2 deg trials
+  # The stock walk falls in 7.8% of +-1.5 deg trials (400 trials, servo limits on; 2% at 1 deg, 27%
+  # at 2 deg): inside the 5-30% where falls carry information about stability (the launch prints
+  # the rate at update 0).
+  epsilon_deg: 1.5
   eta_deg: 3.0           # the whole step's length (kohl_stone): ~0.2 deg per parameter
   step_rule: kohl_stone
   significance_z: 2.0
@@ -29,6 +36,7 @@ evaluation:
   fall_penalty_m: 0.16
   similarity: motion
   similarity_frames: before_fall
+  fall_term: graded      # a later fall costs less: the controls keep a gradient (evaluation.py)
 sweep:
   w_s: [0.0, 0.2, 0.4, 0.6, 0.8, 1.0]
   runs_per_weight: 5
