@@ -202,16 +202,17 @@ class Claim:
         if gated or not self.tests:
             self.why = "; ".join(f"{t.text}: {t.no_evidence}" for t in gated) or "no comparison"
             return self
-        self.p = max(t.p for t in self.tests)
-        self.p_reverse = min(1.0, len(self.tests) * min(t.p_reverse for t in self.tests))
+        self.p = float(np.max([t.p for t in self.tests]))  # NaN propagates: no p, inconclusive
+        self.p_reverse = float(min(1.0, len(self.tests) * np.min([t.p_reverse for t in self.tests])))
         return self
 
 
 def holm(p_values) -> list[float]:
-    """Holm's step-down adjusted p values (NaN entries stay NaN and do not count)."""
+    """Holm's step-down adjusted p values over the whole family: a claim without a p (NaN: no
+    evidence) still counts in the family's size, as if its p were 1, and stays NaN."""
     p = np.asarray(p_values, float)
     idx = [i for i in np.argsort(np.where(np.isfinite(p), p, np.inf)) if np.isfinite(p[i])]
-    m = len(idx)
+    m = len(p)
     out = np.full(p.shape, np.nan)
     running = 0.0
     for rank, i in enumerate(idx):
@@ -403,4 +404,49 @@ def gates(doc: dict) -> dict:
     if ctrl:
         out["controls_e_l_moved"] = (sum(c["control_e_l_moved"] for c in ctrl), None,
                                      all(c["control_e_l_moved"] for c in ctrl))
+    return out
+
+
+def baseline_before_learning(doc: dict) -> dict | None:
+    """The baseline as the paper means it: the fitted walk before learning (learning update 0 of
+    the baseline's runs) beside the stock walk (update 0 of the other runs), and the baseline's
+    falls at matched distance. Returns None without a baseline.
+
+    Matched distance: falls per perturbed trial during learning is fitted as a line in the
+    end-of-learning D over the proposed method's runs (least squares); the baseline's residuals
+    from that line (falls beyond what its distance predicts) are tested against 0 (two-sided
+    one-sample t). So "imitation stabilises" is told apart from "slower walks fall less".
+    """
+    from scipy import stats
+
+    r = runs_of(doc)
+    base = r.rows("baseline")
+    if not base.size:
+        return None
+    stock = np.asarray([i for i in range(len(r.labels)) if r.kind[i] != "baseline"], int)
+
+    def mean_se(x):
+        x = _finite(x)
+        return (float(x.mean()) if x.size else math.nan,
+                float(x.std(ddof=1) / math.sqrt(x.size)) if x.size > 1 else math.nan)
+
+    out = {"fitted": {k: mean_se(r.start[f][base]) for k, f in (("distance_m", "distance"),
+                                                                ("fall_fraction", "trials_fall_fraction"),
+                                                                ("similarity", "similarity")) if f in r.start},
+           "stock": {k: mean_se(r.start[f][stock]) for k, f in (("distance_m", "distance"),
+                                                               ("fall_fraction", "trials_fall_fraction"),
+                                                               ("similarity", "similarity")) if f in r.start}}
+    proposed = np.asarray([i for i in range(len(r.labels)) if r.kind[i] == "proposed"], int)
+    D, f = r.end.get("distance"), r.falls_per_trial
+    ok = proposed[np.isfinite(D[proposed]) & np.isfinite(f[proposed])] if D is not None else proposed[:0]
+    if ok.size >= 3 and np.ptp(D[ok]) > 0:
+        slope, intercept = np.polyfit(D[ok], f[ok], 1)
+        resid = f[base] - (intercept + slope * D[base])
+        m, se = mean_se(resid)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            p = (float(stats.ttest_1samp(_finite(resid), 0.0).pvalue)
+                 if _finite(resid).size > 1 and np.std(_finite(resid)) > 0 else math.nan)
+        out["matched"] = {"slope_per_m": float(slope), "intercept": float(intercept),
+                          "residual": (m, se), "p": p}
     return out

@@ -10,7 +10,7 @@ Data flow of one batch of N trials:
     commands the MJX rollout plays, servo speed limit included)
     --each command held for ``physics_steps_per_control`` steps--> ctrl [N, T * S, J]
     --mujoco.rollout on ``threads`` threads, sensors recorded every physics step-->
-    sensordata [N, T * S, 57]: the 16 KINECT-named sites, the torso's position, x and z axes
+    sensordata [N, T * S, 58]: the 16 KINECT-named sites, the torso's position, x and z axes, the clock
     --the last physics step of each control step, in numpy-->
     :class:`Observation` (the fields of :class:`mjx_imitation.rollout.Trajectory`, [N, T, ...]).
 
@@ -20,11 +20,12 @@ costs nothing beside the physics, while recovering positions from recorded state
 integration, exactly what the MJX rollout reads from ``mjx.step``'s returned data: both engines
 observe the same instant.
 
-A diverged simulation: the engine's models run with MuJoCo's automatic reset disabled, so a
-non-finite state stays non-finite (instead of being reset to the model's initial pose), and its
-sensors become NaN in the next physics step. That control step counts as a fall, and its
-observation is the last finite one, as the MJX rollout freezes a diverged state at its last finite
-value.
+A diverged simulation: the engine's models run with MuJoCo's automatic reset disabled, and
+``mujoco.rollout`` stops advancing a trial at its first MuJoCo warning (a bad acceleration, a
+full contact arena), repeating that state and its sensors to the end; a clock sensor shows it (its
+time stops). A control step whose clock is behind, or whose sensors are not finite, counts as a
+fall, and its observation is the last good one, as the MJX rollout freezes a diverged state at its
+last finite value.
 
 Memory is bounded: the trials go through ``mujoco.rollout`` in chunks, each holding at most
 ``memory_bytes`` of controls and sensor data (:func:`chunk_trials`); a single trial that would not
@@ -53,7 +54,8 @@ _SITES = slice(0, 3 * skeleton.NUM_JOINTS)  # [16, 3] site positions, skeleton.J
 _TORSO_POS = slice(48, 51)
 _TORSO_X = slice(51, 54)  # torso x axis in the world: xmat[:, 0]
 _TORSO_Z = slice(54, 57)  # torso z axis in the world: xmat[:, 2]
-NUM_SENSORS = 57
+_CLOCK = 57  # the simulation time the sensors were read at (s)
+NUM_SENSORS = 58
 
 DEFAULT_MEMORY_BYTES = 2 * 1024**3
 _FULL = mujoco.mjtState.mjSTATE_FULLPHYSICS.value
@@ -78,6 +80,8 @@ def observed(model: mujoco.MjModel) -> mujoco.MjModel:
     for kind in (mujoco.mjtSensor.mjSENS_FRAMEPOS, mujoco.mjtSensor.mjSENS_FRAMEXAXIS,
                  mujoco.mjtSensor.mjSENS_FRAMEZAXIS):
         _add_sensor(spec, kind, mujoco.mjtObj.mjOBJ_XBODY, "torso")
+    clock = spec.add_sensor()
+    clock.type = mujoco.mjtSensor.mjSENS_CLOCK
     out = spec.compile()
     if (out.nq, out.nv, out.nu, out.ngeom, out.nbody) != (model.nq, model.nv, model.nu, model.ngeom, model.nbody):
         raise ValueError("engine_mujoco.observed: the model is not the robot of robot.ROBOT_XML")
@@ -167,6 +171,7 @@ class MujocoEngine:
         self.chunk = chunk_trials(self.models[0], spec, self.memory_bytes)
         self._pool = mj_rollout.Rollout(nthread=self.threads)
         self._datas = [mujoco.MjData(self.models[0]) for _ in range(self.threads)]
+        self._scratch = mujoco.MjData(self.models[0])
         self._statics = rollout.RobotStatics.of(self.models[0])
 
     def __enter__(self):
@@ -180,19 +185,24 @@ class MujocoEngine:
             self._pool.close()
             self._pool = None
 
-    def initial_states(self, starts: np.ndarray, condition: np.ndarray | None = None) -> np.ndarray:
-        """[N, nstate] full physics states: the robot set down at each start pose [N, J] (rad) on
-        the floor (robot.standing_qpos), at rest."""
+    def initial_states(self, starts: np.ndarray, condition: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """([N, nstate] full physics states, [N, 58] their sensors): the robot set down at each
+        start pose [N, J] (rad) on the floor (robot.standing_qpos), at rest; the sensors are the
+        reference of distance and heading."""
         n = len(starts)
         cond = np.zeros(n, int) if condition is None else np.asarray(condition)
         out = np.empty((n, mujoco.mj_stateSize(self.models[0], _FULL)))
-        data = self._datas[0]
+        first = np.empty((n, self.models[0].nsensordata))
+        data, scratch = self._datas[0], self._scratch
         for i in range(n):
             model = self.models[cond[i]]
             mujoco.mj_resetData(model, data)
-            data.qpos[:] = robot.standing_qpos(model, np.asarray(starts[i], np.float64))
+            data.qpos[:] = robot.standing_qpos(model, np.asarray(starts[i], np.float64), scratch)
             mujoco.mj_getState(model, data, out[i], _FULL)
-        return out
+            mujoco.mj_kinematics(model, data)
+            mujoco.mj_sensorPos(model, data)
+            first[i] = data.sensordata
+        return out, first
 
     def play(self, starts, commands, condition=None, *, states: bool = False,
              initial_state: np.ndarray | None = None,
@@ -210,12 +220,16 @@ class MujocoEngine:
         if T != self.spec.num_control_steps:
             raise ValueError(f"commands: {T} control steps, the engine's spec has {self.spec.num_control_steps}")
         cond = np.zeros(n, int) if condition is None else np.asarray(condition, int)
-        init = self.initial_states(starts, cond) if initial_state is None else np.asarray(initial_state)
+        if initial_state is None:
+            init, first = self.initial_states(starts, cond)
+        else:
+            init = np.asarray(initial_state)
+            first = np.stack([self._first_observation(init[i], cond[i]) for i in range(n)])
         chunk = chunk_trials(self.models[0], self.spec, self.memory_bytes, states) if states else self.chunk
         parts = []
         for lo in range(0, n, chunk):
             hi = min(n, lo + chunk)
-            parts.append(self._play_chunk(init[lo:hi], commands[lo:hi], cond[lo:hi], states))
+            parts.append(self._play_chunk(init[lo:hi], first[lo:hi], commands[lo:hi], cond[lo:hi], states))
             if on_chunk is not None:
                 on_chunk(hi, n)
         if not parts:
@@ -223,7 +237,7 @@ class MujocoEngine:
         return Observation(*[None if parts[0][k] is None else np.concatenate([p[k] for p in parts])
                              for k in range(len(Observation._fields))])
 
-    def _play_chunk(self, init, commands, cond, states: bool) -> Observation:
+    def _play_chunk(self, init, first, commands, cond, states: bool) -> Observation:
         n, T, _ = commands.shape
         S = self.spec.physics_steps_per_control
         nstep = T * S
@@ -234,18 +248,23 @@ class MujocoEngine:
                            skip_checks=True, nstep=nstep, initial_warmstart=np.zeros((n, self.models[0].nv)),
                            state=state_out, sensordata=sensors, chunk_size=None)
         del ctrl
-        frames = sensors[:, S - 1::S]  # the last physics step of each control step: [n, T, 57]
+        # the last physics step of each control step: [n, T, 58] (a copy: the buffer is freed)
+        frames = sensors[:, S - 1::S].copy()
         del sensors
-        first = np.stack([self._first_observation(init[i], cond[i]) for i in range(n)])  # [n, 57]
-        obs = observe(frames, first)
+        times = (np.arange(T) * S + S - 1) * self.models[0].opt.timestep  # when each was read
+        obs = observe(frames, first, times, self.models[0].opt.timestep)
         if state_out is None:
             return obs
-        # full[:, j]: the state after j physics steps; step k's sensors were read at S k - 1
-        full = np.concatenate([init[:, None], state_out], axis=1)
-        return obs._replace(state=full[:, S - 1::S][:, :T].copy())
+        # step k's sensors were read in physics step k S + S - 1, from the state after k S + S - 1
+        # steps: state_out[:, j] is the state after j + 1 steps (init for j = -1)
+        if S == 1:
+            state = np.concatenate([init[:, None], state_out[:, :T - 1]], axis=1)
+        else:
+            state = state_out[:, S - 2::S][:, :T].copy()
+        return obs._replace(state=state)
 
     def _first_observation(self, state, condition) -> np.ndarray:
-        """The sensors at the initial state (the reference of distance and heading): [57]."""
+        """The sensors at a given initial state (the reference of distance and heading): [58]."""
         model, data = self.models[condition], self._datas[0]
         mujoco.mj_setState(model, data, state, _FULL)
         mujoco.mj_kinematics(model, data)
@@ -259,15 +278,20 @@ def _empty_observation(T: int, states: bool, nstate: int) -> Observation:
                        np.zeros((0, T, nstate)) if states else None)
 
 
-def observe(frames: np.ndarray, first: np.ndarray) -> Observation:
-    """Sensor frames [N, T, 57] (one per control step) and the sensors at the initial state
-    [N, 57] -> an :class:`Observation`, in numpy, with no loop over frames.
+def observe(frames: np.ndarray, first: np.ndarray, times: np.ndarray | None = None,
+            timestep: float = 0.0) -> Observation:
+    """Sensor frames [N, T, 58] (one per control step) and the sensors at the initial state
+    [N, 58] -> an :class:`Observation`, in numpy, with no loop over frames.
 
     Distance and heading are measured as the MJX rollout does (rollout._observe): the torso's
     displacement along its starting heading, and the yaw of its x axis. A frame with a non-finite
-    value is a fall, observed as the last finite frame before it (or the initial state).
+    value, or whose clock is behind the time it was due at (``times`` [T] s, within half a
+    ``timestep``: a trial mujoco.rollout stopped), is a fall, observed as the last good frame
+    before it (or the initial state).
     """
     finite = np.all(np.isfinite(frames), axis=-1)  # [N, T]
+    if times is not None:
+        finite &= np.abs(frames[..., _CLOCK] - np.asarray(times)[None]) <= 0.5 * timestep
     if not finite.all():
         frames = frames.copy()
         # index of the last finite frame at or before each step (-1: none, use the initial state)
@@ -298,8 +322,10 @@ class MujocoFrame(NamedTuple):
 
     step: control steps done (0: the initial pose, before the first command).
     time: step * control_dt (s).
-    data: an ``mujoco.MjData`` holding the state after that control step (its kinematics and
-      contacts computed by mj_forward), valid until the next frame (copy what you keep).
+    data: an ``mujoco.MjData`` holding the state that control step was observed at
+      (Observation.state: one physics step before its end; kinematics and contacts by
+      mj_forward, so its positions are the observed ones), valid until the next frame (copy
+      what you keep).
     distance: forward distance (m) of the torso along the starting heading since t = 0.
     fell: latched fall flag (robot.fallen), judged after each control step (False at step 0).
     """

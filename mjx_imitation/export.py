@@ -390,7 +390,8 @@ def export(
 
     seconds = trial_seconds(ckpt)
     grid = robustness.replay(ckpt.cfg.physics, viaset, seconds, ckpt.cfg.robustness,
-                             threads=ckpt.cfg.engine_threads)
+                             threads=ckpt.cfg.engine_threads,
+                             memory_bytes=int(ckpt.cfg.engine_memory_gb * 1024**3))
     horizon = play_horizon(ckpt.cfg.physics, viaset, horizon_seconds(ckpt))
     units = smap.to_units(deg)
     servo_info = smap.describe()

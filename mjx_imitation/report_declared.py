@@ -73,6 +73,23 @@ def verdict_lines(doc: dict) -> list[str]:
             L.append(f"| {r['w_s']:g} | {cell(r['falls_per_trial'])} | {cell(r['distance'])} | "
                      f"{cell(r['similarity'])} | {_num(m)} ± {_num(se)} | {'yes' if r['control_e_l_moved'] else 'no'} |")
         L.append("")
+    b = claims.baseline_before_learning(doc)
+    if b is not None:
+        pm = lambda v: f"{_num(v[0])} ± {_num(v[1])}"
+        L += ["## The baseline before learning, and at matched distance", "",
+              "| walk before learning (update 0) | D (m) | falls per perturbed trial | S_m |", "|---|---|---|---|"]
+        for name, key in (("the baseline's fitted walk", "fitted"), ("the stock walk", "stock")):
+            v = b[key]
+            L.append(f"| {name} | {pm(v.get('distance_m', (math.nan,) * 2))} | "
+                     f"{pm(v.get('fall_fraction', (math.nan,) * 2))} | {pm(v.get('similarity', (math.nan,) * 2))} |")
+        L.append("")
+        if "matched" in b:
+            m = b["matched"]
+            L += [f"At matched distance: over the proposed method's runs, falls per perturbed trial during "
+                  f"learning = {_num(m['intercept'])} + {_num(m['slope_per_m'])} x D (end of learning, m). "
+                  f"The baseline falls {pm(m['residual'])} per trial more than its own D predicts "
+                  f"(two-sided p {_p(m['p'])}): a positive excess is falling more than a walk of its "
+                  "distance does; near 0, its falls are those of its speed.", ""]
     g = claims.gates(doc)
     if g:
         names = {"stock_fall_rate": "the stock walk's fall rate at update 0 within 5-30%",

@@ -175,13 +175,14 @@ def check_actuator_order(model: mujoco.MjModel) -> None:
             raise RuntimeError(f"robot model: joint/actuator {name} is not at index {i}")
 
 
-def standing_qpos(model: mujoco.MjModel, joint_angles_rad: np.ndarray) -> np.ndarray:
+def standing_qpos(model: mujoco.MjModel, joint_angles_rad: np.ndarray, data: mujoco.MjData | None = None) -> np.ndarray:
     """A full qpos [nq] with the given joint angles and the base lowered onto the floor.
 
     The base keeps its identity orientation and is placed so the lowest sole corner touches z = 0,
-    which is how a robot is set down before a motion starts.
+    which is how a robot is set down before a motion starts. ``data``: scratch MjData to reuse
+    (its qpos and kinematics are overwritten); None makes one.
     """
-    data = mujoco.MjData(model)
+    data = data if data is not None else mujoco.MjData(model)
     qpos = model.qpos0.copy()
     qpos[7:] = joint_angles_rad
     data.qpos[:] = qpos

@@ -51,7 +51,11 @@ def conditions(rcfg) -> list[Condition]:
 
 
 def condition_model(physics: robot.PhysicsConfig, c: Condition):
-    """The robot compiled with the run's physics and the condition's friction, gain and mass."""
+    """The robot compiled with the run's physics and the condition's friction, gain and mass.
+
+    The masses and inertias are scaled in the compiled model, as MJX's rollout.scaled_model does;
+    constants MuJoCo derives from them at compile time (subtree masses, the inverse weights that
+    scale contact softness) keep their nominal values on both engines."""
     model = robot.load_model(dataclasses.replace(physics, friction_scale=physics.friction_scale * c.friction,
                                                  gain_scale=physics.gain_scale * c.gain))
     model.body_mass[:] *= c.mass
@@ -137,7 +141,8 @@ def _result(conds, spec, engine, fell, distance) -> Replay:
                   np.asarray(fell, bool), np.asarray(distance, np.float64))
 
 
-def replay_many(physics: robot.PhysicsConfig, viasets, seconds: float, rcfg, threads: int = 0) -> list[Replay]:
+def replay_many(physics: robot.PhysicsConfig, viasets, seconds: float, rcfg, threads: int = 0,
+                memory_bytes: int = engine_mujoco.DEFAULT_MEMORY_BYTES) -> list[Replay]:
     """:func:`replay` of several via-point sets on MuJoCo C, all their trials in one engine call."""
     conds = conditions(rcfg)
     spec = rollout.RolloutSpec.from_seconds(seconds, physics)
@@ -147,7 +152,7 @@ def replay_many(physics: robot.PhysicsConfig, viasets, seconds: float, rcfg, thr
     starts = np.concatenate([i[0] for i in inputs])
     cmds = np.concatenate([i[1] for i in inputs])
     models = [condition_model(physics, c) for c in conds]
-    with engine_mujoco.MujocoEngine(models, spec, threads=threads) as eng:
+    with engine_mujoco.MujocoEngine(models, spec, threads=threads, memory_bytes=memory_bytes) as eng:
         obs = eng.play(starts, cmds, np.tile(np.arange(len(conds)), len(inputs)))
     fell, distance = _outcomes(obs.fell, obs.distance)
     C = len(conds)
@@ -156,11 +161,11 @@ def replay_many(physics: robot.PhysicsConfig, viasets, seconds: float, rcfg, thr
 
 
 def replay(physics: robot.PhysicsConfig, viaset, seconds: float, rcfg, engine: str = "mujoco",
-           threads: int = 0) -> Replay:
+           threads: int = 0, memory_bytes: int = engine_mujoco.DEFAULT_MEMORY_BYTES) -> Replay:
     """Play ``viaset`` for ``seconds`` under every condition of the set ``rcfg`` on ``engine``
     ("mujoco" or "mjx")."""
     if engine == "mujoco":
-        return replay_many(physics, [viaset], seconds, rcfg, threads)[0]
+        return replay_many(physics, [viaset], seconds, rcfg, threads, memory_bytes)[0]
     if engine != "mjx":
         raise ValueError(f"engine must be 'mjx' or 'mujoco', got {engine!r}")
     conds = conditions(rcfg)
@@ -203,7 +208,8 @@ def run_replays(setup, thetas) -> dict:
     sets = [exported_viaset(setup.layout, np.asarray(t, np.float32), ranges)[0]
             for t in [setup.layout.theta0(), *np.asarray(thetas)]]
     seconds = playback.default_seconds(setup.walk, setup.cfg.trial.walking_steps)
-    reps = replay_many(setup.cfg.physics, sets, seconds, setup.cfg.robustness, setup.cfg.engine_threads)
+    reps = replay_many(setup.cfg.physics, sets, seconds, setup.cfg.robustness, setup.cfg.engine_threads,
+                       int(setup.cfg.engine_memory_gb * 1024**3))
     fields = {"fall_fraction": "fall_fraction", "fall_fraction_se": "fall_fraction_se",
               "distance_mean_m": "distance_mean", "distance_se_m": "distance_se"}
     stock = reps[0].to_json()
@@ -222,4 +228,4 @@ def replay_theta(setup, theta, engine: str = "mujoco") -> Replay:
                                       robot.joint_ranges_deg(setup.model))
     seconds = playback.default_seconds(setup.walk, setup.cfg.trial.walking_steps)
     return replay(setup.cfg.physics, viaset, seconds, setup.cfg.robustness, engine,
-                  threads=setup.cfg.engine_threads)
+                  threads=setup.cfg.engine_threads, memory_bytes=int(setup.cfg.engine_memory_gb * 1024**3))

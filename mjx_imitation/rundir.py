@@ -264,9 +264,18 @@ class RunDir:
         return self.config_path.exists()
 
     def read_config(self) -> config_lib.TrainConfig:
+        """The run's config. A config.yaml without ``engine`` or ``learning.servo_limits`` was
+        written before those keys existed: that run played its trials in MJX without the
+        servo-limit projection, and is read so (resuming it computes what it computed)."""
         if not self.is_run():
             raise RunDirError(self.path, f"not a training run directory (no {CONFIG_FILE})")
-        return config_lib.load(self.config_path)
+        cfg = config_lib.load(self.config_path)
+        text = self.config_path.read_text()
+        if "\nengine:" not in "\n" + text:
+            cfg = dataclasses.replace(cfg, engine="mjx")
+        if "servo_limits:" not in text:
+            cfg = dataclasses.replace(cfg, learning=dataclasses.replace(cfg.learning, servo_limits=False))
+        return cfg
 
     def write_config(self, cfg: config_lib.TrainConfig) -> None:
         self.path.mkdir(parents=True, exist_ok=True)

@@ -81,25 +81,26 @@ def extremes(viaset: viapoints.ViaPointSet) -> CurveExtremes:
     vertex = jnp.clip(-B / (2.0 * safe_a), 0.0, 1.0)
     speed = lambda s: jnp.abs((A * s + B) * s + C)
     max_speed = jnp.maximum(jnp.maximum(speed(0.0), speed(1.0)), jnp.where(A == 0, 0.0, speed(vertex)))
-    # angle extremes: the ends, and the roots of the velocity inside (0, 1)
+    # angle extremes: the ends, and the roots of the velocity inside (0, 1), in the numerically
+    # stable form (q = -(B + sign(B) sqrt(disc)) / 2, roots q / A and C / q): a nearly linear
+    # velocity (A ~ 0, a segment of a nearly quadratic curve) keeps its root C / q accurate
     disc = B * B - 4.0 * A * C
     root = jnp.sqrt(jnp.maximum(disc, 0.0))
-    quad_roots = [(-B + root) / (2.0 * safe_a), (-B - root) / (2.0 * safe_a)]
-    lin_root = -C / jnp.where(B == 0, 1.0, B)
+    q = -0.5 * (B + jnp.where(B >= 0, 1.0, -1.0) * root)
+    safe_q = jnp.where(q == 0, 1.0, q)
+    roots = [(q / safe_a, (A != 0)), (C / safe_q, (q != 0))]
     candidates = [jnp.zeros_like(A), jnp.ones_like(A)]
     valid = [jnp.ones_like(A, bool), jnp.ones_like(A, bool)]
-    for r in quad_roots:
+    for r, defined in roots:
         candidates.append(r)
-        valid.append((A != 0) & (disc >= 0) & (r > 0) & (r < 1))
-    candidates.append(lin_root)
-    valid.append((A == 0) & (B != 0) & (lin_root > 0) & (lin_root < 1))
+        valid.append(defined & (disc >= 0) & (r > 0) & (r < 1))
 
     def angle(s):
         s2, s3 = s * s, s * s * s
         return ((2 * s3 - 3 * s2 + 1) * a1 + (-2 * s3 + 3 * s2) * a2
                 + h * ((s3 - 2 * s2 + s) * v1 + (s3 - s2) * v2))
 
-    values = jnp.stack([angle(jnp.clip(s, 0.0, 1.0)) for s in candidates])  # [5, S, J]
+    values = jnp.stack([angle(jnp.clip(s, 0.0, 1.0)) for s in candidates])  # [4, S, J]
     ok = jnp.stack(valid)
     lowest = jnp.min(jnp.where(ok, values, jnp.inf), axis=(0, 1))
     highest = jnp.max(jnp.where(ok, values, -jnp.inf), axis=(0, 1))

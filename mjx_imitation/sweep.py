@@ -293,7 +293,7 @@ class Learner(NamedTuple):
 
     What plays ``thetas`` and returns their :class:`~mjx_imitation.evaluation.TrialResult` is the
     engine's concern: MJX inside the same program (:func:`make_update`), or MuJoCo C between a
-    jitted ask and a jitted tell (:func:`make_mujoco_update`).
+    jitted ask and a jitted tell (:class:`mjx_imitation.sweep_mujoco.MujocoUpdate`).
     """
 
     ask: object
@@ -333,7 +333,12 @@ def make_learner(layout: ParameterLayout, cfg: TrainConfig, num_policies: int | 
 
     def ask(theta, key):
         candidates, signs = policy_gradient.ask(key, policy_gradient.KohlStoneState(theta), pg_params, M)
-        candidates = jax.vmap(lambda c: inside(theta, c))(candidates)
+        if L.servo_limits:
+            candidates = jax.vmap(lambda c: inside(theta, c))(candidates)
+            # The averages group the trials by the perturbation they played: one the projection
+            # shortened below half of epsilon counts as none (A0), not as +-epsilon.
+            delta = candidates - theta
+            signs = jnp.where(jnp.abs(delta) >= 0.5 * pg_params.epsilon, jnp.sign(delta), 0).astype(signs.dtype)
         return jnp.concatenate([theta[None], candidates], axis=0), signs
 
     def tell(theta, cumulative_falls, params: RunParams, signs, results: evaluation.TrialResult):

@@ -100,7 +100,10 @@ class Terminated(KeyboardInterrupt):
 @contextlib.contextmanager
 def _sigterm_saves():
     """While train() runs in the main thread, SIGTERM raises :class:`Terminated` there (once; a
-    second SIGTERM during the save is ignored); the previous handler is put back afterwards."""
+    second SIGTERM during the save is ignored), and a SIGINT that this process inherited ignored
+    (a job started in the background of a shell without job control, e.g. ``cmd &`` in a script,
+    as ``timeout -s INT`` then signals it) raises KeyboardInterrupt as Ctrl-C does, so that either
+    signal saves the run; the previous handlers are put back afterwards."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
@@ -110,10 +113,15 @@ def _sigterm_saves():
         raise Terminated(f"signal {signum} (SIGTERM)")
 
     old = signal.signal(signal.SIGTERM, handler)
+    old_int = signal.getsignal(signal.SIGINT)
+    if old_int is signal.SIG_IGN:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
         yield
     finally:
         signal.signal(signal.SIGTERM, old)
+        if old_int is signal.SIG_IGN:
+            signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 def _new_entries(path: Path) -> list[str]:

@@ -39,8 +39,10 @@ launch() {  # name, seconds, config, overrides...
   [ -f "$dir/config.yaml" ] && resume=(--resume)
   if [ "$secs" -lt 60 ]; then echo "skip $name: ${secs}s left"; return; fi
   echo "=== $name (${secs}s) $(date -u +%H:%M:%S)"
+  local ex=("${extra[@]}")
+  [ "$name" = improved_c ] && ex=()  # SWEEP_SET is for the GPU sweeps; the C engine ignores chunks
   timeout -s INT -k 60 "$secs" python3 -m mjx_imitation train "$config" --out "$dir" --no-report \
-      "${resume[@]}" "${extra[@]}" "$@" >> "runs/gpu/$name.log" 2>&1
+      "${resume[@]}" "${ex[@]}" "$@" >> "runs/gpu/$name.log" 2>&1
   local rc=$?
   [ $rc = 0 ] && date -u +%FT%TZ > "runs/gpu/$name.done"
   echo "rc $rc ; $(tail -2 "runs/gpu/$name.log" | cut -c1-300)"

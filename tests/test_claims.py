@@ -119,7 +119,7 @@ def test_holm_adjustment_by_hand():
     # p = 0.01, 0.04, 0.03 -> sorted 0.01 x3 = 0.03, 0.03 x2 = 0.06, 0.04 x1 = 0.04 -> max so far 0.06
     np.testing.assert_allclose(claims.holm([0.01, 0.04, 0.03]), [0.03, 0.06, 0.06])
     assert math.isnan(claims.holm([0.2, float("nan")])[1])
-    assert claims.holm([0.2, float("nan")])[0] == pytest.approx(0.2)  # NaN does not count
+    assert claims.holm([0.2, float("nan")])[0] == pytest.approx(0.4)  # a claim without a p still counts
 
 
 def test_holm_turns_a_marginal_claim_inconclusive():
@@ -166,3 +166,20 @@ def test_beyond_the_paper_robustness():
     b = _by_number(claims.robustness_claims(doc))
     assert b["B2"].verdict == claims.SUPPORTED
     assert _by_number(claims.robustness_claims(_doc(groups)))["B2"].verdict == claims.NO_EVIDENCE
+
+
+def test_baseline_falls_at_matched_distance():
+    """Falls fall with D over the proposed runs (falls = 200 x (0.9 - D) of 200 trials): a baseline
+    on that line has no excess; one that falls 60 more per run than its D predicts has one."""
+    def group(w, ds, extra=0):
+        return {"w_s": w, "d_end": ds, "falls": [int(round(M * U * (0.9 - d))) + extra for d in ds]}
+
+    groups = {"w_S=0.0": group(0.0, [0.5, 0.52, 0.48, 0.51, 0.49]), "w_S=0.6": group(0.6, [0.6, 0.62, 0.58, 0.61, 0.59]),
+              "w_S=1.0": group(1.0, [0.3, 0.32, 0.28, 0.31, 0.29])}
+    on_line = claims.baseline_before_learning(_doc({**groups, "baseline": {**group(0.0, [0.4, 0.42, 0.38, 0.41, 0.39]),
+                                                                           "kind": "baseline"}}))
+    assert abs(on_line["matched"]["residual"][0]) < 0.01 and on_line["matched"]["slope_per_m"] == pytest.approx(-1.0, abs=0.02)
+    above = claims.baseline_before_learning(_doc({**groups, "baseline": {**group(0.0, [0.4, 0.42, 0.38, 0.41, 0.39], 60),
+                                                                         "kind": "baseline"}}))
+    assert above["matched"]["residual"][0] == pytest.approx(0.3, abs=0.01) and above["matched"]["p"] < 0.001
+    assert claims.baseline_before_learning(_doc(groups)) is None

@@ -9,6 +9,7 @@ import math
 
 import jax
 import jax.numpy as jnp
+import mujoco
 import numpy as np
 import pytest
 
@@ -102,7 +103,7 @@ def test_results_do_not_depend_on_threads_or_memory_chunks(world):
 def test_a_trial_that_does_not_fit_the_memory_budget_is_refused(world):
     _, model, _, spec, _ = world
     need = engine_mujoco.trial_bytes(model, spec)
-    assert need == 8 * (17 + 57) * spec.physics_steps  # controls and sensors, float64, every physics step
+    assert need == 8 * (17 + 58) * spec.physics_steps  # controls and sensors, float64, every physics step
     assert engine_mujoco.chunk_trials(model, spec, 10 * need) == 10
     with pytest.raises(ConfigError, match=r"engine_memory_gb: one trial of 2 s needs 0\.000 GB of trajectory "
                                           r"memory, more than the 0\.000 GB allowed"):
@@ -143,7 +144,7 @@ def test_a_diverged_frame_is_a_fall_observed_at_the_last_finite_frame():
     sites[10], sites[13] = [-0.02, 0, 0.16], [0.02, 0, 0.16]  # HIP_LEFT, HIP_RIGHT
     for k, v in ((11, [-0.02, 0, 0.08]), (14, [0.02, 0, 0.08]), (1, [0, 0, 0.2])):
         sites[k] = v
-    frame = np.concatenate([sites.ravel(), [0.0, 0, 0.16], [1.0, 0, 0], [0, 0, 1.0]])
+    frame = np.concatenate([sites.ravel(), [0.0, 0, 0.16], [1.0, 0, 0], [0, 0, 1.0], [0.0]])
     first[0] = frame
     step = np.zeros(engine_mujoco.NUM_SENSORS)
     step[48] = 0.01  # the torso moves 1 cm forward (+x) a control step
@@ -163,3 +164,32 @@ def test_auto_engine_follows_the_platform():
         config.load(QUICK, ["engine=physx"])
     with pytest.raises(ConfigError, match="engine_threads: must be 0"):
         config.load(QUICK, ["engine_threads=-1"])
+
+
+def test_a_diverging_simulation_is_a_fall():
+    """mujoco.rollout stops a trial at its first warning and repeats its last state: the clock
+    sensor shows it, and the engine counts a fall there, observed at the last good frame, as MJX
+    freezes a diverged state. (Explicit Euler with negative damping blows up at once.)"""
+    physics = robot.PhysicsConfig(timestep=0.02, gain_scale=1e6)
+    model = robot.load_model(physics)
+    model.opt.integrator = mujoco.mjtIntegrator.mjINT_EULER
+    model.dof_damping[:] = -50.0
+    spec = rollout.RolloutSpec.from_seconds(1.0, physics)
+    start, commands = rollout.mujoco_commands(playback.load_motion("walk", model), spec)
+    obs = engine_mujoco.play_commands(model, start, commands, spec)
+    k = int(np.argmax(obs.fell[0]))
+    assert obs.fell[0].any() and k < 10 and obs.fell[0, k:].all()
+    assert np.all(np.isfinite(obs.distance)) and np.all(np.isfinite(obs.link_postures))
+    np.testing.assert_array_equal(obs.distance[0, 10:], obs.distance[0, 9])  # frozen at the last good frame
+
+
+def test_a_stopped_clock_is_a_fall():
+    first = np.zeros((1, engine_mujoco.NUM_SENSORS))
+    first[0, 51], first[0, 56] = 1.0, 1.0  # torso x axis forward, z axis up
+    first[0, 2] = 0.16  # the hip centre at its standing height
+    frames = np.repeat(first[None], 4, axis=1)
+    frames[0, :, 48] = [0.01, 0.02, 0.03, 0.03]  # forward 1 cm a step, then frozen
+    frames[0, :, engine_mujoco._CLOCK] = [0.015, 0.035, 0.055, 0.055]  # the rollout stopped at step 3
+    obs = engine_mujoco.observe(frames, first, np.array([0.015, 0.035, 0.055, 0.075]), 0.005)
+    np.testing.assert_array_equal(obs.fell[0], [False, False, False, True])
+    np.testing.assert_allclose(obs.distance[0], [0.01, 0.02, 0.03, 0.03])

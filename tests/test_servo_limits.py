@@ -130,3 +130,21 @@ def test_every_set_learning_plays_or_steps_to_is_inside_the_limits():
     assert inside(new_theta[None]).all()
     assert int(metrics.moved_up) + int(metrics.moved_down) > 0  # it did step
     assert inside(jnp.asarray(layout.theta_of(walk), jnp.float32)[None]).all()  # learning starts inside
+
+
+def test_nearly_quadratic_segments_in_float32():
+    """The neighbours rule is exact for a parabola, so a curve sampled from one has segments whose
+    velocity is nearly linear (A ~ 1e-7 after float32 rounding): their turning point must still
+    be found (the stable root), or a range violation between via-points would pass."""
+    rng = np.random.default_rng(3)
+    worst = 0.0
+    for _ in range(50):
+        times = np.sort(rng.uniform(0, 1, 7)).astype(np.float32)
+        times[0] = 0.0
+        c = rng.uniform(0.1, 0.9)
+        angles = (-(times - c) ** 2 * rng.uniform(1, 5)).astype(np.float32)[:, None]
+        viaset = viapoints.ViaPointSet(times=jnp.asarray(times), angles=jnp.asarray(angles))
+        got = float(servo_limits.extremes(viaset).max_angle[0])
+        ref = _sampled(viapoints.ViaPointSet(times=times.astype(np.float64), angles=angles.astype(np.float64)))[2][0]
+        worst = max(worst, ref - got)
+    assert worst < 1e-5, worst

@@ -21,9 +21,9 @@ trial:
 learning:
   num_policies: 100
   num_updates: 100
-  # The stock walk falls in 7.8% of +-1.5 deg trials (400 trials, servo limits on; 2% at 1 deg, 27%
-  # at 2 deg): inside the 5-30% where falls carry information about stability (the launch prints
-  # the rate at update 0).
+  # The stock walk falls in 11.3% of its +-1.5 deg trials (4,500 at the full sweep's update 0;
+  # of 400 trials: 2% at 1 deg, 27% at 2 deg): inside the 5-30% where falls carry information
+  # about stability (the launch prints the rate at update 0).
   epsilon_deg: 1.5
   eta_deg: 3.0           # the whole step's length (kohl_stone): ~0.2 deg per parameter
   step_rule: kohl_stone
