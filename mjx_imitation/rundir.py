@@ -598,6 +598,8 @@ def build_metrics(setup: Setup, state: dict, demo_summary: dict, timing: dict,
             "device": f"{jax.devices()[0].platform}:{jax.devices()[0].device_kind}",
             "devices": timing.get("devices"),
             "engine_threads": timing.get("engine_threads"),
+            "wall_s": timing.get("wall_s"),
+            "resumed": timing.get("resumed", 0),
         },
     }
 

@@ -273,6 +273,8 @@ class _Loop:
         self.later_s: dict[str, list[float]] = {"fit": [], "learn": []}
         self._compiles: dict[str, int] = {}  # compilations of a phase's program before its first update
         self.robustness: dict | None = None  # metrics.json's robustness, once the final walks are replayed
+        # this launch's start; the timing of the launches before a resume (None: not a resume)
+        self.started, self.earlier = time.perf_counter(), None
 
     def _phase_of(self, step: int) -> str:
         return "fit" if step < self.setup.fit_updates else "learn"
@@ -385,6 +387,10 @@ class _Loop:
         tree["final_done"] = np.asarray(1, np.int32)
 
     def write_metrics(self, tree: dict) -> dict:
+        # wall time from launch to now, compile included, summed over the launches of the run
+        before = self.earlier or {}
+        self.timing["wall_s"] = float(before.get("wall_s") or 0.0) + time.perf_counter() - self.started
+        self.timing["resumed"] = 0 if self.earlier is None else int(before.get("resumed") or 0) + 1
         doc = rundir.build_metrics(self.setup, tree, self.demo.summary(), self.timing, self.robustness)
         self.run_dir.write_metrics(doc)
         return doc
@@ -445,6 +451,8 @@ def _run(setup: rundir.Setup, run_dir: rundir.RunDir, resuming: bool, placement,
          programs) -> dict:
     """The launch in its prepared, locked run directory (:func:`train`)."""
     cfg = setup.cfg
+    started = time.perf_counter()
+    earlier = _earlier_timing(run_dir) if resuming else None
     demo = prepare_demonstration(cfg, run_dir.path, setup.walk, log)
     target = demo_lib.target_sequence(demo.cycle, demo.robot_period_s, setup.spec.num_control_steps,
                                       setup.spec.control_dt)
@@ -453,6 +461,7 @@ def _run(setup: rundir.Setup, run_dir: rundir.RunDir, resuming: bool, placement,
     fit_update = programs.update(setup, target, cfg.sweep.baseline_fit_policies,
                                  eta_deg=cfg.sweep.baseline_fit_eta_deg or None, placement=placement)
     loop = _Loop(setup, run_dir, demo, update, fit_update, placement)
+    loop.started, loop.earlier = started, earlier
 
     F, U, total = setup.fit_updates, cfg.learning.num_updates, setup.total_updates
     state_tree = rundir.empty_state(setup)
@@ -538,6 +547,15 @@ def _stock_fall_line(loop: "_Loop", tree: dict) -> str | None:
     verdict = ("inside" if lo <= rate <= hi else "outside") + f" the {lo:.0%}-{hi:.0%} where falls carry information"
     return (f"stock walk under epsilon = {setup.cfg.learning.epsilon_deg:g} deg: {falls} of {n} perturbed trials "
             f"fell at update 0 ({rate:.1%}; {verdict})")
+
+
+def _earlier_timing(run_dir: rundir.RunDir) -> dict:
+    """metrics.json's timing of the launches before a resume ({} when there is none to read; a
+    run written before wall_s was recorded counts its wall time from this launch on)."""
+    try:
+        return dict(rundir.read_metrics(run_dir.path).get("timing") or {})
+    except rundir.RunDirError:
+        return {}
 
 
 def _apply_update(update_fn, tree: dict, prefix: str, u: int, params: sweep.RunParams, keys):

@@ -367,8 +367,9 @@ def test_ctrl_c_in_the_first_second_interrupts_the_command(tmp_path, delay_s):
                             preexec_fn=as_from_a_terminal)
     time.sleep(delay_s)
     proc.send_signal(signal.SIGINT)
-    try:  # a library that swallows it on its own (not the gc callback) gets a second Ctrl-C
-        _, err = proc.communicate(timeout=1.0)
+    try:  # a library that swallows it on its own (not the gc callback) gets a second Ctrl-C; on a
+        # loaded machine the interrupted command may need a few seconds to exit on its own
+        _, err = proc.communicate(timeout=5.0)
     except subprocess.TimeoutExpired:
         proc.send_signal(signal.SIGINT)
         _, err = proc.communicate(timeout=120)

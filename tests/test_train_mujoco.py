@@ -66,6 +66,8 @@ def test_kill_and_resume_end_as_the_uninterrupted_run(reference, tmp_path):
         train.train(QUICK, out, overrides=SMALL + ["engine=mjx"], resume=True, log=lambda m: None)
     resumed = train.train(QUICK, out, overrides=SMALL + ["engine_threads=1"], resume=True, log=lambda m: None)
     assert _compared(resumed) == _compared(doc)
+    assert resumed["timing"]["resumed"] == 1 and doc["timing"]["resumed"] == 0
+    assert resumed["timing"]["wall_s"] > 0 and doc["timing"]["wall_s"] > 0
     assert rundir.read_metrics(out)["completed_updates"] == 3
 
 
