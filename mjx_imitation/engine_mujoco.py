@@ -172,7 +172,7 @@ class MujocoEngine:
         self._pool = mj_rollout.Rollout(nthread=self.threads)
         self._datas = [mujoco.MjData(self.models[0]) for _ in range(self.threads)]
         self._scratch = mujoco.MjData(self.models[0])
-        self._statics = rollout.RobotStatics.of(self.models[0])
+        robot.check_actuator_order(self.models[0])  # ctrl and qpos[7:] in JOINT_NAMES order
 
     def __enter__(self):
         return self
@@ -210,8 +210,9 @@ class MujocoEngine:
         """Play N trials: starts [N, J] and commands [N, T, J] (rad, any float dtype), T =
         spec.num_control_steps. condition: [N] index into ``models`` (default all 0).
         initial_state: [N, nstate] to start from instead of :meth:`initial_states`.
-        states: also return the full physics state after each control step. on_chunk(done, N) is
-        called after each chunk. Returns an :class:`Observation`."""
+        states: also return the full physics state each control step was observed at
+        (Observation.state). on_chunk(done, N) is called after each chunk. Returns an
+        :class:`Observation`."""
         if self._pool is None:
             raise RuntimeError("MujocoEngine: closed")
         starts = np.asarray(starts, np.float64)
