@@ -325,7 +325,7 @@ def validate(cfg: TrainConfig) -> TrainConfig:
 
 
 def _validate_evaluation(cfg: TrainConfig) -> None:
-    """The S_m choices and the sweep's additions (issue 10)."""
+    """The S_m choices and the sweep's additions."""
     from mjx_imitation import evaluation
 
     E, S = cfg.evaluation, cfg.sweep

@@ -7,7 +7,7 @@ Design (docs/perf.md, "Multi-device"):
   Every run's M + 1 trials stay on one device, so nothing is reduced across devices: the per-run
   means over the M trials, the fall counts and the policy-gradient averages are all computed within
   one device, with no collective in the update.
-- The same answer on any number of devices, bit for bit (issue 13): the runs are processed in
+- The same answer on any number of devices, bit for bit: the runs are processed in
   chunks of a fixed size C = :func:`chunk_size` (R) = ceil(R / CHUNKS), a function of R alone,
   never of the device count, and every chunk goes through ONE jitted program (a vmap over C runs,
   :class:`ChunkProgram`), compiled for each device it runs on as a one-device program: the same
@@ -187,7 +187,7 @@ class ChunkProgram:
     """``fn(*arrays) -> pytree``, every input and output batched over a leading run axis and each run
     independent of the others (a vmap over runs), run chunk by chunk: C = chunk_size(R, chunks) runs
     per call (chunks: default CHUNKS, read at each call; 1 = the whole run axis in one call, as
-    before issue 13).
+    the widest batch).
 
     ``program(placement, *args)`` takes host or device arrays with R runs (any R >= 1; PRNG keys as
     raw uint32 arrays) and returns numpy arrays with R runs (gathered to every process). R is padded

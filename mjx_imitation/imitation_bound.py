@@ -1,4 +1,4 @@
-"""The highest S_m the robot's body can reach against a demonstration (issue 10 item 5).
+"""The highest S_m the robot's body can reach against a demonstration.
 
 How much of the demonstration can learning recover at all? The robot has 17 hinges and the
 proportions of a 0.34 m toy: some human link postures it cannot take. This module finds, for each

@@ -1,4 +1,4 @@
-"""XLA:CPU: keep jaxlib's batched LAPACK kernels from deadlocking the intra-op pool (issue 13).
+"""XLA:CPU: keep jaxlib's batched LAPACK kernels from deadlocking the intra-op pool.
 
 The cause (``docs/cpu_deadlock.md``): jaxlib 0.10's LAPACK FFI kernels (``potrf`` Cholesky,
 ``trsm`` triangular solve, ``getrf`` LU, ...) split a batch of matrices into chunks once
@@ -152,11 +152,11 @@ def lapack_deadlock_avoided() -> bool:
 # 9,100-9,400 physics steps/s with single-threaded Eigen against 6,500-7,400 with XLA's default,
 # bitwise the same results. MJX's matrix products are small; threading them only adds contention.
 _EIGEN_FLAG = "--xla_cpu_multi_thread_eigen=false"
-# Issue 13: on the GPU, XLA's scatter-adds and some reductions use atomics, so identical trials gave
+# On the GPU, XLA's scatter-adds and some reductions use atomics, so identical trials gave
 # distances 0.15858-0.15924 m in one paper run and a resumed run could not end as an uninterrupted
 # one. With this flag XLA:GPU picks deterministic kernels; XLA:CPU knows the flag and ignores it.
 # What it costs per update on one H100 is not measured yet (scripts/gpu_probe.py measures it; the
-# session's GPU time ran out); a user turns it off with XLA_FLAGS=--xla_gpu_deterministic_ops=false.
+# measurement had to wait); a user turns it off with XLA_FLAGS=--xla_gpu_deterministic_ops=false.
 _DETERMINISTIC_GPU_FLAG = "--xla_gpu_deterministic_ops=true"
 
 

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Multi-GPU trainer benchmark (docs/perf.md, "Multi-device"), on a lent machine with several GPUs:
+# Multi-GPU trainer benchmark (docs/perf.md, "Multi-device"), on a machine with several GPUs:
 #   bash scripts/gpu_multi_bench.sh OUTDIR [bench_multigpu args]
 # e.g. the paper sweep on 1, 2 and 4 GPUs, one count per call (each call has 10 minutes):
 #   bash scripts/gpu_multi_bench.sh $OUT --counts 1 --sweep

@@ -1,9 +1,9 @@
 """One device: seconds per learning update for several chunk counts, and whether the results are
-deterministic (issue 13).
+deterministic.
 
     python scripts/gpu_probe.py CONFIG CHUNKS[,CHUNKS...] [--updates N] [--out FILE] [--set k=v ...]
 
-For each chunk count (the config's ``chunks``; 1 = all R runs in one call, the program before issue 13)
+For each chunk count (the config's ``chunks``; 1 = all R runs in one call, one batch)
 it compiles the update, runs N updates from the stock via-points and prints one JSON line:
 compile-and-first-update seconds, the later updates' seconds, physics steps per second, and two
 determinism checks:

@@ -1,4 +1,4 @@
-"""The slow reliability cases of issue 13, run against the command line in subprocesses.
+"""The slow reliability cases, run against the command line in subprocesses.
 
     .venv/bin/python scripts/reliability.py [--work DIR] [--quick]
 

@@ -1,5 +1,5 @@
-"""Issue 13: any batch on CPU. A batch of 128 MJX rollouts runs to the end, and every LAPACK call in
-its program is small enough that jaxlib runs it inline (docs/cpu_deadlock.md). Issue 11: the fix is
+"""Any batch on CPU. A batch of 128 MJX rollouts runs to the end, and every LAPACK call in
+its program is small enough that jaxlib runs it inline (docs/cpu_deadlock.md). The fix is
 applied by entry points; importing the package changes nothing in the process environment.
 
 The rollouts run in a subprocess: avoid_lapack_deadlock changes the process's CPU lowerings, and a

@@ -1,4 +1,4 @@
-"""Issue 13's list, each case mended and kept: run directories that are not runs, corrupt
+"""Each case of the reliability list, kept: run directories that are not runs, corrupt
 checkpoints, resource bounds, values accepted silently, one-line errors for bad output paths, a
 failed launch that leaves nothing behind, the lock and SIGTERM.
 

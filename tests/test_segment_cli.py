@@ -1,4 +1,4 @@
-"""``mjx-imitation segment`` on a batch: a refused file costs only itself (issue 13 item 4)."""
+"""``mjx-imitation segment`` on a batch: a refused file costs only itself."""
 
 from __future__ import annotations
 

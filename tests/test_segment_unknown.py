@@ -259,7 +259,7 @@ def test_real_short_msr_clip_is_labelled(rep):
     assert np.all(sg.segment_recording(rec, rep).label == sg.UNKNOWN)
 
 
-# ------------------------------------------------------------------ a walk travels (issue 12)
+# ------------------------------------------------------------------ a walk travels
 
 
 def test_pelvis_travel_speed_is_straight_line_travel():

@@ -3,7 +3,7 @@
 The runs go in chunks of a fixed size C (devices.chunk_size, a function of the run count only)
 through one jitted vmap-of-C program compiled per device as a one-device program, one chunk after
 another on one device, n side by side on n devices; so every run meets the same kernels whatever
-the device count, and metrics.json must be the same bit for bit (issue 13: with shard_map over
+the device count, and metrics.json must be the same bit for bit (with shard_map over
 R / n runs per device, 4 devices against 1 differed on the quick config in 1,970 of 7,934 values
 of metrics.json beyond 1e-3, the runs having diverged on last-bit differences).
 
