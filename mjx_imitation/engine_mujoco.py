@@ -38,9 +38,8 @@ on the thread count or the chunking, bit for bit.
 from __future__ import annotations
 
 import dataclasses
-import math
 import os
-from typing import Callable, Iterator, NamedTuple, Sequence
+from typing import Callable, Iterator, NamedTuple
 
 import mujoco
 import numpy as np
@@ -381,20 +380,3 @@ def play_mujoco(model: mujoco.MjModel, viaset, spec: rollout.RolloutSpec,
         for frame in mujoco_frames(model, start, commands, spec):
             on_frame(frame)
     return play_commands(model, start, commands, spec).trajectory(0)
-
-
-def play_many(models: Sequence[mujoco.MjModel] | mujoco.MjModel, viaset, spec: rollout.RolloutSpec,
-              condition=None, threads: int = 0) -> Observation:
-    """One via-point set played under several models at once (a robustness set): trial i uses
-    ``models[condition[i]]`` (default: one trial per model)."""
-    models = [models] if isinstance(models, mujoco.MjModel) else list(models)
-    cond = np.arange(len(models)) if condition is None else np.asarray(condition, int)
-    start, commands = rollout.mujoco_commands(viaset, spec)
-    n = len(cond)
-    with MujocoEngine(models, spec, threads=threads) as engine:
-        return engine.play(np.repeat(np.asarray(start)[None], n, 0),
-                           np.repeat(np.asarray(commands)[None], n, 0), cond)
-
-
-def physics_steps_per_second(steps: int, seconds: float) -> float:
-    return steps / seconds if seconds > 0 else math.inf
