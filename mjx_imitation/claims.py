@@ -339,6 +339,44 @@ def robustness_claims(doc: dict) -> list[Claim]:
     return verdicts(claims)
 
 
+RANDOMIZED_DISTANCE_MARGIN = 0.9  # "at equal distance": randomised walks keep >= 90% of the plain D
+
+
+def randomization_claims(plain: dict, randomized: dict) -> list[Claim]:
+    """Domain randomisation while learning against plain learning: two metrics.json documents of
+    the same launch but ``randomize.enabled``, each with its robustness replay stored by training.
+
+    Declared: w_S = DECLARED_WEIGHT in both; each run's final walk replayed over the robustness
+    set; R1 holds when the randomised runs' fall fraction over the set is below the plain runs'
+    (Welch, one-sided; at least MIN_FALLS falls pooled) and their mean distance over the set is
+    above RANDOMIZED_DISTANCE_MARGIN x the plain runs' (non-inferiority, Welch one-sided): fewer
+    falls at no real cost in distance. Its own family of one."""
+    docs = {"plain": plain, "randomised": randomized}
+    rows, figures = {}, {}
+    for name, doc in docs.items():
+        r = runs_of(doc)
+        rows[name] = r.weight(DECLARED_WEIGHT)
+        rob = (doc.get("robustness") or {}).get("per_run")
+        figures[name] = None if rob is None else (np.asarray(rob["fall_fraction"], float),
+                                                  np.asarray(rob["distance_mean_m"], float),
+                                                  int(doc["robustness"]["conditions"]))
+    statement = ("Learning under domain randomisation gives final walks that fall less often over the "
+                 "robustness set, at no more than 10% less distance over it.")
+    declared = (f"w_S = {DECLARED_WEIGHT}, final walks over the robustness set: fall fraction randomised < plain "
+                f"(Welch, one-sided; at least {MIN_FALLS} falls pooled) and distance randomised > "
+                f"{RANDOMIZED_DISTANCE_MARGIN} x plain (Welch, one-sided)")
+    missing = [f"no robustness replay in the {n} runs" for n, f in figures.items() if f is None]
+    missing += [f"no w_S = {DECLARED_WEIGHT} group in the {n} runs" for n, i in rows.items() if len(i) == 0]
+    if missing:
+        return verdicts([_claim("R1", statement, declared, missing="; ".join(missing))])
+    (fp, dp, n_p), (fr, dr, n_r) = figures["plain"], figures["randomised"]
+    ip, ir = rows["plain"], rows["randomised"]
+    pooled = float(np.sum(fp[ip]) * n_p + np.sum(fr[ir]) * n_r)
+    tests = [falls_gate(greater(fp[ip], fr[ir], "falls(plain) > falls(randomised)"), pooled),
+             greater(dr[ir], RANDOMIZED_DISTANCE_MARGIN * dp[ip], f"D(randomised) > {RANDOMIZED_DISTANCE_MARGIN} D(plain)")]
+    return verdicts([_claim("R1", statement, declared, tests)])
+
+
 def control_differences(doc: dict) -> list[dict]:
     """w_S against its fall-penalty control: the difference of end-of-learning falls per trial
     (the perturbed trials of the last updates), D and S_m, each with a 95% Welch interval, and

@@ -145,6 +145,25 @@ class RobustnessConfig:
 
 
 @dataclasses.dataclass(frozen=True)
+class RandomizeConfig:
+    """Domain randomisation while learning (mjx_imitation.randomize), off unless ``enabled``: each
+    perturbed trial of an update plays under its own condition drawn from the run's key.
+
+    friction, gain, mass: [low, high] of the uniform scales of the sliding friction, the servo
+      gains and every body's mass and inertia. delay_ticks: [low, high] of the uniform integer
+      control delay (servo updates). initial_noise_deg: standard deviation of the start's
+      joint-angle noise (degrees).
+    """
+
+    enabled: bool = False
+    friction: tuple = (0.8, 1.2)
+    gain: tuple = (0.8, 1.2)
+    mass: tuple = (0.9, 1.1)
+    delay_ticks: tuple = (0, 1)
+    initial_noise_deg: float = 0.5
+
+
+@dataclasses.dataclass(frozen=True)
 class DemoConfig:
     """The human demonstration whose walk biases learning.
 
@@ -194,6 +213,7 @@ class TrainConfig:
     sweep: SweepConfig = dataclasses.field(default_factory=SweepConfig)
     demo: DemoConfig = dataclasses.field(default_factory=DemoConfig)
     robustness: RobustnessConfig = dataclasses.field(default_factory=RobustnessConfig)
+    randomize: RandomizeConfig = dataclasses.field(default_factory=RandomizeConfig)
 
     def to_dict(self) -> dict:
         return _to_plain(self)
@@ -304,6 +324,7 @@ def validate(cfg: TrainConfig) -> TrainConfig:
             raise ConfigError(message)
     _validate_evaluation(cfg)
     _validate_robustness(cfg.robustness)
+    _validate_randomize(cfg.randomize)
     for i, w in enumerate(S.w_s):
         if isinstance(w, bool) or not isinstance(w, (int, float)) or not 0.0 <= w <= 1.0:
             raise ConfigError(f"sweep.w_s[{i}]: w_S must be a number in [0, 1], got {w!r}")
@@ -367,6 +388,23 @@ def _validate_robustness(r: RobustnessConfig) -> None:
     count = len(r.friction) * len(r.gain) * len(r.mass) * len(r.delay_ticks)
     if count > 4096:
         raise ConfigError(f"robustness: {count} conditions, more than the 4096 a replay may have")
+
+
+def _validate_randomize(r: RandomizeConfig) -> None:
+    for name, bounds, lo, hi, kind in (("friction", r.friction, 0.05, 20.0, "scale"),
+                                       ("gain", r.gain, 0.05, 20.0, "scale"),
+                                       ("mass", r.mass, 0.05, 20.0, "scale"),
+                                       ("delay_ticks", r.delay_ticks, 0, 50, "delay")):
+        integer = kind == "delay"
+        ok = len(bounds) == 2 and all(
+            not isinstance(v, bool) and isinstance(v, int if integer else (int, float)) and lo <= v <= hi
+            for v in bounds)
+        if not ok or bounds[0] > bounds[1]:
+            what = "integers" if integer else "numbers"
+            raise ConfigError(f"randomize.{name}: expected [low, high], {what} with {lo} <= low <= high <= {hi}, "
+                              f"got {list(bounds)!r}")
+    if not 0 <= r.initial_noise_deg <= 10:
+        raise ConfigError(f"randomize.initial_noise_deg: must be in [0, 10] degrees, got {r.initial_noise_deg}")
 
 
 def parse_override(text: str) -> tuple[list[str], Any]:

@@ -37,6 +37,7 @@ on the thread count or the chunking, bit for bit.
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import os
 from typing import Callable, Iterator, NamedTuple
@@ -130,17 +131,19 @@ class Observation(NamedTuple):
         return {f: getattr(self, f)[i] for f in rollout.Trajectory._fields}
 
 
-def trial_bytes(model: mujoco.MjModel, spec: rollout.RolloutSpec, states: bool = False) -> int:
+def trial_bytes(model: mujoco.MjModel, spec: rollout.RolloutSpec, states: bool = False,
+                own_model: bool = False) -> int:
     """Bytes one trial holds while it plays: its controls and sensor data at every physics step
-    (float64), plus its states when recorded."""
+    (float64), plus its states when recorded, plus its own model when it plays one (scales)."""
     per_step = model.nu + NUM_SENSORS + (mujoco.mj_stateSize(model, _FULL) if states else 0)
-    return 8 * per_step * spec.physics_steps
+    return 8 * per_step * spec.physics_steps + (model.nbuffer if own_model else 0)
 
 
-def chunk_trials(model, spec: rollout.RolloutSpec, memory_bytes: int, states: bool = False) -> int:
+def chunk_trials(model, spec: rollout.RolloutSpec, memory_bytes: int, states: bool = False,
+                 own_model: bool = False) -> int:
     """How many trials go through mujoco.rollout at once within ``memory_bytes``; ConfigError when
     not even one fits."""
-    one = trial_bytes(model, spec, states)
+    one = trial_bytes(model, spec, states, own_model)
     if one > memory_bytes:
         raise ConfigError(f"engine_memory_gb: one trial of {spec.seconds:g} s needs "
                           f"{one / 1024**3:.3f} GB of trajectory memory, more than the "
@@ -188,13 +191,16 @@ class MujocoEngine:
         """([N, nstate] full physics states, [N, 58] their sensors): the robot set down at each
         start pose [N, J] (rad) on the floor (robot.standing_qpos), at rest; the sensors are the
         reference of distance and heading."""
+        cond = np.zeros(len(starts), int) if condition is None else np.asarray(condition)
+        return self._initial(starts, [self.models[c] for c in cond])
+
+    def _initial(self, starts, models) -> tuple[np.ndarray, np.ndarray]:
         n = len(starts)
-        cond = np.zeros(n, int) if condition is None else np.asarray(condition)
         out = np.empty((n, mujoco.mj_stateSize(self.models[0], _FULL)))
         first = np.empty((n, self.models[0].nsensordata))
         data, scratch = self._datas[0], self._scratch
         for i in range(n):
-            model = self.models[cond[i]]
+            model = models[i]
             mujoco.mj_resetData(model, data)
             data.qpos[:] = robot.standing_qpos(model, np.asarray(starts[i], np.float64), scratch)
             mujoco.mj_getState(model, data, out[i], _FULL)
@@ -203,11 +209,14 @@ class MujocoEngine:
             first[i] = data.sensordata
         return out, first
 
-    def play(self, starts, commands, condition=None, *, states: bool = False,
+    def play(self, starts, commands, condition=None, *, scales=None, states: bool = False,
              initial_state: np.ndarray | None = None,
              on_chunk: Callable[[int, int], None] | None = None) -> Observation:
         """Play N trials: starts [N, J] and commands [N, T, J] (rad, any float dtype), T =
         spec.num_control_steps. condition: [N] index into ``models`` (default all 0).
+        scales: (friction [N], gain [N], mass [N]): every trial plays its own copy of the first
+        model with these scales (:func:`scaled_copy`, as rollout.scaled_model scales an MJX
+        model), made chunk by chunk; ``condition`` is then ignored.
         initial_state: [N, nstate] to start from instead of :meth:`initial_states`.
         states: also return the full physics state each control step was observed at
         (Observation.state). on_chunk(done, N) is called after each chunk. Returns an
@@ -220,16 +229,21 @@ class MujocoEngine:
         if T != self.spec.num_control_steps:
             raise ValueError(f"commands: {T} control steps, the engine's spec has {self.spec.num_control_steps}")
         cond = np.zeros(n, int) if condition is None else np.asarray(condition, int)
-        if initial_state is None:
-            init, first = self.initial_states(starts, cond)
-        else:
-            init = np.asarray(initial_state)
-            first = np.stack([self._first_observation(init[i], cond[i]) for i in range(n)])
-        chunk = chunk_trials(self.models[0], self.spec, self.memory_bytes, states) if states else self.chunk
+        chunk = (chunk_trials(self.models[0], self.spec, self.memory_bytes, states, own_model=scales is not None)
+                 if states or scales is not None else self.chunk)
         parts = []
         for lo in range(0, n, chunk):
             hi = min(n, lo + chunk)
-            parts.append(self._play_chunk(init[lo:hi], first[lo:hi], commands[lo:hi], cond[lo:hi], states))
+            if scales is None:
+                models = [self.models[c] for c in cond[lo:hi]]
+            else:
+                models = [scaled_copy(self.models[0], *(float(s[i]) for s in scales)) for i in range(lo, hi)]
+            if initial_state is None:
+                init, first = self._initial(starts[lo:hi], models)
+            else:
+                init = np.asarray(initial_state[lo:hi])
+                first = np.stack([self._first_observation(init[i], models[i]) for i in range(hi - lo)])
+            parts.append(self._play_chunk(init, first, commands[lo:hi], models, states))
             if on_chunk is not None:
                 on_chunk(hi, n)
         if not parts:
@@ -237,14 +251,14 @@ class MujocoEngine:
         return Observation(*[None if parts[0][k] is None else np.concatenate([p[k] for p in parts])
                              for k in range(len(Observation._fields))])
 
-    def _play_chunk(self, init, first, commands, cond, states: bool) -> Observation:
+    def _play_chunk(self, init, first, commands, models, states: bool) -> Observation:
         n, T, _ = commands.shape
         S = self.spec.physics_steps_per_control
         nstep = T * S
         ctrl = np.repeat(commands, S, axis=1)  # each command held for S physics steps
         sensors = np.empty((n, nstep, self.models[0].nsensordata))
         state_out = np.empty((n, nstep, init.shape[1])) if states else None
-        self._pool.rollout([self.models[c] for c in cond], self._datas, init, ctrl,
+        self._pool.rollout(models, self._datas, init, ctrl,
                            skip_checks=True, nstep=nstep, initial_warmstart=np.zeros((n, self.models[0].nv)),
                            state=state_out, sensordata=sensors, chunk_size=None)
         del ctrl
@@ -263,13 +277,25 @@ class MujocoEngine:
             state = state_out[:, S - 2::S][:, :T].copy()
         return obs._replace(state=state)
 
-    def _first_observation(self, state, condition) -> np.ndarray:
+    def _first_observation(self, state, model) -> np.ndarray:
         """The sensors at a given initial state (the reference of distance and heading): [58]."""
-        model, data = self.models[condition], self._datas[0]
+        data = self._datas[0]
         mujoco.mj_setState(model, data, state, _FULL)
         mujoco.mj_kinematics(model, data)
         mujoco.mj_sensorPos(model, data)
         return data.sensordata.copy()
+
+
+def scaled_copy(model: mujoco.MjModel, friction: float, gain: float, mass: float) -> mujoco.MjModel:
+    """A copy of ``model`` with sliding friction, servo gains (kp and kv) and every body's mass and
+    inertia scaled: the fields rollout.scaled_model scales in an MJX model, scaled alike."""
+    out = copy.copy(model)
+    out.geom_friction[:, 0] *= friction
+    out.actuator_gainprm[:, 0] *= gain
+    out.actuator_biasprm[:, 1:3] *= gain
+    out.body_mass[:] *= mass
+    out.body_inertia[:] *= mass
+    return out
 
 
 def _empty_observation(T: int, states: bool, nstate: int) -> Observation:

@@ -43,7 +43,7 @@ def declared_lines() -> list[str]:
     return L
 
 
-def _family_lines(title: str, cs: list) -> list[str]:
+def family_lines(title: str, cs: list) -> list[str]:
     L = [title, "", "| # | claim | declared test | comparisons | p (Holm) | refuting p (Holm) | verdict |",
          "|---|---|---|---|---|---|---|"]
     for c in cs:
@@ -57,8 +57,8 @@ def _family_lines(title: str, cs: list) -> list[str]:
 
 def verdict_lines(doc: dict) -> list[str]:
     """The verdicts of both families, the controls against their w_S and the gates."""
-    L = _family_lines("## Verdicts of the declared tests", claims.paper_claims(doc))
-    L += _family_lines("## Beyond the paper (same rule, its own Holm family)", claims.robustness_claims(doc))
+    L = family_lines("## Verdicts of the declared tests", claims.paper_claims(doc))
+    L += family_lines("## Beyond the paper (same rule, its own Holm family)", claims.robustness_claims(doc))
     ctrl = claims.control_differences(doc)
     if ctrl:
         L += ["## w_S against its fall-penalty control", "",

@@ -25,7 +25,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from mjx_imitation import devices, evaluation, policy_gradient, robot, rollout, servo_limits, viapoints
+from mjx_imitation import (devices, evaluation, policy_gradient, randomize, robot, rollout, servo_limits,
+                           viapoints)
 from mjx_imitation.config import TrainConfig
 from mjx_imitation.errors import ConfigError
 
@@ -291,6 +292,10 @@ class Learner(NamedTuple):
       -> (theta [P], cumulative_falls, UpdateMetrics): E_L (Eq. 11) or a control's, E_M (Eq. 12),
       the step (Eq. 10 or the configured rule) and the update's metrics.
 
+    conditions(key) -> randomize.TrialConditions of [M + 1], the robot each trial plays under
+      (``randomize.enabled``: the perturbed ones drawn, the current one nominal), or None: every
+      trial plays the nominal robot.
+
     What plays ``thetas`` and returns their :class:`~mjx_imitation.evaluation.TrialResult` is the
     engine's concern: MJX inside the same program (:func:`make_update`), or MuJoCo C between a
     jitted ask and a jitted tell (:class:`mjx_imitation.sweep_mujoco.MujocoUpdate`).
@@ -299,6 +304,7 @@ class Learner(NamedTuple):
     ask: object
     tell: object
     num_policies: int
+    conditions: object
 
 
 def make_learner(layout: ParameterLayout, cfg: TrainConfig, num_policies: int | None = None, *,
@@ -379,7 +385,12 @@ def make_learner(layout: ParameterLayout, cfg: TrainConfig, num_policies: int | 
         )
         return new_theta, cumulative_falls + falls, metrics
 
-    return Learner(ask, tell, M)
+    def conditions(key):
+        if not cfg.randomize.enabled:
+            return None
+        return randomize.draw(key, cfg.randomize, M + 1, robot.NUM_ACTUATED)
+
+    return Learner(ask, tell, M, conditions)
 
 
 def make_update(mx, statics, layout: ParameterLayout, spec: rollout.RolloutSpec, target_phi,
@@ -408,14 +419,20 @@ def make_update(mx, statics, layout: ParameterLayout, spec: rollout.RolloutSpec,
     target = jnp.asarray(target_phi, jnp.float32)
     kind, frames = cfg.evaluation.similarity, cfg.evaluation.similarity_frames
 
-    def trial(theta):
-        return evaluation.trial(mx, statics, layout.viaset(theta), spec, target, kind, frames)
+    def trial(theta, condition):
+        if condition is None:
+            return evaluation.trial(mx, statics, layout.viaset(theta), spec, target, kind, frames)
+        start, commands = rollout.commands_for(layout.viaset(theta), spec)
+        model = rollout.scaled_model(mx, condition.friction, condition.gain, condition.mass)
+        traj = rollout.play_commands(model, statics, start + condition.noise,
+                                     randomize.delayed(start, commands, condition.delay_ticks), spec)
+        return evaluation.summarize_trial(traj, target, spec.control_dt, kind, frames)
 
-    trials = jax.vmap(trial)  # over the M + 1 parameter vectors of one run
+    trials = jax.vmap(trial)  # over the M + 1 parameter vectors (and conditions) of one run
 
     def run_update(theta, cumulative_falls, params: RunParams, key):
         thetas, signs = learner.ask(theta, key)
-        return learner.tell(theta, cumulative_falls, params, signs, trials(thetas))
+        return learner.tell(theta, cumulative_falls, params, signs, trials(thetas, learner.conditions(key)))
 
     # Over the C runs of one chunk: one jitted program, compiled per device, through which every run
     # goes on one device or many, so its arithmetic does not depend on the device count.

@@ -23,7 +23,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from mjx_imitation import engine_mujoco, evaluation, rollout, servo_limits, sweep
+from mjx_imitation import engine_mujoco, evaluation, randomize, rollout, servo_limits, sweep
 from mjx_imitation.config import TrainConfig
 
 
@@ -42,6 +42,8 @@ class MujocoUpdate:
         target = jnp.asarray(target_phi, jnp.float32)
         kind, frames, dt = cfg.evaluation.similarity, cfg.evaluation.similarity_frames, spec.control_dt
         self._ask = jax.jit(jax.vmap(self.learner.ask))
+        self._conditions = (jax.jit(jax.vmap(self.learner.conditions)) if cfg.randomize.enabled
+                            else lambda keys: None)
         self._tell = jax.jit(jax.vmap(self.learner.tell))
         self._commands = jax.jit(jax.vmap(lambda th: rollout.commands_for(layout.viaset(th), spec)))
         self._summarize = jax.jit(jax.vmap(
@@ -65,9 +67,12 @@ class MujocoUpdate:
     def __exit__(self, *exc):
         self.close()
 
-    def evaluate(self, thetas) -> evaluation.TrialResult:
-        """Play parameter vectors thetas [N, P] (rad) and evaluate them: TrialResult of [N]."""
+    def evaluate(self, thetas, conditions: randomize.TrialConditions | None = None) -> evaluation.TrialResult:
+        """Play parameter vectors thetas [N, P] (rad) and evaluate them: TrialResult of [N].
+        conditions: [N] the robot each plays under (randomize.draw), or None: the nominal one."""
         thetas = np.asarray(thetas, np.float32)
+        if conditions is not None:
+            conditions = randomize.TrialConditions(*(np.asarray(a) for a in conditions))
         n = len(thetas)
         count = max(1, math.ceil(n / self.engine.chunk))
         size = math.ceil(n / count)  # balanced chunks: at most count - 1 padded rows in all
@@ -76,7 +81,13 @@ class MujocoUpdate:
             real = min(size, n - lo)
             chunk = _pad(thetas[lo:lo + real], size)
             start, commands = jax.device_get(self._commands(chunk))
-            obs = self.engine.play(start[:real], commands[:real])
+            start, commands = start[:real], commands[:real]
+            if conditions is None:
+                obs = self.engine.play(start, commands)
+            else:
+                c = randomize.TrialConditions(*(a[lo:lo + real] for a in conditions))
+                obs = self.engine.play(start + c.noise, randomize.delayed_np(start, commands, c.delay_ticks),
+                                       scales=(c.friction, c.gain, c.mass))
             traj = rollout.Trajectory(*(_pad(np.asarray(getattr(obs, f)), size)
                                         for f in rollout.Trajectory._fields))
             parts.append(jax.tree_util.tree_map(lambda a: np.asarray(a)[:real], self._summarize(traj)))
@@ -85,7 +96,10 @@ class MujocoUpdate:
     def __call__(self, state: sweep.RunState, params: sweep.RunParams, keys):
         thetas, signs = self._ask(jnp.asarray(state.theta), jnp.asarray(keys))
         R, K, P = thetas.shape
-        results = self.evaluate(np.asarray(thetas).reshape(R * K, P))
+        conditions = self._conditions(jnp.asarray(keys))
+        if conditions is not None:
+            conditions = jax.tree_util.tree_map(lambda a: np.asarray(a).reshape(R * K, *a.shape[2:]), conditions)
+        results = self.evaluate(np.asarray(thetas).reshape(R * K, P), conditions)
         results = jax.tree_util.tree_map(lambda a: a.reshape(R, K), results)
         theta, cumulative, metrics = self._tell(jnp.asarray(state.theta), jnp.asarray(state.cumulative_falls),
                                                 params, signs, results)

@@ -16,6 +16,9 @@
 #   improved_c configs/improved.yaml on the MuJoCo C engine (engine: mujoco, JAX on the CPU), on the
 #              machine's CPU cores, in the background beside the stages after it (the GPU ones):
 #              its results are bitwise those of any thread count, a 2-core machine's included
+#   randomize_c scripts/compare_randomize.py (configs/improved.yaml at w_S = 0.6, with and without
+#              domain randomisation) on the MuJoCo C engine, on the CPU cores, in the background
+#              like improved_c; resumed from runs/gpu/randomize
 # Each sweep runs until it is done or the call's BUDGET_S (seconds since the script started) is
 # spent; then it gets SIGINT, which checkpoints it, and the next call resumes it (carry runs/gpu).
 # Every run directory comes back as OUT/<name>.tgz (checkpoints and its log <name>.log included).
@@ -82,6 +85,11 @@ PY
     improved) launch improved $(( $(left) - 30 )) configs/improved.yaml ;;
     improved_c) JAX_PLATFORMS=cpu launch improved_c $(( $(left) - 30 )) configs/improved.yaml \
                   --set engine=mujoco & ;;
+    randomize_c)
+      ( JAX_PLATFORMS=cpu timeout -s INT -k 60 "$(( $(left) - 30 ))" python3 scripts/compare_randomize.py \
+          runs/gpu/randomize --set engine=mujoco >> runs/gpu/randomize.log 2>&1
+        echo "randomize: rc $? ; $(tail -1 runs/gpu/randomize.log | cut -c1-300)"
+        tar czf "$out/randomize.tgz" -C runs/gpu randomize randomize.log ) & ;;
   esac
 done
 wait
