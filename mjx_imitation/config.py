@@ -5,7 +5,17 @@ hyperparameters (w_S, epsilon, eta) live side by side here, but the trainer keep
 shapes are compile-time constants, the hyperparameters are arrays, so a w_S sweep is a vmap.
 
 Every error is a :class:`~mjx_imitation.errors.ConfigError` naming the key, raised before any
-compilation starts.
+compilation starts. Sizes that a launch allocates for before its first update (updates, policies,
+runs, walking steps) are bounded by the ``MAX_*`` constants below.
+
+A config file may share settings between sections with YAML anchors and merge keys: a top-level
+key starting with ``x-`` holds the anchored mapping (such keys are not settings and are dropped),
+and ``<<: *name`` merges it into a section, whose own keys win::
+
+    x-small: &small {num_policies: 4, num_updates: 2}
+    learning:
+      <<: *small
+      num_updates: 3
 """
 
 from __future__ import annotations
@@ -231,6 +241,21 @@ ENGINES = ("auto", "mjx", "mujoco")
 INT_MIN, INT_MAX = -(2**31), 2**31 - 1
 MAX_CONFIG_FILE_BYTES = 1 << 20  # a config is a few hundred bytes; this bounds what is read
 
+# Upper bounds of the sizes a launch allocates for before its first update (the learning state,
+# metrics.json and the batch of trials grow with them); each is 100x or more the paper's value.
+MAX_NUM_UPDATES = 10_000  # learning.num_updates, sweep.baseline_fit_updates (paper: 100, 10)
+# learning.num_policies, sweep.baseline_fit_policies (paper: 100, 1000); below this bound, the
+# memory estimate of the batch (resources.check_launch) decides what fits the device
+MAX_NUM_POLICIES = 10_000_000
+MAX_RUNS_PER_WEIGHT = 1_000  # sweep.runs_per_weight (paper: 5)
+MAX_RUNS = 10_000  # the runs of a launch: (weights + controls + baseline) x runs_per_weight (paper: 60)
+MAX_RUN_UPDATES = 10_000_000  # runs x (fit + learning updates): the rows of the learning state
+MAX_WALKING_STEPS = 1_000  # trial.walking_steps (paper: 10)
+MAX_DEVICES = 4096  # devices, chunks
+# Top-level keys of a config file with this prefix are not settings: they hold YAML anchors that
+# sections merge in with merge keys (``<<: *name``), and are dropped when the file is read.
+EXTENSION_PREFIX = "x-"
+
 
 def _coerce(value, hint, key: str):
     """Check ``value`` against a field's type hint; returns the value in the field's type."""
@@ -278,7 +303,11 @@ def _from_mapping(cls, values: dict, prefix: str):
     for key, value in values.items():
         full = f"{prefix}.{key}" if prefix else str(key)
         if key not in names:
-            raise ConfigError(f"{full}: unknown key (known: {', '.join(names)})")
+            hint = ""
+            if not prefix and isinstance(value, dict):  # perhaps a mapping kept for merge keys
+                hint = (f"; a mapping that sections merge in with '<<' goes under a key starting "
+                        f"with {EXTENSION_PREFIX!r}, e.g. {EXTENSION_PREFIX}{key}")
+            raise ConfigError(f"{full}: unknown key (known: {', '.join(names)}){hint}")
         kwargs[key] = _coerce(value, hints[key], full)
     try:
         return cls(**kwargs)
@@ -322,6 +351,7 @@ def validate(cfg: TrainConfig) -> TrainConfig:
     for ok, message in checks:
         if not ok:
             raise ConfigError(message)
+    _validate_sizes(cfg)
     _validate_evaluation(cfg)
     _validate_robustness(cfg.robustness)
     _validate_randomize(cfg.randomize)
@@ -343,6 +373,32 @@ def validate(cfg: TrainConfig) -> TrainConfig:
     if not (d == "all" or (isinstance(d, int) and not isinstance(d, bool) and d >= 1)):
         raise ConfigError(f"devices: expected a number >= 1 or 'all', got {d!r}")
     return cfg
+
+
+def _validate_sizes(cfg: TrainConfig) -> None:
+    """The upper bounds (MAX_*) of what a launch allocates for before its first update."""
+    L, S = cfg.learning, cfg.sweep
+    for key, value, limit in (("learning.num_updates", L.num_updates, MAX_NUM_UPDATES),
+                              ("learning.num_policies", L.num_policies, MAX_NUM_POLICIES),
+                              ("sweep.runs_per_weight", S.runs_per_weight, MAX_RUNS_PER_WEIGHT),
+                              ("sweep.baseline_fit_updates", S.baseline_fit_updates, MAX_NUM_UPDATES),
+                              ("sweep.baseline_fit_policies", S.baseline_fit_policies, MAX_NUM_POLICIES),
+                              ("trial.walking_steps", cfg.trial.walking_steps, MAX_WALKING_STEPS),
+                              ("chunks", cfg.chunks, MAX_DEVICES)):
+        if value > limit:
+            raise ConfigError(f"{key}: must be at most {limit}, got {value}")
+    d = cfg.devices
+    if isinstance(d, int) and not isinstance(d, bool) and d > MAX_DEVICES:
+        raise ConfigError(f"devices: must be at most {MAX_DEVICES}, got {d}")
+    runs = (len(S.w_s) + len(S.controls) + bool(S.baseline)) * S.runs_per_weight
+    if runs > MAX_RUNS:
+        raise ConfigError(f"sweep: {runs} runs ({len(S.w_s)} w_s + {len(S.controls)} controls"
+                          f"{' + baseline' if S.baseline else ''}, x {S.runs_per_weight} runs_per_weight), "
+                          f"more than the {MAX_RUNS} a launch may have")
+    updates = L.num_updates + (S.baseline_fit_updates if S.baseline else 0)
+    if runs * updates > MAX_RUN_UPDATES:
+        raise ConfigError(f"learning.num_updates: {runs} runs x {updates} updates = {runs * updates}, more "
+                          f"than the {MAX_RUN_UPDATES} run-updates a launch may hold")
 
 
 def _validate_evaluation(cfg: TrainConfig) -> None:
@@ -419,14 +475,15 @@ def parse_override(text: str) -> tuple[list[str], Any]:
         value = yaml.load(raw, Loader=_ConfigLoader) if raw.strip() else ""  # noqa: S506 (SafeLoader)
     except yaml.YAMLError:
         value = raw
+    except Exception as err:  # noqa: BLE001 (nesting too deep, an integer too long, ...)
+        raise ConfigError(f"--set {key}: not a valid value: {resources.parse_failure(err)}") from None
     return key.split("."), value
 
 
 class _ConfigLoader(resources.StrictYamlLoader):
     """The motion files' strict loader (duplicate keys refused, ``1e-3`` a number), its message
-    naming the first occurrence's line; merge keys (``<<``) are left unflattened, so refused."""
-
-    flatten_merge_keys = False
+    naming the first occurrence's line. Merge keys (``<<: *anchor``) merge the anchored mapping
+    into the one that holds them (its own keys win); a key given twice is still refused."""
 
     def duplicate_key_message(self, key, first):
         return f"duplicate key {key!r} (also line {first.line + 1})"
@@ -460,11 +517,13 @@ def _read_tree(path: Path) -> dict:
         raise ConfigError(f"{where}: not valid YAML: {err.problem or err.context}") from None
     except yaml.YAMLError as err:
         raise ConfigError(f"{path}: not valid YAML: {err}") from None
+    except Exception as err:  # noqa: BLE001 (nesting too deep, an integer too long, ...)
+        raise ConfigError(f"{path}: not valid YAML: {resources.parse_failure(err)}") from None
     if tree is None:
         raise ConfigError(f"{path}: empty config; name configs/paper.yaml or configs/quick.yaml")
     if not isinstance(tree, dict):
         raise ConfigError(f"{path}: expected a mapping at the top level")
-    return tree
+    return {k: v for k, v in tree.items() if not (isinstance(k, str) and k.startswith(EXTENSION_PREFIX))}
 
 
 def _set_path(tree: dict, path: list[str], value) -> None:

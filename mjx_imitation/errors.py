@@ -41,8 +41,20 @@ class RecordingTooShortError(MjxImitationError, ValueError):
     """A recording is shorter than what an analysis needs (for example one motion cycle)."""
 
 
+class RecordingLimitError(InputFileError):
+    """A recording over one of its stated bounds (:class:`mjx_imitation.mocap.limits.RecordingLimits`):
+    too many frames, too long a span, an NPZ declaring more than it may hold; refused before the
+    memory is allocated, the message naming the file, what was found and the limit."""
+
+
+class ClockGapError(RecordingLimitError):
+    """A recording whose clock jumps by more than ``RecordingLimits.max_clock_gap_s``: refused,
+    never interpolated across (``segment --gaps split`` segments the pieces separately)."""
+
+
 class UsageError(MjxImitationError, ValueError):
-    """Command-line arguments that argparse accepts but that do not go together or are out of range."""
+    """Command-line arguments that do not parse (a bad choice, a value of the wrong type, a missing
+    or unknown argument), do not go together, or are out of range."""
 
 
 class RenderUnavailableError(MjxImitationError, RuntimeError):

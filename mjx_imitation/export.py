@@ -260,9 +260,9 @@ def select_run(ckpt: Checkpoint, selector: str | None = None) -> tuple[int, str]
             f"there is no E_M to choose a run by; name one with --run "
             f"(e.g. --run {run_label(runs, candidates[0])})"
         )
-    from mjx_imitation import report
+    from mjx_imitation import run_results
 
-    best = report.best_of(ckpt.metrics["e_m"], candidates)
+    best = run_results.best_of(ckpt.metrics["e_m"], candidates)
     value = float(ckpt.metrics["e_m"][best])
     what = "all runs" if selector is None else f"the runs matching --run {selector}"
     return best, f"best final E_M ({value:.6g} m at update {ckpt.learn_updates}) of {what}"

@@ -130,10 +130,20 @@ def segmentation_figure(results: Sequence, titles: Sequence[str] | None = None):
 def plot_segmentation(results: Sequence, path, titles: Sequence[str] | None = None) -> Path:
     """Write a PNG with, per result (a :class:`~mjx_imitation.segmentation.SegmentationResult`),
     4 stacked panels sharing the time axis (s, file clock): labels, S per module, period, phase.
+    The format follows the suffix (.png, .pdf, .svg); the file is written whole or not at all
+    (:func:`mjx_imitation.rundir.write_bytes_atomic`).
     """
+    import io
+
+    from mjx_imitation import rundir
+
     path = Path(path)
     fig = segmentation_figure(results, titles)
+    buffer = io.BytesIO()
+    try:
+        fig.savefig(buffer, format=path.suffix.lstrip(".").lower() or "png", dpi=110)
+    finally:
+        plt.close(fig)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    rundir.write_bytes_atomic(path, buffer.getvalue())
     return path

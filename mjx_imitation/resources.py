@@ -36,6 +36,15 @@ BASE_BYTES = 1 << 30
 MOTION_FILE_MAX_BYTES = 1 << 20  # a via-point file is a few kB (an export about 20 kB)
 RECORDING_FILE_MAX_BYTES = 1 << 30  # the largest real recordings in ../shared are a few MB
 
+# Time bounds, so that no number a user gives can start a simulation that never ends or that fills
+# the memory with its trajectory. A motion (a via-point file) lasts at most MOTION_MAX_SECONDS: a
+# loop's period and the last via-point's time. One simulation (play, render, view, bench, a trial)
+# lasts at most SIM_MAX_SECONDS and SIM_MAX_CONTROL_STEPS servo updates: enough for the default
+# playback of any motion file (five cycles of a loop), and a trajectory of a few hundred MB.
+MOTION_MAX_SECONDS = 3600.0  # 1 h (the repertoire's cycles last about a second)
+SIM_MAX_SECONDS = 6 * 3600.0  # 6 h
+SIM_MAX_CONTROL_STEPS = 1_080_000  # 6 h at the default 50 Hz servo rate
+
 _KINDS = ((stat.S_ISDIR, "a directory"), (stat.S_ISCHR, "a character device"),
           (stat.S_ISBLK, "a block device"), (stat.S_ISFIFO, "a pipe"), (stat.S_ISSOCK, "a socket"))
 
@@ -67,9 +76,11 @@ def check_input_file(path, limit: int, what: str) -> None:
 
 class StrictYamlLoader(yaml.SafeLoader):
     """SafeLoader that refuses duplicate keys (the last one would win silently) and reads ``1e-3``
-    as a float (as YAML 1.2 does). A subclass words the duplicate-key message
-    (:meth:`duplicate_key_message`) and may leave merge keys (``<<``) unflattened
-    (``flatten_merge_keys = False``: the base class then refuses ``<<`` as an unknown tag)."""
+    as a float (as YAML 1.2 does). Merge keys (``<<: *anchor``) merge the anchored mapping in, the
+    mapping's own keys winning over merged ones; a key written twice in one mapping is still
+    refused. A subclass words the duplicate-key message (:meth:`duplicate_key_message`) and may
+    leave merge keys unflattened (``flatten_merge_keys = False``: ``<<`` is then refused as an
+    unknown tag)."""
 
     flatten_merge_keys = True
 
@@ -77,22 +88,53 @@ class StrictYamlLoader(yaml.SafeLoader):
         """The message for ``key`` met again; ``first`` marks its first occurrence."""
         return f"duplicate key {key!r}"
 
+    def _check_unique_keys(self, node) -> None:
+        """Refuse a key written twice among a mapping node's own keys (merge keys aside), once per
+        node and before any merge adds the anchored mapping's keys."""
+        if getattr(node, "_unique_keys_checked", False):
+            return
+        node._unique_keys_checked = True
+        seen = {}
+        for key_node, _ in node.value:
+            if key_node.tag == "tag:yaml.org,2002:merge":
+                continue
+            key = self.construct_object(key_node)
+            try:
+                first = seen.get(key)
+            except TypeError:
+                continue  # unhashable key: the base class reports it
+            if first is not None:
+                raise yaml.constructor.ConstructorError(
+                    None, None, self.duplicate_key_message(key, first), key_node.start_mark)
+            seen[key] = key_node.start_mark
+
+    def flatten_mapping(self, node):
+        self._check_unique_keys(node)
+        if self.flatten_merge_keys:
+            super().flatten_mapping(node)
+
     def construct_mapping(self, node, deep=False):
         if isinstance(node, yaml.MappingNode):
-            if self.flatten_merge_keys:
-                self.flatten_mapping(node)
-            seen = {}
-            for key_node, _ in node.value:
-                key = self.construct_object(key_node, deep=deep)
-                try:
-                    first = seen.get(key)
-                except TypeError:
-                    continue  # unhashable key: the base class reports it
-                if first is not None:
-                    raise yaml.constructor.ConstructorError(
-                        None, None, self.duplicate_key_message(key, first), key_node.start_mark)
-                seen[key] = key_node.start_mark
+            self._check_unique_keys(node)
         return super().construct_mapping(node, deep=deep)
+
+
+def parse_failure(err: BaseException) -> str:
+    """One line saying why a YAML or JSON parser failed with ``err`` where it is not a syntax
+    error: nesting deeper than the parser can follow (RecursionError), an integer longer than
+    Python's int-string limit (``sys.get_int_max_str_digits()``, 4300 digits by default), or any
+    other exception (its type and first line)."""
+    import sys
+
+    if isinstance(err, RecursionError):
+        return "nested too deeply (more levels of lists or mappings than the parser can follow)"
+    text = str(err)
+    if isinstance(err, ValueError) and "integer string conversion" in text:
+        digits = re.search(r"value has (\d+) digits", text)
+        size = f"of {digits.group(1)} digits" if digits else "too long"
+        return f"an integer {size}, over the {sys.get_int_max_str_digits()} digits a number may have"
+    first = text.strip().splitlines()[0] if text.strip() else ""
+    return f"{type(err).__name__}: {first}" if first else type(err).__name__
 
 
 StrictYamlLoader.add_implicit_resolver(

@@ -76,6 +76,16 @@ class PhysicsConfig:
     gain_scale: float = 1.0
 
     def __post_init__(self):
+        for name in ("timestep", "control_hz", "friction_scale", "gain_scale"):
+            value = getattr(self, name)
+            try:
+                finite = math.isfinite(value)
+            except TypeError:
+                finite = False
+            if not finite:
+                raise ConfigError(f"physics.{name} must be a finite number, got {value!r}")
+        if not self.control_hz > 0:
+            raise ConfigError(f"physics.control_hz must be > 0, got {self.control_hz}")
         if not (1e-4 <= self.timestep <= 0.02):
             raise ConfigError(f"physics.timestep must be in [0.0001, 0.02] s, got {self.timestep}")
         if self.iterations < 1 or self.ls_iterations < 1:
@@ -114,6 +124,9 @@ class PhysicsConfig:
 
         from mjx_imitation.errors import InputFileError
 
+        from mjx_imitation import config, resources
+
+        resources.check_input_file(path, config.MAX_CONFIG_FILE_BYTES, "config")
         try:
             data = yaml.safe_load(Path(path).read_text()) or {}
         except FileNotFoundError:
@@ -121,6 +134,11 @@ class PhysicsConfig:
         except yaml.YAMLError as err:
             line = getattr(getattr(err, "problem_mark", None), "line", None)
             raise InputFileError(path, f"not valid YAML: {err}", None if line is None else line + 1) from None
+        except (OSError, UnicodeDecodeError) as err:
+            reason = getattr(err, "strerror", None) or err
+            raise InputFileError(path, f"cannot read the config file: {reason}") from None
+        except Exception as err:  # noqa: BLE001 (nesting too deep, an integer too long, ...)
+            raise InputFileError(path, f"not valid YAML: {resources.parse_failure(err)}") from None
         if not isinstance(data, dict):
             raise InputFileError(path, "expected a mapping at the top level")
         try:

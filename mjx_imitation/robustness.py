@@ -197,16 +197,20 @@ def _replay_mjx(physics, conds, starts, cmds, spec):
     return _outcomes(np.asarray(fell_steps), np.asarray(distance))
 
 
+def _exported(setup, theta):
+    """The via-point set an export of theta [P] (rad) writes (float64, rounded to 1e-6 deg), so
+    training's replay, the report, view and export play the same curve."""
+    from mjx_imitation.export_viapoints import exported_viaset
+
+    return exported_viaset(setup.layout, np.asarray(theta, np.float32), robot.joint_ranges_deg(setup.model))[0]
+
+
 def run_replays(setup, thetas) -> dict:
     """metrics.json's ``robustness``: every run's final via-points (thetas [R, P] rad, as exported)
     and the stock walk replayed over the config's robustness set on MuJoCo C, for the run's trial
     length: {seconds, conditions, engine, stock: {...}, per_run: {fall_fraction, fall_fraction_se,
     distance_mean_m, distance_se_m: [R]}}."""
-    from mjx_imitation.export_viapoints import exported_viaset
-
-    ranges = robot.joint_ranges_deg(setup.model)
-    sets = [exported_viaset(setup.layout, np.asarray(t, np.float32), ranges)[0]
-            for t in [setup.layout.theta0(), *np.asarray(thetas)]]
+    sets = [_exported(setup, t) for t in [setup.layout.theta0(), *np.asarray(thetas)]]
     seconds = playback.default_seconds(setup.walk, setup.cfg.trial.walking_steps)
     reps = replay_many(setup.cfg.physics, sets, seconds, setup.cfg.robustness, setup.cfg.engine_threads,
                        int(setup.cfg.engine_memory_gb * 1024**3))
@@ -220,12 +224,7 @@ def run_replays(setup, thetas) -> dict:
 
 def replay_theta(setup, theta, engine: str = "mujoco") -> Replay:
     """:func:`replay` of one run's parameters theta [P] (rad) over its config's robustness set, for
-    the run's trial length. The via-points played are the ones an export of theta writes
-    (``exported_viaset``: float64, rounded to 1e-6 deg), so report, view and export agree."""
-    from mjx_imitation.export_viapoints import exported_viaset
-
-    viaset, _, _, _ = exported_viaset(setup.layout, np.asarray(theta, np.float32),
-                                      robot.joint_ranges_deg(setup.model))
+    the run's trial length, playing the via-points an export of theta writes."""
     seconds = playback.default_seconds(setup.walk, setup.cfg.trial.walking_steps)
-    return replay(setup.cfg.physics, viaset, seconds, setup.cfg.robustness, engine,
+    return replay(setup.cfg.physics, _exported(setup, theta), seconds, setup.cfg.robustness, engine,
                   threads=setup.cfg.engine_threads, memory_bytes=int(setup.cfg.engine_memory_gb * 1024**3))

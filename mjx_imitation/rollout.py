@@ -20,6 +20,7 @@ over per-rollout friction/gain scales through :func:`scaled_model`).
 from __future__ import annotations
 
 import dataclasses
+import math
 from typing import NamedTuple
 
 import jax
@@ -28,7 +29,8 @@ import mujoco
 import numpy as np
 from mjx_imitation._mjx import mjx
 
-from mjx_imitation import robot, skeleton, viapoints
+from mjx_imitation import resources, robot, skeleton, viapoints
+from mjx_imitation.errors import ConfigError
 
 
 @dataclasses.dataclass(frozen=True)
@@ -49,7 +51,22 @@ class RolloutSpec:
 
     @classmethod
     def from_seconds(cls, seconds: float, physics: robot.PhysicsConfig) -> "RolloutSpec":
+        """The rollout of ``seconds`` at ``physics``' servo rate (at least one servo update).
+
+        Raises ConfigError for a length that is not a finite number, or one over
+        resources.SIM_MAX_SECONDS or resources.SIM_MAX_CONTROL_STEPS servo updates.
+        """
+        seconds = float(seconds)
+        if not math.isfinite(seconds):
+            raise ConfigError(f"a simulation must last a finite number of seconds, got {seconds}")
+        limit = resources.SIM_MAX_SECONDS
+        if seconds > limit:
+            raise ConfigError(f"a simulation of {seconds:g} s is longer than the {limit:g} s "
+                              f"({limit / 3600:g} h) one may last")
         n = max(1, int(round(seconds / physics.control_dt)))
+        if n > resources.SIM_MAX_CONTROL_STEPS:
+            raise ConfigError(f"a simulation of {seconds:g} s at {physics.control_hz:g} Hz is {n} servo "
+                              f"updates, more than the {resources.SIM_MAX_CONTROL_STEPS} one may have")
         return cls(
             num_control_steps=n,
             physics_steps_per_control=physics.physics_steps_per_control,

@@ -9,6 +9,9 @@ A run directory DIR holds
   checkpoints/<step>/      orbax checkpoints of the whole learning state (see :func:`empty_state`)
   checkpoints/<step>/state.sha256  the SHA-256 of that checkpoint's state, checked on restore
   metrics.json             everything measured (schema below), rewritten atomically at each checkpoint
+  evaluation.json          what ``mjx-imitation evaluate`` computed of the finished run for the
+                           report (the robustness replay when training did not store it, the
+                           reachable S_m): {"robustness": {...}, "reachable": {...}}
   .lock                    held (flock) by the launch running in DIR; holds its pid
   report.md, fig*.png      the report (``report`` module; written by the command line, not by train)
 
@@ -60,6 +63,7 @@ from mjx_imitation.errors import InputFileError, InputWarning
 SCHEMA_VERSION = 2
 CONFIG_FILE = "config.yaml"
 METRICS_FILE = "metrics.json"
+EVALUATION_FILE = "evaluation.json"
 DEMONSTRATION_FILE = "demonstration.npz"
 CHECKPOINT_DIR = "checkpoints"
 DIGEST_FILE = "state.sha256"  # in checkpoints/<step>/, beside orbax's files
@@ -224,18 +228,24 @@ def finite_or_null(x):
 
 
 def write_text_atomic(path, text: str) -> None:
-    """Write ``text`` (UTF-8) so a reader never sees half a file: the temporary ``<name>.tmp``
-    beside it, flushed to disk (fsync), then renamed over ``path``.
+    """Write ``text`` (UTF-8) so a reader never sees half a file: :func:`write_bytes_atomic`."""
+    write_bytes_atomic(path, text.encode("utf-8"))
+
+
+def write_bytes_atomic(path, data: bytes) -> None:
+    """Write ``data`` so a reader never sees half a file: the temporary ``<name>.tmp`` beside it,
+    flushed to disk (fsync), then renamed over ``path``.
 
     The temporary is removed if writing fails (an OSError, re-raised, or an interrupt); nothing
-    is made but the file. The one atomic writer: metrics.json, state.sha256, the report, export's
-    files and the command line's outputs (``cli._common.write_text_atomic``) all go through it.
+    is made but the file, and an old file of that name stays whole. The one atomic writer:
+    metrics.json, state.sha256, the report, export's files, the segmentation plot and the command
+    line's outputs (``cli._common.write_text_atomic``) all go through it.
     """
     path = Path(path)
     tmp = path.with_name(path.name + ".tmp")
     try:
-        with open(tmp, "w", encoding="utf-8") as f:
-            f.write(text)
+        with open(tmp, "wb") as f:
+            f.write(data)
             f.flush()
             os.fsync(f.fileno())
         os.replace(tmp, path)
@@ -305,6 +315,22 @@ class RunDir:
 
     def write_metrics(self, doc: dict) -> None:
         write_json_atomic(self.metrics_path, doc)
+
+    def read_evaluation(self) -> dict:
+        """DIR/evaluation.json ({} when there is none); RunDirError when it is not a JSON object."""
+        path = self.path / EVALUATION_FILE
+        if not path.exists():
+            return {}
+        try:
+            doc = json.loads(path.read_text(encoding="utf-8"))
+        except (OSError, UnicodeDecodeError, ValueError) as err:
+            raise RunDirError(f"{path}: not readable as JSON ({err})") from None
+        if not isinstance(doc, dict):
+            raise RunDirError(f"{path}: expected a JSON object, got {type(doc).__name__}")
+        return doc
+
+    def write_evaluation(self, doc: dict) -> None:
+        write_json_atomic(self.path / EVALUATION_FILE, doc)
 
 
 class RunLock:
@@ -680,6 +706,10 @@ def read_metrics(path) -> dict:
         raise RunDirError(path, f"cannot be read: {err}") from None
     except json.JSONDecodeError as err:
         raise RunDirError(path, f"not valid JSON: {err.msg}", err.lineno) from None
+    except Exception as err:  # noqa: BLE001 (nesting too deep, an integer too long, ...)
+        from mjx_imitation import resources
+
+        raise RunDirError(path, f"not valid JSON: {resources.parse_failure(err)}") from None
     return validate_metrics(doc, path)
 
 

@@ -50,9 +50,11 @@ class MujocoUpdate:
             lambda traj: evaluation.summarize_trial(traj, target, dt, kind, frames)))
         self.program = self
         self._calls = 0
+        # the jitted steps, each compiled by the first call (every call sees the same shapes)
+        self._steps = 4 + int(cfg.randomize.enabled)  # ask, (conditions,) commands, summarize, tell
 
     def __len__(self) -> int:
-        return 4 if self._calls else 0  # ask, commands, summarize, tell: compiled by the first call
+        return self._steps if self._calls else 0
 
     def on(self, placement):
         del placement

@@ -28,7 +28,8 @@ JSON (``.json``) or YAML (``.yaml``/``.yml``), chosen by the file's suffix; the 
 Joints of the model that ``joints`` does not list take the value of the ``default_deg`` pose given
 to :func:`load` (zeros by default). No other keys are allowed, at the top level or in a via-point,
 so a misspelt key is an error rather than silently ignored. Numbers may be integers or floats (YAML
-``1e-3`` is read as a float); booleans are not numbers; NaN and infinities are rejected.
+``1e-3`` is read as a float); booleans are not numbers; NaN and infinities are rejected. A motion
+lasts at most ``resources.MOTION_MAX_SECONDS`` (1 h): the last via-point's time and a loop's period.
 
 Every problem raises :class:`~mjx_imitation.errors.InputFileError` with a message naming the file
 and the entry, for example::
@@ -107,6 +108,8 @@ def read_mapping(path: Path):
             ) from None
         except _DuplicateJsonKey as e:
             raise InputFileError(path, f"invalid JSON: duplicate key {e.args[0]!r}") from None
+        except Exception as e:  # noqa: BLE001 (nesting too deep, an integer too long, ...)
+            raise InputFileError(path, f"invalid JSON: {resources.parse_failure(e)}") from None
     try:
         return yaml.load(text, Loader=resources.StrictYamlLoader)  # noqa: S506 (a SafeLoader subclass)
     except yaml.MarkedYAMLError as e:
@@ -117,6 +120,8 @@ def read_mapping(path: Path):
         ) from None
     except yaml.YAMLError as e:
         raise InputFileError(path, f"invalid YAML: {e}") from None
+    except Exception as e:  # noqa: BLE001 (nesting too deep, an integer too long, ...)
+        raise InputFileError(path, f"invalid YAML: {resources.parse_failure(e)}") from None
 
 
 def type_name(x) -> str:
@@ -239,6 +244,7 @@ def _parse(path: Path, data, joint_names, ranges, pose) -> ViaPointSet:
     times, angles_deg = _viapoint_rows(path, vps, joints, columns, ranges, pose)
     if loop:
         _check_period_after_last(path, period, times)
+    _check_duration(path, times, period, per_second, data.get("time_unit", "s"))
     if per_second != 1.0:  # division (not * 1e-3): exact for times written as seconds * 1000
         times = times / per_second
         period = None if period is None else period / per_second
@@ -472,6 +478,20 @@ def _check_period_after_last(path: Path, period: float, times: np.ndarray) -> No
             f"{format_number(times[-1])} (viapoints[{len(times) - 1}].time)",
             "period",
         )
+
+
+def _check_duration(path: Path, times: np.ndarray, period: float | None, per_second: float,
+                    unit: str) -> None:
+    """Checks the last via-point's time and a loop's period (file time units) are within
+    resources.MOTION_MAX_SECONDS."""
+    limit = resources.MOTION_MAX_SECONDS
+    shown = f"{limit * per_second:.10g} {unit} ({limit / 3600:g} h)"
+    if times[-1] > limit * per_second:
+        raise InputFileError(path, f"{format_number(times[-1])} {unit} is later than the {shown} a "
+                             "motion may last", f"viapoints[{len(times) - 1}].time")
+    if period is not None and period > limit * per_second:
+        raise InputFileError(path, f"{format_number(period)} {unit} is longer than the {shown} a "
+                             "motion's cycle may last", "period")
 
 
 _YAML_PLAIN = re.compile(r"[A-Za-z_][A-Za-z0-9_.\-]*")

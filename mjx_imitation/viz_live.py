@@ -6,10 +6,10 @@ entity layout and blueprint of :mod:`mjx_imitation.viz_run`, so the live view is
   falls_per_trial, e_m (m), similarity (S_m)) on the ``update`` timeline, under
   ``/<name>/curves/<curve>/<group>``: the per-run values that ``train``'s ``progress_fn`` gets,
   rounded as metrics.json stores them (:func:`mjx_imitation.rundir.as_stored`), through
-  ``report.curve`` and ``report.band`` as ``view`` does; the baseline's fit phase is not shown (as
+  ``run_results.curve`` and ``report.stats.band`` as ``view`` does; the baseline's fit phase is not shown (as
   in ``view``);
 * at every checkpoint of the learning phase (``walks="checkpoints"``, the default): each group's
-  best walk so far (the highest E_M of the update just measured, ``report.best_runs``), played
+  best walk so far (the highest E_M of the update just measured, ``run_results.best_runs``), played
   from the via-points train passes (``info["theta"]``) in MuJoCo C, under
   ``/<name>/checkpoint_walks/<group>/robot`` (lanes as ``walks``) with its forward distance at
   ``/<name>/checkpoint_walks/<group>/distance`` and a line per walk at
@@ -53,7 +53,7 @@ WALKS_MODES = ("checkpoints", "end")  # when LiveRun replays the best walks
 
 
 def _curve_fields() -> tuple:
-    """What ``report.curve`` reads of per_run: the trial fields and the cumulative falls."""
+    """What ``run_results.curve`` reads of per_run: the trial fields and the cumulative falls."""
     from mjx_imitation import rundir
 
     return (*rundir.trial_fields(), "cumulative_falls")
@@ -130,10 +130,10 @@ class LiveRun:
             self._log_checkpoint_walks(u, np.asarray(info["theta"]))
 
     def _log_checkpoint_walks(self, u: int, theta) -> None:
-        """Each group's best run so far (``report.best_runs`` of the curves up to update u) played
+        """Each group's best run so far (``run_results.best_runs`` of the curves up to update u) played
         from ``theta`` [runs, parameters] (the via-points after update u, checkpointed next) in
         MuJoCo C, as the k-th stretch of the checkpoint_walk timeline."""
-        from mjx_imitation import report, rundir
+        from mjx_imitation import rundir, run_results
 
         rr = _rr()
         if self._walk_setup is None:
@@ -143,7 +143,7 @@ class LiveRun:
         seconds = self.seconds if self.seconds is not None else setup.spec.seconds
         t0 = self._checkpoint_walks * (seconds + 1.0)  # the stretch of this checkpoint's walks
         root = f"{self.root}/checkpoint_walks"
-        best = report.best_runs(self._doc)
+        best = run_results.best_runs(self._doc)
         lines = []
         for gi, g in enumerate(self._doc["groups"]):
             r = best.get(g)
@@ -187,7 +187,7 @@ class LiveRun:
             self.summary["updates"] = self._last
 
     def _empty_doc(self) -> dict:
-        """What ``report.curve`` reads of metrics.json, before the run has one: the config (M),
+        """What ``run_results.curve`` reads of metrics.json, before the run has one: the config (M),
         the runs' groups and per_run rows to fill."""
         from mjx_imitation import rundir, sweep
 

@@ -6,7 +6,7 @@ Entity layout of a training run DIR, read through :mod:`mjx_imitation.rundir` (t
 and ``sim_time``: seconds of the replayed walk)::
 
   /<name>/curves/<curve>/<group>         Scalars per update: the group's mean over its runs of
-                                         the report's curves (report.CURVES): distance (m),
+                                         the report's curves (run_results.CURVES): distance (m),
                                          falls_per_trial (perturbed trials, updates 0 .. u),
                                          e_m (m) and similarity (S_m), one series per group
   /<name>/walks/<group>/robot            Transform3D (static): the group's lane and the scale
@@ -17,7 +17,7 @@ and ``sim_time``: seconds of the replayed walk)::
   /<name>/walks/<group>/distance         Scalars per control step: forward distance (m)
   /<name>/walks/<group>/info             TextLog: which run, its final trial, the replayed result
 
-The best run of a group is the one with the highest final E_M (``report.best_runs``, the run
+The best run of a group is the one with the highest final E_M (``run_results.best_runs``, the run
 ``export`` picks); its via-points are the latest checkpoint's (``rundir.restore``), the final
 ones once the run is done.
 """
@@ -43,9 +43,9 @@ DEFAULT_LANE_M = 0.4  # between the groups' robots in a run view, metres before 
 
 
 def _curve_name(key: str) -> str:
-    from mjx_imitation import report
+    from mjx_imitation import run_results
 
-    c = next(c for c in report.CURVES if c.key == key)
+    c = next(c for c in run_results.CURVES if c.key == key)
     return f"{c.key}: {c.ylabel}"
 
 
@@ -56,7 +56,7 @@ def log_run(run_dir, rec=None, *, name: str | None = None, robot: bool = True,
 
     The run is read through :mod:`mjx_imitation.rundir` (metrics.json by ``read_metrics``, the
     via-points by ``restore``); the curves and the best runs are the report's
-    (:func:`mjx_imitation.report.curve`, :func:`mjx_imitation.report.best_runs`).
+    (:func:`mjx_imitation.run_results.curve`, :func:`mjx_imitation.run_results.best_runs`).
 
     Args:
       run_dir: a ``mjx-imitation train`` run directory (metrics.json; checkpoints for the walks).
@@ -72,7 +72,7 @@ def log_run(run_dir, rec=None, *, name: str | None = None, robot: bool = True,
     Raises:
       rundir.RunDirError: the directory or its metrics.json is missing or malformed.
     """
-    from mjx_imitation import report, rundir
+    from mjx_imitation import rundir, run_results
 
     rr = _rr()
     rec = _stream(rec)
@@ -85,7 +85,7 @@ def log_run(run_dir, rec=None, *, name: str | None = None, robot: bool = True,
     groups = list(doc["groups"])
     summary: dict = {"input": str(run_dir), "kind": "run", "entity": root, "groups": groups,
                      "updates": None, "final": doc["final"] is not None,
-                     "timelines": [UPDATE_TIMELINE, SIM_TIMELINE], "curves": [c.key for c in report.CURVES],
+                     "timelines": [UPDATE_TIMELINE, SIM_TIMELINE], "curves": [c.key for c in run_results.CURVES],
                      "best": {}, "robot_scale": None, "warnings": []}
     rec.log(root, rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
     summary["updates"] = _log_curve_means(rec, root, doc)
@@ -102,19 +102,20 @@ def _curve_path(root: str, key: str, group: str) -> str:
 
 def _log_curve_means(rec, root: str, doc: dict, *, after: int = -1,
                      styled: set | None = None) -> int | None:
-    """Log each group's mean of the report's curves (``report.curve``, ``report.band``) of ``doc``
+    """Log each group's mean of the report's curves (``run_results.curve``, ``report.stats.band``) of ``doc``
     (a metrics.json document, or one as complete: config, runs, groups, per_run, final) at the
     learning updates u > ``after``, on the ``update`` timeline; returns the last update logged of
     any curve (None: none). A series' style (its name and colour) is logged once: ``styled`` holds
     the paths already styled (updated here; None: style every series logged now)."""
-    from mjx_imitation import report
+    from mjx_imitation import run_results
+    from mjx_imitation.report.stats import band
 
     rr = _rr()
     groups = list(doc["groups"])
     labels = np.array([r["group"] for r in doc["runs"]])
     last = None
-    for c in report.CURVES:
-        x, values = report.curve(doc, c.key)
+    for c in run_results.CURVES:
+        x, values = run_results.curve(doc, c.key)
         keep = x > after
         if not keep.any():
             continue
@@ -124,7 +125,7 @@ def _log_curve_means(rec, root: str, doc: dict, *, after: int = -1,
             sel = labels == g
             if not sel.any():
                 continue
-            mean, _, _ = report.band(values[sel], c.lower, c.upper)
+            mean, _, _ = band(values[sel], c.lower, c.upper)
             path = _curve_path(root, c.key, g)
             if styled is None or path not in styled:
                 rec.log(path, rr.SeriesLines(names=[g], colors=[_color(gi)]), static=True)
@@ -135,7 +136,7 @@ def _log_curve_means(rec, root: str, doc: dict, *, after: int = -1,
 
 
 def _log_run_walks(rec, root, run_dir, doc, groups, scale, lane_m, seconds, summary) -> None:
-    from mjx_imitation import report, rundir
+    from mjx_imitation import rundir, run_results
 
     rr = _rr()
     try:
@@ -159,7 +160,7 @@ def _log_run_walks(rec, root, run_dir, doc, groups, scale, lane_m, seconds, summ
     theta = np.asarray(run.state["theta"])
     layout = setup.layout
     measured = final["per_run"] if final is not None and u == final["update"] else None
-    best = report.best_runs(doc)
+    best = run_results.best_runs(doc)
     for gi, g in enumerate(groups):
         r = best.get(g)
         if r is None:

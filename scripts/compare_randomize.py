@@ -25,7 +25,8 @@ import subprocess
 import sys
 from pathlib import Path
 
-from mjx_imitation import claims, report_declared
+from mjx_imitation import claims
+from mjx_imitation.report import declared as report_declared
 
 COMMON = ["sweep.w_s=[0.6]", "sweep.controls=[]", "sweep.baseline=false", "evaluate_robustness=true"]
 GROUPS = (("plain", "randomize.enabled=false"), ("randomized", "randomize.enabled=true"))

@@ -28,7 +28,7 @@ cli._quiet_imports()
 
 import numpy as np  # noqa: E402
 
-from mjx_imitation import demonstrator, mocap, playback, plots, report, segmentation, train  # noqa: E402
+from mjx_imitation import demonstrator, mocap, playback, plots, report, run_evaluation, segmentation, train  # noqa: E402
 
 OUT = ROOT / "out" / "demo"
 
@@ -80,6 +80,7 @@ def segment_demonstration() -> Path:
 def learn() -> Path:
     run = OUT / "run"
     train.train(ROOT / "configs" / "quick.yaml", run, resume=True)  # engine: auto (says which)
+    run_evaluation.evaluate(run, log=lambda m: print(f"evaluate: {m}"))  # what the report shows beyond learning
     report.write_report(run)
     return run
 

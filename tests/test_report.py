@@ -259,31 +259,53 @@ def test_summary_figure_has_95_percent_t_intervals(paper_like):
     assert "(m)" in axes[0].get_ylabel() and "per perturbed trial" in axes[1].get_ylabel()
 
 
-def test_robustness_gets_the_exported_via_points_of_each_best_run(paper_like, monkeypatch):
+def test_evaluate_stores_the_replay_of_the_exported_via_points_and_the_report_shows_it(paper_like, monkeypatch):
+    """``evaluate`` replays the final checkpoint's via-points (the exported ones) of every run and the
+    stock walk; the report shows each group's best run (the one export picks) from what was stored,
+    simulating nothing itself."""
+    from mjx_imitation import robustness, run_evaluation
+
     path, doc, setup, state = paper_like
     seen = {}
 
-    def grid_falls(s, theta):
+    def run_replays(s, thetas):
         assert s.cfg == setup.cfg
-        seen[len(seen)] = np.asarray(theta)
-        return 0.25 if len(seen) > 1 else 0.0
+        seen["thetas"] = np.asarray(thetas)
+        R = len(thetas)
+        return {"seconds": 0.5, "conditions": 36, "engine": "mujoco",
+                "stock": {"fall_fraction": 0.0, "fall_fraction_se": 0.0, "distance_mean_m": 0.1, "distance_se_m": 0.0},
+                "per_run": {"fall_fraction": [0.25] * R, "fall_fraction_se": [0.07] * R,
+                            "distance_mean_m": [0.4] * R, "distance_se_m": [0.01] * R}}
 
-    a = report.analyse(path)
-    a.robustness = report.robustness_of(path, a, grid_falls)
+    monkeypatch.setattr(robustness, "run_replays", run_replays)
+    monkeypatch.setattr(run_evaluation, "reachable", lambda setup, demo: {"posture": 0.95, "stock_posture": 0.94})
+    monkeypatch.setattr(rundir.RunDir, "load_demonstration", lambda self: "demo")
+    run_evaluation.evaluate(path, log=lambda m: None)
+    np.testing.assert_array_equal(seen["thetas"], state["theta"])
+    stored = rundir.RunDir(path).read_evaluation()
+    assert stored["reachable"] == {"posture": 0.95, "stock_posture": 0.94}
+    md = report.write_report(path).read_text()
     best = report.best_runs(doc)
     e_m = np.array(doc["final"]["per_run"]["e_m"])
-    for g in a.groups:  # the best final E_M, as export picks
+    for g in report.analyse(path).groups:  # the best final E_M, as export picks
         assert best[g.label] == g.rows[int(np.argmax(e_m[g.rows]))]
-    np.testing.assert_array_equal(seen[0], setup.layout.theta0())  # the stock walk first
-    for i, g in enumerate(a.groups, start=1):
-        np.testing.assert_array_equal(seen[i], state["theta"][best[g.label]])
-    text = section(report.render_markdown(a), "Robustness")
-    assert "The stock walk falls in 0.000 of them." in text
-    assert re.search(r"\| w_S=0\.6 \| 5 \(1\) \| 0\.501 \| 0\.501 \| 0\.250 \| n/a \|", text)
-    # without the robustness module the report says so instead of failing
-    monkeypatch.setitem(sys.modules, "mjx_imitation.robustness", None)
-    r = report.robustness_of(path, a)
-    assert r["message"].startswith("not computed: mjx_imitation.robustness.replay_theta")
+    text = section(md, "Robustness")
+    assert "(36 conditions)" in text and "The stock walk falls in 0.000 of them." in text
+    assert re.search(r"\| w_S=0\.6 \| 5 \(1\) \| 0\.501 \| 0\.501 \| 0\.250 \| 0\.400 ± 0\.010 \|", text)
+    assert "0.9500" in section(md, "Baseline fit")
+    rundir.RunDir(path).write_evaluation({})  # nothing stored: the report says how to get it
+    md = report.write_report(path).read_text()
+    assert ("Not stored in the run: training stores it (evaluate_robustness: true), or run "
+            f"`mjx-imitation evaluate {path}`.") in section(md, "Robustness")
+    assert f"not computed: run `mjx-imitation evaluate {path}`" in section(md, "Baseline fit")
+
+
+def test_evaluate_refuses_a_run_that_has_not_finished(tmp_path):
+    from mjx_imitation import run_evaluation
+
+    path, *_ = make_run(tmp_path / "run", {"w_S=0.6": PAPER_LIKE["w_S=0.6"]}, runs=1, updates=10, completed=4)
+    with pytest.raises(run_evaluation.NotFinishedError, match=r"the run has no final trial yet \(4 of 10 learning"):
+        run_evaluation.evaluate(path, log=lambda m: None)
 
 
 def test_partial_run_single_run_no_baseline_and_nulls(tmp_path):

@@ -18,18 +18,28 @@ import sys
 import threading
 
 from mjx_imitation import __version__
-from mjx_imitation.cli import bench, export, play, render, report, segment, train, view
+from mjx_imitation.cli import bench, evaluate, export, play, render, report, segment, train, view
 from mjx_imitation.cli._common import one_line_warnings as _one_line_warnings
 from mjx_imitation.cli._common import quiet_imports as _quiet_imports
-from mjx_imitation.errors import MjxImitationError
+from mjx_imitation.errors import MjxImitationError, UsageError
 
 __all__ = ["COMMANDS", "build_parser", "main"]
 
-COMMANDS = (play, bench, segment, train, report, export, view, render)
+COMMANDS = (play, bench, segment, train, evaluate, report, export, view, render)
+
+
+class _OneLineParser(argparse.ArgumentParser):
+    """argparse's parser, except that a refused command line (a bad choice, a value of the wrong
+    type, a missing or unknown argument) is a UsageError, printed by :func:`main` in the one-line
+    form of every other error, ``error: ...`` (exit code 2), instead of the usage text. The
+    subparsers are of this class too (argparse makes them of the parent's class)."""
+
+    def error(self, message):
+        raise UsageError(f"{' '.join(str(message).split())} (see {self.prog} --help)")
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _OneLineParser(
         prog="mjx-imitation",
         description="Imitation learning of humanoid walking from KINECT-style demonstrations, in MJX.",
     )

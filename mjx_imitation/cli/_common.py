@@ -1,5 +1,6 @@
-"""Helpers shared by the subcommands: output paths checked before the work and written whole,
-JSON output, one-line warnings, physics options, numbers in words."""
+"""Helpers shared by the subcommands: output paths checked before the work (never one of the
+command's inputs) and written whole, numeric options checked against stated limits, JSON output,
+one-line warnings, physics options, numbers in words."""
 
 from __future__ import annotations
 
@@ -8,6 +9,7 @@ import contextlib
 import dataclasses
 import json
 import logging
+import math
 import os
 import sys
 import tempfile
@@ -94,6 +96,116 @@ def check_output_dir(path, option: str) -> Path:
     return p
 
 
+def motion_file(motion) -> Path | None:
+    """The file a motion argument reads: the path itself when it exists, else the packaged
+    repertoire file of that name (``walk`` -> assets/motions/walk.yaml); None when neither."""
+    from mjx_imitation import package_data
+
+    p = Path(motion)
+    if p.exists():
+        return p
+    if len(p.parts) == 1 and not p.suffix:
+        for suffix in (".yaml", ".yml", ".json"):
+            candidate = package_data.motions_dir() / f"{motion}{suffix}"
+            if candidate.exists():
+                return candidate
+    return None
+
+
+def _run_dir_reads(path: Path) -> tuple[list[Path], list[Path]]:
+    """What a command reads of the training run that the directory ``path`` (a run directory,
+    DIR/checkpoints or DIR/checkpoints/<step>) belongs to: (its files, the folders it reads
+    whole)."""
+    from mjx_imitation import rundir
+
+    root = path
+    if root.name.isdigit() and root.parent.name == rundir.CHECKPOINT_DIR:
+        root = root.parent.parent
+    elif root.name == rundir.CHECKPOINT_DIR:
+        root = root.parent
+    stem = Path(rundir.DEMONSTRATION_FILE).stem
+    files = [root / rundir.CONFIG_FILE, root / rundir.METRICS_FILE, root / rundir.DEMONSTRATION_FILE,
+             root / f"{stem}.csv", root / f"{stem}.labels.json"]
+    return files, [root / rundir.CHECKPOINT_DIR]
+
+
+def _same_file(a: str, b: str) -> bool:
+    if os.path.realpath(a) == os.path.realpath(b):
+        return True
+    try:
+        return os.path.samefile(a, b)  # hard links
+    except OSError:
+        return False
+
+
+def check_outputs_not_inputs(outputs, inputs) -> None:
+    """Refuse, before anything is read or written, an output that is one of the command's inputs.
+
+    ``outputs``: (option, path) pairs; a path None or "-" (stdout) is skipped. ``inputs``: paths
+    the command reads (None skipped): files, or directories of a training run, whose files and
+    checkpoints count as its inputs. An output is an input when both resolve to the same file
+    (os.path.realpath, following symbolic links; os.path.samefile for hard links), or when it lies
+    in a run's checkpoints. Raises OutputError naming the option, the output and the input.
+    """
+    files: list[Path] = []
+    folders: list[Path] = []
+    for item in inputs:
+        if item is None:
+            continue
+        p = Path(item)
+        if p.is_dir():
+            run_files, run_folders = _run_dir_reads(p)
+            files += run_files
+            folders += run_folders
+        else:
+            files.append(p)
+    for option, out in outputs:
+        if out is None or str(out) == "-":
+            continue
+        real = os.path.realpath(out)
+        for f in files:
+            if _same_file(str(out), str(f)):
+                how = "is" if os.path.abspath(out) == os.path.abspath(f) else "resolves to"
+                raise OutputError(f"{option} {out}: {how} the input {f}; an output never overwrites an "
+                                  "input (write it elsewhere)")
+        for d in folders:
+            top = os.path.realpath(d)
+            if real == top or real.startswith(top + os.sep):
+                raise OutputError(f"{option} {out}: lies in {d}, which this command reads (write it "
+                                  "elsewhere)")
+
+
+def _fmt(x) -> str:
+    return f"{x:.10g}" if isinstance(x, float) else str(x)
+
+
+def check_number(option: str, value, *, minimum=None, above=None, maximum=None, unit: str = "",
+                 note: str = "", error=UsageError):
+    """A numeric command-line option, checked before any work: a finite number, ``>= minimum`` or
+    ``> above``, and ``<= maximum``. None (the option not given) is returned as is. Raises
+    ``error`` (UsageError) in one line naming the option, the value and the limit it breaks, e.g.
+    ``--seconds must be at most 21600 s (6 h), got 1e+12``; ``unit`` (" s") and ``note``
+    (" (6 h)") follow the limit."""
+    if value is None:
+        return None
+    low = above if above is not None else minimum
+    if isinstance(value, float) and not math.isfinite(value):
+        if low is not None and maximum is not None:
+            span = f" in {'(' if above is not None else '['}{_fmt(low)}, {_fmt(maximum)}]{unit}"
+        elif low is not None:
+            span = f" {'>' if above is not None else '>='} {_fmt(low)}"
+        else:
+            span = f" <= {_fmt(maximum)}{unit}" if maximum is not None else ""
+        raise error(f"{option} must be a finite number{span}, got {value}")
+    if above is not None and not value > above:
+        raise error(f"{option} must be > {_fmt(above)}, got {value}")
+    if minimum is not None and value < minimum:
+        raise error(f"{option} must be >= {_fmt(minimum)}, got {value}")
+    if maximum is not None and value > maximum:
+        raise error(f"{option} must be at most {_fmt(maximum)}{unit}{note}, got {value}")
+    return value
+
+
 @contextlib.contextmanager
 def output_errors(what: str):
     """Turn an OSError of the work inside (writing outputs, mostly: a full disk, a directory gone)
@@ -139,19 +251,39 @@ def int_arg(name: str, text: str) -> int:
         raise UsageError(f"{name}: expected a number or 'all', got {text!r}") from None
 
 
+# The physics options' ranges: the timestep's is PhysicsConfig's own; the servo rate at most one
+# update per physics step at the shortest timestep; the scales as the robustness set's.
+TIMESTEP_MIN_S, TIMESTEP_MAX_S = 1e-4, 0.02
+CONTROL_HZ_MAX = 10_000.0
+SCALE_MAX = 20.0
+
+
 def add_physics_args(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("physics (defaults: configs/physics.yaml = mjx_imitation.robot.PhysicsConfig)")
     g.add_argument("--config", metavar="YAML", help="read the physics: section of this config file")
-    g.add_argument("--timestep", type=float, help="physics step in seconds (default 0.005)")
-    g.add_argument("--control-hz", type=float, help="servo update rate in Hz (default 50)")
-    g.add_argument("--friction-scale", type=float, help="scale floor/sole friction (default 1)")
-    g.add_argument("--gain-scale", type=float, help="scale servo gains (default 1)")
+    g.add_argument("--timestep", type=float, help=f"physics step in seconds (default 0.005; "
+                   f"{TIMESTEP_MIN_S:g} to {TIMESTEP_MAX_S:g})")
+    g.add_argument("--control-hz", type=float, help=f"servo update rate in Hz (default 50; at most "
+                   f"{CONTROL_HZ_MAX:g}, dividing 1/timestep)")
+    g.add_argument("--friction-scale", type=float, help=f"scale floor/sole friction (default 1; "
+                   f"at most {SCALE_MAX:g})")
+    g.add_argument("--gain-scale", type=float, help=f"scale servo gains (default 1; at most {SCALE_MAX:g})")
+
+
+def check_physics_args(args) -> None:
+    """The physics options' values (:func:`check_number`); those not given are skipped."""
+    check_number("--timestep", args.timestep, minimum=TIMESTEP_MIN_S, maximum=TIMESTEP_MAX_S, unit=" s")
+    check_number("--control-hz", args.control_hz, above=0, maximum=CONTROL_HZ_MAX, unit=" Hz")
+    check_number("--friction-scale", args.friction_scale, above=0, maximum=SCALE_MAX)
+    check_number("--gain-scale", args.gain_scale, above=0, maximum=SCALE_MAX)
 
 
 def physics_from_args(args):
-    """The PhysicsConfig of ``--config`` (or the defaults) with the command line's overrides."""
+    """The PhysicsConfig of ``--config`` (or the defaults) with the command line's overrides,
+    each checked (:func:`check_physics_args`) before the config file is read."""
     from mjx_imitation import robot
 
+    check_physics_args(args)
     base = robot.PhysicsConfig.from_file(args.config) if args.config else robot.PhysicsConfig()
     overrides = {
         "timestep": args.timestep,

@@ -4,12 +4,17 @@ from __future__ import annotations
 
 import sys
 
-from mjx_imitation.cli._common import add_physics_args, check_output_file, physics_from_args, write_json
+from mjx_imitation.cli._common import (add_physics_args, check_number, check_output_file,
+                                       check_outputs_not_inputs, check_physics_args, physics_from_args,
+                                       write_json)
 from mjx_imitation.cli._terminal import StatusBar
 from mjx_imitation.errors import UsageError
 from mjx_imitation.progress import status_text
 
 NAME = "bench"
+
+MAX_BATCH = 1_000_000  # --batch: rollouts at once (the memory estimate may refuse fewer)
+MAX_SECONDS = 3600.0  # --seconds: simulated seconds per rollout (1 h)
 
 
 def add_parser(subparsers):
@@ -21,8 +26,9 @@ def add_parser(subparsers):
         "training engine on the same trials, on the stock walk. JSON: device, batch, mjx_step_sps, "
         "playback_sps, mujoco_c_sps, c_engine_sps, c_engine_fraction_of_mujoco_c.",
     )
-    p.add_argument("--batch", type=int, default=128, help="rollouts at once (default 128)")
-    p.add_argument("--seconds", type=float, default=1.0, help="simulated seconds per rollout (default 1)")
+    p.add_argument("--batch", type=int, default=128, help=f"rollouts at once (default 128; at most {MAX_BATCH})")
+    p.add_argument("--seconds", type=float, default=1.0,
+                   help=f"simulated seconds per rollout (default 1; at most {MAX_SECONDS:g})")
     p.add_argument("--no-mujoco-c", action="store_true", help="skip the MuJoCo C measurements")
     p.add_argument("--no-mjx", action="store_true", help="skip the MJX measurements (no compilation)")
     p.add_argument("--threads", type=int, default=0,
@@ -37,10 +43,13 @@ def add_parser(subparsers):
 def run(args) -> int:
     from mjx_imitation import bench
 
-    if args.batch < 1:
-        raise UsageError(f"--batch must be >= 1, got {args.batch}")
+    check_number("--batch", args.batch, minimum=1, maximum=MAX_BATCH, unit=" rollouts")
+    check_number("--seconds", args.seconds, above=0, maximum=MAX_SECONDS, unit=" s",
+                 note=f" ({MAX_SECONDS / 3600:g} h)")
     if not 0 <= args.threads <= 4096:
         raise UsageError(f"--threads must be 0 (one per core) or a thread count up to 4096, got {args.threads}")
+    check_physics_args(args)
+    check_outputs_not_inputs([("--json", args.json)], [args.config])
     if args.json and args.json != "-":
         check_output_file(args.json, "--json")  # before the measurement, not after it
     with StatusBar(enabled=False if args.quiet else None) as bar:  # a bar on a terminal only

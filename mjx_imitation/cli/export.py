@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from mjx_imitation.cli._common import check_output_file, output_errors
+from mjx_imitation.cli._common import check_output_file, check_outputs_not_inputs, output_errors
 from mjx_imitation.errors import ConfigError
 
 NAME = "export"
@@ -57,6 +57,10 @@ def run(args) -> int:
     runs = args.run or []
     if len(runs) > 1:
         raise ConfigError(f"--run: an export holds one run; got {len(runs)} ({', '.join(runs)})")
+    from mjx_imitation import package_data
+
+    servo_map = args.servo_map if args.servo_map is not None else package_data.servo_map()
+    check_outputs_not_inputs([("--out", args.out)], [args.source, servo_map])
     check_output_file(args.out, "--out")  # the suffix is export's to check (it follows --format)
     with output_errors(args.out):  # written whole or not at all (export writes a .tmp, then renames)
         summary = export.export(

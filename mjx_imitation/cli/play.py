@@ -4,10 +4,15 @@ from __future__ import annotations
 
 import sys
 
-from mjx_imitation.cli._common import add_physics_args, check_output_file, physics_from_args, write_json
+from mjx_imitation import resources
+from mjx_imitation.cli._common import (add_physics_args, check_number, check_output_file,
+                                       check_outputs_not_inputs, check_physics_args, motion_file,
+                                       physics_from_args, write_json)
 from mjx_imitation.errors import UsageError
 
 NAME = "play"
+
+MAX_STEPS = 10_000  # --steps: walking steps (10,000 of the stock walk last 83 simulated minutes)
 
 
 def add_parser(subparsers):
@@ -21,8 +26,9 @@ def add_parser(subparsers):
     )
     p.add_argument("motion", help="repertoire motion name or path to a .yaml/.json via-point file")
     p.add_argument("--steps", type=int, help="walking steps to play (walks; default: an exported "
-                   "walk's own trial length, metadata.trial, else 10)")
-    p.add_argument("--seconds", type=float, help="seconds to simulate (overrides --steps)")
+                   f"walk's own trial length, metadata.trial, else 10; at most {MAX_STEPS})")
+    p.add_argument("--seconds", type=float, help="seconds to simulate (overrides --steps; at most "
+                   f"{resources.SIM_MAX_SECONDS:g}, {resources.SIM_MAX_SECONDS / 3600:g} h)")
     p.add_argument("--engine", choices=("mjx", "mujoco"), default="mjx",
                    help="mjx (JAX, jitted; default) or mujoco (MuJoCo C, the training engine's trial)")
     p.add_argument("--json", metavar="OUT", help="also write the JSON to this file")
@@ -38,10 +44,11 @@ def run(args) -> int:
 
     if args.steps is not None and args.seconds is not None:
         raise UsageError("give --steps or --seconds, not both")
-    if args.steps is not None and args.steps < 1:
-        raise UsageError(f"--steps must be >= 1, got {args.steps}")
-    if args.seconds is not None and not args.seconds > 0:
-        raise UsageError(f"--seconds must be > 0, got {args.seconds}")
+    check_number("--steps", args.steps, minimum=1, maximum=MAX_STEPS, unit=" walking steps")
+    check_number("--seconds", args.seconds, above=0, maximum=resources.SIM_MAX_SECONDS, unit=" s",
+                 note=f" ({resources.SIM_MAX_SECONDS / 3600:g} h)")
+    check_physics_args(args)
+    check_outputs_not_inputs([("--json", args.json)], [motion_file(args.motion), args.config])
     if args.json and args.json != "-":
         check_output_file(args.json, "--json")  # before the simulation, not after it
     result = playback.play(

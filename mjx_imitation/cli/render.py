@@ -2,14 +2,20 @@
 
 from __future__ import annotations
 
-import math
+from pathlib import Path
 
-from mjx_imitation.cli._common import (add_physics_args, check_output_file, output_errors,
-                                       physics_from_args, plural)
+from mjx_imitation import resources
+from mjx_imitation.cli._common import (add_physics_args, check_number, check_output_file,
+                                       check_outputs_not_inputs, check_physics_args, motion_file,
+                                       output_errors, physics_from_args, plural)
 from mjx_imitation.cli.segment import format_choices
 from mjx_imitation.errors import UsageError
 
 NAME = "render"
+
+MAX_FRAMES = 50  # --frames: key frames in the PNG strip (RenderSettings.strip_frames)
+MAX_FPS = 1000.0  # --fps: it divides the control rate as well
+MAX_PIXELS = 4096  # --width, --height: pixels a side (4K video is 3840 x 2160)
 
 _PHYSICS_OPTIONS = ("config", "timestep", "control_hz", "friction_scale", "gain_scale")
 
@@ -48,16 +54,18 @@ def add_parser(subparsers):
                    "w_S=0.6,seed=0 (or index=<i>), as for export; default: the best final E_M")
     p.add_argument("--seconds", type=float, metavar="S",
                    help="seconds to play (default: a walk's 10 steps, five cycles of another "
-                   "loop, or a motion to its end plus 2 s)")
+                   f"loop, or a motion to its end plus 2 s; at most {resources.SIM_MAX_SECONDS:g})")
     p.add_argument("--out", required=True, metavar="FILE.mp4", help="the video to write")
     p.add_argument("--no-png", action="store_true", help="do not write the PNG strip FILE.png")
     p.add_argument("--frames", type=int, default=6, metavar="N",
-                   help="key frames in the PNG strip (default 6)")
+                   help=f"key frames in the PNG strip (default 6; at most {MAX_FRAMES})")
     p.add_argument("--fps", type=float, default=25.0,
                    help="video frames per second, a divisor of the control rate (default 25 "
-                   "at 50 Hz control: every other control step)")
-    p.add_argument("--width", type=int, default=640, help="frame width in pixels (even; default 640)")
-    p.add_argument("--height", type=int, default=480, help="frame height in pixels (even; default 480)")
+                   f"at 50 Hz control: every other control step; at most {MAX_FPS:g})")
+    p.add_argument("--width", type=int, default=640,
+                   help=f"frame width in pixels (even; default 640; at most {MAX_PIXELS})")
+    p.add_argument("--height", type=int, default=480,
+                   help=f"frame height in pixels (even; default 480; at most {MAX_PIXELS})")
     add_physics_args(p)
     p.set_defaults(func=run)
     return p
@@ -66,10 +74,16 @@ def add_parser(subparsers):
 def run(args) -> int:
     from mjx_imitation import render
 
-    if args.seconds is not None and not (math.isfinite(args.seconds) and args.seconds > 0):
-        raise UsageError(f"--seconds must be > 0, got {args.seconds}")
-    if args.frames < 1:
-        raise UsageError(f"--frames must be >= 1, got {args.frames}")
+    check_number("--seconds", args.seconds, above=0, maximum=resources.SIM_MAX_SECONDS, unit=" s",
+                 note=f" ({resources.SIM_MAX_SECONDS / 3600:g} h)")
+    check_number("--frames", args.frames, minimum=1, maximum=MAX_FRAMES, unit=" frames")
+    check_number("--fps", args.fps, above=0, maximum=MAX_FPS, unit=" frames/s")
+    check_number("--width", args.width, minimum=16, maximum=MAX_PIXELS, unit=" pixels")
+    check_number("--height", args.height, minimum=16, maximum=MAX_PIXELS, unit=" pixels")
+    check_physics_args(args)
+    out = Path(args.out)
+    strip = None if args.no_png else out.with_suffix(".png")
+    check_outputs_not_inputs([("--out", out), ("--out's PNG strip", strip)], [motion_file(args.source), args.config])
     physics_given = any(getattr(args, k) is not None for k in _PHYSICS_OPTIONS)
     settings = render.RenderSettings(width=args.width, height=args.height, fps=args.fps,
                                      strip_frames=args.frames)

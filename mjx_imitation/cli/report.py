@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from mjx_imitation.cli._common import output_errors
+from mjx_imitation.cli._common import check_outputs_not_inputs, output_errors
 
 NAME = "report"
 
@@ -24,6 +24,8 @@ def add_parser(subparsers):
 def run(args) -> int:
     from mjx_imitation import report
 
+    if Path(args.dir).is_dir():  # report.md never a file of the run (through a symbolic link)
+        check_outputs_not_inputs([("report", Path(args.dir) / report.REPORT_FILE)], [args.dir])
     with output_errors(str(Path(args.dir) / "report.md")):
         path = report.write_report(args.dir)
     print(f"wrote {path}")

@@ -7,8 +7,8 @@ import sys
 import time
 from pathlib import Path
 
-from mjx_imitation.cli._common import (check_output_dir, check_output_file, output_errors, plural,
-                                       write_json, write_text_atomic)
+from mjx_imitation.cli._common import (check_output_dir, check_output_file, check_outputs_not_inputs,
+                                       output_errors, plural, write_json, write_text_atomic)
 from mjx_imitation.cli._terminal import StatusBar
 from mjx_imitation.errors import InputFileError, MjxImitationError, UsageError
 from mjx_imitation.progress import format_duration, remaining_s, status_text
@@ -71,7 +71,11 @@ def run(args) -> int:
     files = [Path(f) for f in args.files]
     if args.out_dir and len({f.stem for f in files}) < len(files):
         raise UsageError("--out-dir needs input files with distinct stems")
-    # outputs are checked before the work, not after it
+    # outputs are checked before the work, not after it, and none may be an input
+    outputs = [("--json", args.json), ("--plot", args.plot)]
+    if args.out_dir:
+        outputs += [("--out-dir", Path(args.out_dir) / f"{f.stem}.json") for f in files]
+    check_outputs_not_inputs(outputs, files)
     if args.json:
         check_output_file(args.json, "--json")
     if args.plot:

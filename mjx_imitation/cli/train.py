@@ -10,7 +10,8 @@ import sys
 import textwrap
 from pathlib import Path
 
-from mjx_imitation.cli._common import check_output_dir, check_output_file, int_arg, output_errors
+from mjx_imitation.cli._common import (check_output_dir, check_output_file, check_outputs_not_inputs, int_arg,
+                                       output_errors)
 from mjx_imitation.cli._terminal import StatusBar
 from mjx_imitation.errors import ConfigError, UsageError
 from mjx_imitation.progress import status_text
@@ -82,6 +83,7 @@ def run(args) -> int:
             raise UsageError("train: --rerun streams from one process; it cannot be used with "
                              "jax.distributed (run `view DIR` on the run directory instead)")
         sinks = rerun_sinks(args.rerun, args.out)
+        check_outputs_not_inputs([("--rerun save", sinks.save)], [config_source(args.config)])
     try:
         # --rerun: the recording stays open while the report is drawn, then gets the final trial
         # and the best walks (and, with serve, is served until Ctrl-C)
@@ -123,12 +125,15 @@ def _progress(status, live):
 
 
 def _write_report(out) -> None:
+    """The evaluate step (a finished run: mjx_imitation.run_evaluation) and the report."""
     from mjx_imitation import devices
 
     if devices.is_primary():
-        from mjx_imitation import report
+        from mjx_imitation import report, rundir, run_evaluation
 
         with output_errors(str(Path(out) / "report.md")):
+            if rundir.RunDir(out).read_metrics().get("final") is not None:
+                run_evaluation.evaluate(out, log=lambda m: print(f"evaluate: {m}"))
             report.write_report(out)
         print(f"report: {Path(out) / 'report.md'}")
 

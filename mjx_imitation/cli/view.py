@@ -3,14 +3,17 @@
 from __future__ import annotations
 
 import json
-import math
 import sys
 
-from mjx_imitation.cli._common import check_output_file, output_errors
+from mjx_imitation import resources
+from mjx_imitation.cli._common import check_number, check_output_file, check_outputs_not_inputs, output_errors
 from mjx_imitation.cli.segment import format_choices
 from mjx_imitation.errors import ConfigError
 
 NAME = "view"
+
+MAX_ROBOT_SCALE = 100.0  # --robot-scale: times the robot's size (the default beside a person is 5)
+MAX_ROBOT_OFFSET_M = 100.0  # --robot-offset: metres either way between the human and the robot
 
 
 def add_parser(subparsers):
@@ -51,12 +54,13 @@ def add_parser(subparsers):
                    help="recording file format (default: detected from the content)")
     p.add_argument("--robot-scale", type=float, default=None,
                    help="draw the robot this many times its size (default 5 beside a recording, "
-                   "so the 0.34 m robot is about a person's height; 1 for a run)")
+                   f"so the 0.34 m robot is about a person's height; 1 for a run; at most {MAX_ROBOT_SCALE:g})")
     p.add_argument("--robot-offset", type=float, default=offset, metavar="M",
                    help="metres between the human and the robot "
-                   f"(default {offset:g})")
+                   f"(default {offset:g}; at most {MAX_ROBOT_OFFSET_M:g} either way)")
     p.add_argument("--seconds", type=float, default=None,
-                   help="run directories: seconds each best walk plays (default: one trial)")
+                   help="run directories: seconds each best walk plays (default: one trial; at most "
+                   f"{resources.SIM_MAX_SECONDS:g})")
     p.add_argument("--no-robot", action="store_true", help="do not simulate or draw the robot")
     p.add_argument("--no-segmentation", action="store_true",
                    help="recordings: log the skeleton only (no segmentation, no robot)")
@@ -84,12 +88,13 @@ def run(args) -> int:
 
     # no sink, --spawn without a display, a bad --connect address, --spawn with --connect to the
     # spawned viewer: viz.save refuses them (viz.check_sinks) before any work
-    if args.robot_scale is not None:
-        viz._check_scale(args.robot_scale)
-    if not (math.isfinite(args.robot_offset)):
-        raise ConfigError(f"view: --robot-offset must be a number, got {args.robot_offset}")
-    if args.seconds is not None and not args.seconds > 0:
-        raise ConfigError(f"view: --seconds must be > 0, got {args.seconds}")
+    check_number("--robot-scale", args.robot_scale, above=0, maximum=MAX_ROBOT_SCALE, unit=" times",
+                 error=ConfigError)
+    check_number("--robot-offset", args.robot_offset, minimum=-MAX_ROBOT_OFFSET_M,
+                 maximum=MAX_ROBOT_OFFSET_M, unit=" m", error=ConfigError)
+    check_number("--seconds", args.seconds, above=0, maximum=resources.SIM_MAX_SECONDS, unit=" s",
+                 note=f" ({resources.SIM_MAX_SECONDS / 3600:g} h)", error=ConfigError)
+    check_outputs_not_inputs([("--save", args.save)], args.inputs)
     progress = None if args.quiet else (lambda msg: print(msg, file=sys.stderr, flush=True))
     save = None if args.save is None else check_output_file(args.save, "--save", (".rrd",))
     # viz.save writes the .rrd whole or not at all (a temporary beside it, renamed once complete)

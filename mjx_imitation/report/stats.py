@@ -3,7 +3,7 @@
 Means and sample standard deviations over the finite values, Student-t intervals of the mean,
 Welch's t-test, Spearman's rank correlation (one-sided, rho < 0) and the ±1 standard deviation
 bands of the learning curves, clipped to a quantity's valid range. scipy is imported inside the
-functions that use it. :mod:`mjx_imitation.report` re-exports the public names.
+functions that use it.
 """
 
 from __future__ import annotations

@@ -3,10 +3,9 @@
 ``curve_figure`` draws one of the paper's Figs. 11-14 as small multiples (a panel per w_S with its
 fall-penalty control, one for the baseline), ``summary_figure`` the end-of-learning values against
 w_S with 95 % t-intervals, ``learning_figure`` the learning signal per update as heatmaps, and
-``draw_figures`` writes them all as PNGs. They draw a :class:`mjx_imitation.report.Analysis`;
-report's names are imported inside the functions (report imports this module). Matplotlib is
-imported inside the drawing functions (Agg canvas, no pyplot state).
-:mod:`mjx_imitation.report` re-exports the public names.
+``draw_figures`` writes them all as PNGs. They draw an
+:class:`mjx_imitation.report.analysis.Analysis`. Matplotlib is imported inside the drawing
+functions (Agg canvas, no pyplot state).
 """
 
 from __future__ import annotations
@@ -17,12 +16,19 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from mjx_imitation.report_stats import _nanmean, band, t_interval
+from mjx_imitation.report.stats import _nanmean, band, t_interval
+from mjx_imitation.report.text import _kind_label
+from mjx_imitation.run_results import CURVES, Curve
 
 if TYPE_CHECKING:
-    from mjx_imitation.report import Analysis, Curve, Group
+    from mjx_imitation.report.analysis import Analysis, Group
 
-__all__ = ["curve_figure", "summary_figure", "learning_figure", "draw_figures"]
+__all__ = ["SUMMARY_FIGURE", "LEARNING_FIGURE", "FIGURES", "curve_figure", "summary_figure", "learning_figure",
+           "draw_figures"]
+
+SUMMARY_FIGURE = "fig_summary.png"
+LEARNING_FIGURE = "fig_learning.png"
+FIGURES = {c.key: c.figure for c in CURVES} | {"summary": SUMMARY_FIGURE, "learning": LEARNING_FIGURE}
 
 
 _ROLE_COLOUR = {"proposed": "tab:blue", "control": "tab:orange", "baseline": "black"}
@@ -70,7 +76,6 @@ def curve_figure(a: Analysis, c: Curve):
     from matplotlib.figure import Figure
     from matplotlib.lines import Line2D
     from matplotlib.patches import Patch
-    from mjx_imitation.report import _kind_label
 
     panels = _panels(a)
     ncols = min(4, max(len(panels), 1))
@@ -122,7 +127,6 @@ _SUMMARY = (("distance", "final distance D (m)", None, None),
 def summary_figure(a: Analysis):
     """End-of-learning distance, falls per trial and S_m against w_S (95 % t-intervals over runs)."""
     from matplotlib.figure import Figure
-    from mjx_imitation.report import _kind_label
 
     fig = Figure(figsize=(12, 3.9), layout="constrained")
     axes = fig.subplots(1, 3)
@@ -179,7 +183,6 @@ def learning_figure(a: Analysis):
     from matplotlib import colormaps
     from matplotlib.figure import Figure
     from matplotlib.ticker import MaxNLocator
-    from mjx_imitation.report import _kind_label
 
     kind = a.similarity_kind
     P = max(a.num_parameters, 1)
@@ -229,7 +232,6 @@ def _save(fig, path: Path) -> Path:
 
 def draw_figures(a: Analysis, out_dir) -> dict[str, Path]:
     """Write every PNG of the report into out_dir; returns {figure key: path}."""
-    from mjx_imitation.report import CURVES, LEARNING_FIGURE, SUMMARY_FIGURE
     out = Path(out_dir)
     paths = {c.key: _save(curve_figure(a, c), out / c.figure) for c in CURVES}
     paths["summary"] = _save(summary_figure(a), out / SUMMARY_FIGURE)

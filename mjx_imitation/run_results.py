@@ -1,0 +1,115 @@
+"""What a run's metrics.json says, as arrays: its learning curves and the best run of each group.
+
+The one reading of a metrics.json document (:func:`mjx_imitation.rundir.read_metrics`) that the
+report, export, the viewer and render share: :func:`curve` (one quantity of every run over the
+learning updates, the final trial at u = U), :func:`best_runs` (the run ``export`` picks by
+default in each group: the highest final E_M) and :data:`CURVES`, the paper's Figs. 11-14.
+Pure: numpy on a document; nothing is read or simulated here.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from mjx_imitation import rundir
+
+__all__ = ["Curve", "CURVES", "rows", "final", "num_policies", "curve", "best_of", "best_runs"]
+
+
+class Curve(NamedTuple):
+    """One learning curve of the paper's Figs. 11-14.
+
+    key: the quantity (:func:`curve`); figure: its PNG; lower/upper: the valid range its band is
+    clipped to (None: unbounded).
+    """
+
+    key: str
+    figure: str
+    title: str
+    ylabel: str
+    lower: float | None
+    upper: float | None
+
+
+CURVES = (
+    Curve("distance", "fig11_distance.png", "Walking distance D of the current via-points "
+          "(cf. paper Fig. 11)", "D (m)", None, None),
+    Curve("falls_per_trial", "fig12_falls.png", "Falls of the perturbed trials, per trial, over the "
+          "updates so far (cf. paper Fig. 12)", "falls per perturbed trial", 0.0, 1.0),
+    Curve("e_m", "fig13_em.png", "E_M = D - P_M of the current via-points (cf. paper Fig. 13)",
+          "E_M (m)", None, None),
+    Curve("similarity", "fig14_similarity.png", "Similarity S_m of the current via-points "
+          "(cf. paper Fig. 14)", "S_m (dimensionless)", None, 1.0),
+)
+
+
+def rows(doc: dict, name: str, fit: bool = False) -> np.ndarray:
+    """per_run[name] (or baseline_fit.per_run[name]) as a float array [runs, updates], null -> NaN."""
+    rows = (doc.get("baseline_fit") or {}).get("per_run", {}).get(name, []) if fit else doc["per_run"][name]
+    n = max((len(r) for r in rows), default=0)
+    out = np.full((len(rows), n), np.nan)
+    for i, row in enumerate(rows):
+        out[i, : len(row)] = [np.nan if v is None else float(v) for v in row]
+    return out
+
+
+def final(doc: dict, name: str) -> np.ndarray:
+    """final.per_run[name] as [R] floats (NaN everywhere while the run has no final trial)."""
+    R = len(doc["runs"])
+    if doc.get("final") is None:
+        return np.full(R, np.nan)
+    return np.array([np.nan if v is None else float(v) for v in doc["final"]["per_run"][name]])
+
+
+def num_policies(doc: dict) -> int:
+    return int(doc["config"]["learning"]["num_policies"])
+
+
+def curve(doc: dict, key: str) -> tuple[np.ndarray, np.ndarray]:
+    """One learning curve of every run: (x [n], learning updates u; values [R, n]).
+
+    ``distance``, ``e_m``, ``similarity`` (and any other trial field): the trial of update u's
+    via-points for u < completed_updates, then the final trial at u = U once the run has one.
+    ``falls_per_trial``: the perturbed trials of updates 0 .. u that fell, per trial
+    (cumulative_falls / ((u + 1) M)), at u = 0 .. completed_updates - 1.
+    """
+    if key == "falls_per_trial":
+        cum = rows(doc, "cumulative_falls")
+        x = np.arange(cum.shape[1])
+        return x, cum / ((x + 1) * num_policies(doc))
+    if key not in rundir.trial_fields():
+        raise KeyError(f"no learning curve {key!r}")
+    values = rows(doc, key)
+    x = np.arange(values.shape[1])
+    if doc.get("final") is not None:
+        values = np.concatenate([values, final(doc, key)[:, None]], axis=1)
+        x = np.append(x, int(doc["final"]["update"]))
+    return x, values
+
+
+def best_of(e_m, candidates: list[int]) -> int:
+    """The run of ``candidates`` (indices into ``e_m``, at least one) with the highest E_M: NaN
+    (and any other non-finite value) counts as worst, ties go to the first candidate. The rule of
+    :func:`best_runs` and of ``export``'s default run."""
+    values = np.asarray(e_m, np.float64)[candidates]
+    values = np.where(np.isfinite(values), values, -np.inf)
+    return candidates[int(np.argmax(values))]
+
+
+def best_runs(doc: dict) -> dict[str, int]:
+    """The best run of each group: the highest final E_M, as ``export`` chooses (:func:`best_of`:
+    NaN counts as worst, ties go to the first run). While the run has no final trial: the highest
+    E_M of the last measured update (the group's first run before any update)."""
+    if doc.get("final") is not None:
+        e_m = final(doc, "e_m")
+    else:
+        measured = rows(doc, "e_m")
+        e_m = measured[:, -1] if measured.shape[1] else np.zeros(len(doc["runs"]))
+    out = {}
+    for g in doc["groups"]:
+        idx = [i for i, r in enumerate(doc["runs"]) if r["group"] == g]
+        if idx:
+            out[g] = best_of(e_m, idx)
+    return out
