@@ -260,7 +260,7 @@ def select_run(ckpt: Checkpoint, selector: str | None = None) -> tuple[int, str]
             f"there is no E_M to choose a run by; name one with --run "
             f"(e.g. --run {run_label(runs, candidates[0])})"
         )
-    from mjx_imitation import run_results
+    from mjx_imitation.rundir import results as run_results
 
     best = run_results.best_of(ckpt.metrics["e_m"], candidates)
     value = float(ckpt.metrics["e_m"][best])

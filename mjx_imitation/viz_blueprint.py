@@ -15,7 +15,7 @@ def run_summary(entity: str, checkpoint_walks: bool = False) -> dict:
     """What :func:`blueprint` needs of a run: its entity prefix and the report's curve keys (a
     live training run has no :func:`~mjx_imitation.viz_run.log_run` summary yet), and whether it
     logs the best walks at every checkpoint (``train --rerun``'s panel of them)."""
-    from mjx_imitation import run_results
+    from mjx_imitation.rundir import results as run_results
 
     return {"kind": "run", "entity": entity, "curves": [c.key for c in run_results.CURVES],
             "checkpoint_walks": checkpoint_walks}

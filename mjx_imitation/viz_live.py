@@ -133,7 +133,8 @@ class LiveRun:
         """Each group's best run so far (``run_results.best_runs`` of the curves up to update u) played
         from ``theta`` [runs, parameters] (the via-points after update u, checkpointed next) in
         MuJoCo C, as the k-th stretch of the checkpoint_walk timeline."""
-        from mjx_imitation import rundir, run_results
+        from mjx_imitation import rundir
+        from mjx_imitation.rundir import results as run_results
 
         rr = _rr()
         if self._walk_setup is None:

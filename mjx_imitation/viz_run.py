@@ -43,7 +43,7 @@ DEFAULT_LANE_M = 0.4  # between the groups' robots in a run view, metres before 
 
 
 def _curve_name(key: str) -> str:
-    from mjx_imitation import run_results
+    from mjx_imitation.rundir import results as run_results
 
     c = next(c for c in run_results.CURVES if c.key == key)
     return f"{c.key}: {c.ylabel}"
@@ -56,7 +56,7 @@ def log_run(run_dir, rec=None, *, name: str | None = None, robot: bool = True,
 
     The run is read through :mod:`mjx_imitation.rundir` (metrics.json by ``read_metrics``, the
     via-points by ``restore``); the curves and the best runs are the report's
-    (:func:`mjx_imitation.run_results.curve`, :func:`mjx_imitation.run_results.best_runs`).
+    (:func:`mjx_imitation.rundir.results.curve`, :func:`mjx_imitation.rundir.results.best_runs`).
 
     Args:
       run_dir: a ``mjx-imitation train`` run directory (metrics.json; checkpoints for the walks).
@@ -72,7 +72,8 @@ def log_run(run_dir, rec=None, *, name: str | None = None, robot: bool = True,
     Raises:
       rundir.RunDirError: the directory or its metrics.json is missing or malformed.
     """
-    from mjx_imitation import rundir, run_results
+    from mjx_imitation import rundir
+    from mjx_imitation.rundir import results as run_results
 
     rr = _rr()
     rec = _stream(rec)
@@ -107,7 +108,7 @@ def _log_curve_means(rec, root: str, doc: dict, *, after: int = -1,
     learning updates u > ``after``, on the ``update`` timeline; returns the last update logged of
     any curve (None: none). A series' style (its name and colour) is logged once: ``styled`` holds
     the paths already styled (updated here; None: style every series logged now)."""
-    from mjx_imitation import run_results
+    from mjx_imitation.rundir import results as run_results
     from mjx_imitation.report.stats import band
 
     rr = _rr()
@@ -136,7 +137,8 @@ def _log_curve_means(rec, root: str, doc: dict, *, after: int = -1,
 
 
 def _log_run_walks(rec, root, run_dir, doc, groups, scale, lane_m, seconds, summary) -> None:
-    from mjx_imitation import rundir, run_results
+    from mjx_imitation import rundir
+    from mjx_imitation.rundir import results as run_results
 
     rr = _rr()
     try:

@@ -28,7 +28,8 @@ cli._quiet_imports()
 
 import numpy as np  # noqa: E402
 
-from mjx_imitation import demonstrator, mocap, playback, plots, report, run_evaluation, segmentation, train  # noqa: E402
+from mjx_imitation import demonstrator, mocap, playback, plots, report, segmentation, train  # noqa: E402
+from mjx_imitation.rundir import evaluation as run_evaluation  # noqa: E402
 
 OUT = ROOT / "out" / "demo"
 

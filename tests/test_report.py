@@ -9,7 +9,6 @@ from __future__ import annotations
 import json
 import math
 import re
-import sys
 
 import numpy as np
 import pytest
@@ -263,7 +262,8 @@ def test_evaluate_stores_the_replay_of_the_exported_via_points_and_the_report_sh
     """``evaluate`` replays the final checkpoint's via-points (the exported ones) of every run and the
     stock walk; the report shows each group's best run (the one export picks) from what was stored,
     simulating nothing itself."""
-    from mjx_imitation import robustness, run_evaluation
+    from mjx_imitation import robustness
+    from mjx_imitation.rundir import evaluation as run_evaluation
 
     path, doc, setup, state = paper_like
     seen = {}
@@ -301,7 +301,7 @@ def test_evaluate_stores_the_replay_of_the_exported_via_points_and_the_report_sh
 
 
 def test_evaluate_refuses_a_run_that_has_not_finished(tmp_path):
-    from mjx_imitation import run_evaluation
+    from mjx_imitation.rundir import evaluation as run_evaluation
 
     path, *_ = make_run(tmp_path / "run", {"w_S=0.6": PAPER_LIKE["w_S=0.6"]}, runs=1, updates=10, completed=4)
     with pytest.raises(run_evaluation.NotFinishedError, match=r"the run has no final trial yet \(4 of 10 learning"):

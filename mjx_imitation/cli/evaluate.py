@@ -25,7 +25,7 @@ def add_parser(subparsers):
 
 
 def run(args) -> int:
-    from mjx_imitation import run_evaluation
+    from mjx_imitation.rundir import evaluation as run_evaluation
 
     with output_errors(str(Path(args.dir) / "evaluation.json")):
         run_evaluation.evaluate(args.dir)

@@ -125,11 +125,12 @@ def _progress(status, live):
 
 
 def _write_report(out) -> None:
-    """The evaluate step (a finished run: mjx_imitation.run_evaluation) and the report."""
+    """The evaluate step (a finished run: mjx_imitation.rundir.evaluation) and the report."""
     from mjx_imitation import devices
 
     if devices.is_primary():
-        from mjx_imitation import report, rundir, run_evaluation
+        from mjx_imitation import report, rundir
+        from mjx_imitation.rundir import evaluation as run_evaluation
 
         with output_errors(str(Path(out) / "report.md")):
             if rundir.RunDir(out).read_metrics().get("final") is not None:

@@ -39,7 +39,7 @@ The package follows the report's data flow, one layer a module:
 
 Nothing here simulates: the robustness replay and the reachable S_m are computed by training or
 ``mjx-imitation evaluate`` and stored in the run. The curves and best runs the report shares
-with export and the viewer are :mod:`mjx_imitation.run_results`.
+with export and the viewer are :mod:`mjx_imitation.rundir.results`.
 """
 
 from mjx_imitation.report.analysis import Analysis, Group, analyse, stored_robustness
@@ -48,7 +48,7 @@ from mjx_imitation.report.markdown import render_markdown
 from mjx_imitation.report.readings import Claim
 from mjx_imitation.report.stats import band, t_interval, welch
 from mjx_imitation.report.write import REPORT_FILE, write_report
-from mjx_imitation.run_results import CURVES, Curve, best_of, best_runs, curve
+from mjx_imitation.rundir.results import CURVES, Curve, best_of, best_runs, curve
 
 __all__ = ["Analysis", "Group", "Claim", "analyse", "stored_robustness", "FIGURES", "CURVES", "Curve",
            "curve_figure", "draw_figures", "learning_figure", "summary_figure", "render_markdown", "band",

@@ -17,10 +17,10 @@ import numpy as np
 from mjx_imitation import rundir
 from mjx_imitation.report.readings import Claim, readings
 from mjx_imitation.report.stats import _mean_std
-from mjx_imitation.run_results import best_runs, curve
-from mjx_imitation.run_results import final as _final
-from mjx_imitation.run_results import num_policies as _num_policies
-from mjx_imitation.run_results import rows as _rows
+from mjx_imitation.rundir.results import best_runs, curve
+from mjx_imitation.rundir.results import final as _final
+from mjx_imitation.rundir.results import num_policies as _num_policies
+from mjx_imitation.rundir.results import rows as _rows
 
 _TOL = 1e-6  # w_S are stored as float32
 

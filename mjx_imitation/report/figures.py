@@ -18,7 +18,7 @@ import numpy as np
 
 from mjx_imitation.report.stats import _nanmean, band, t_interval
 from mjx_imitation.report.text import _kind_label
-from mjx_imitation.run_results import CURVES, Curve
+from mjx_imitation.rundir.results import CURVES, Curve
 
 if TYPE_CHECKING:
     from mjx_imitation.report.analysis import Analysis, Group

@@ -13,8 +13,8 @@ from mjx_imitation.report.figures import LEARNING_FIGURE, SUMMARY_FIGURE
 from mjx_imitation.report.readings import ALPHA, CLIMB_WINDOW
 from mjx_imitation.report.stats import _mean_std, _nanmean, welch
 from mjx_imitation.report.text import _f, _fallen_text, _kind_label, _md_table, _p, _pm
-from mjx_imitation.run_results import CURVES
-from mjx_imitation.run_results import rows as _rows
+from mjx_imitation.rundir.results import CURVES
+from mjx_imitation.rundir.results import rows as _rows
 
 
 def _end_table(a: Analysis) -> list[str]:

@@ -18,7 +18,7 @@ def write_report(run_dir, *, robustness: bool = True) -> Path:
 
     robustness: show the robustness of each group's best final walk and the reachable S_m, as
       stored in the run (metrics.json's ``robustness``, written by training, or evaluation.json,
-      written by ``mjx-imitation evaluate``: :mod:`mjx_imitation.run_evaluation`); False to leave
+      written by ``mjx-imitation evaluate``: :mod:`mjx_imitation.rundir.evaluation`); False to leave
       them out.
     Raises:
       rundir.RunDirError: metrics.json is missing or malformed (the message names the file).

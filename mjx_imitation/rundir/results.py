@@ -13,7 +13,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from mjx_imitation import rundir
+from mjx_imitation.rundir.metrics import trial_fields
 
 __all__ = ["Curve", "CURVES", "rows", "final", "num_policies", "curve", "best_of", "best_runs"]
 
@@ -79,7 +79,7 @@ def curve(doc: dict, key: str) -> tuple[np.ndarray, np.ndarray]:
         cum = rows(doc, "cumulative_falls")
         x = np.arange(cum.shape[1])
         return x, cum / ((x + 1) * num_policies(doc))
-    if key not in rundir.trial_fields():
+    if key not in trial_fields():
         raise KeyError(f"no learning curve {key!r}")
     values = rows(doc, key)
     x = np.arange(values.shape[1])

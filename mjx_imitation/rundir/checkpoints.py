@@ -1,0 +1,206 @@
+"""Orbax checkpoints of a run's whole learning state, each with its SHA-256 beside it; a corrupt one
+is skipped for the newest intact one (and set aside), with a one-line warning."""
+
+from __future__ import annotations
+
+import contextlib
+import hashlib
+import os
+import re
+import signal
+import sys
+import threading
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+from mjx_imitation.errors import InputWarning
+from mjx_imitation.rundir.files import DIGEST_FILE, CorruptCheckpointError, RunDirError, write_text_atomic
+
+
+@contextlib.contextmanager
+def _signals_held(signums=(signal.SIGINT, signal.SIGTERM)):
+    """Hold SIGINT and SIGTERM for the block (in the main thread, where Python runs handlers),
+    then deliver each one that came to the handler that was in place before."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    pending = []
+    held = {}
+    for s in signums:
+        if signal.getsignal(s) is not None:  # None: a handler Python cannot put back
+            held[s] = signal.signal(s, lambda signum, frame: pending.append(signum))
+    try:
+        yield
+    finally:
+        for s, handler in held.items():
+            signal.signal(s, handler)
+        for s in dict.fromkeys(pending):
+            signal.raise_signal(s)
+
+
+def _drop_closed_loop_callbacks() -> None:
+    """After orbax fails a restore, the tensorstore reads still in flight call back into orbax's
+    closed asyncio loop, and each prints a RuntimeError('Event loop is closed') traceback through
+    sys.unraisablehook, after the one-line warning. They are harmless: from the first corrupt
+    checkpoint on, those (and only those) are dropped."""
+    previous = sys.unraisablehook
+    if getattr(previous, "drops_closed_loop", False):
+        return
+
+    def hook(unraisable):
+        exc = unraisable.exc_value
+        if not (isinstance(exc, RuntimeError) and str(exc) == "Event loop is closed"):
+            previous(unraisable)
+
+    hook.drops_closed_loop = True
+    sys.unraisablehook = hook
+
+
+def _first_line(err, limit: int = 160) -> str:
+    """An exception's message cut to one short line (tensorstore appends its whole spec)."""
+    text = (str(err).strip().splitlines() or [type(err).__name__])[0]
+    text = re.split(r" \[tensorstore_spec", text)[0]
+    text = re.sub(r'Error opening "\w+" driver: ', "", text)
+    text = re.sub(r' in OCDBT database at local file "[^"]*"', "", text)
+    return text if len(text) <= limit else text[:limit - 3] + "..."
+
+
+def state_digest(tree) -> str:
+    """SHA-256 (hex) of a state tree: every leaf's key path, dtype, shape and bytes, keys sorted."""
+    h = hashlib.sha256()
+
+    def walk(node, key):
+        if isinstance(node, dict):
+            for k in sorted(node):
+                walk(node[k], f"{key}/{k}")
+            return
+        a = np.ascontiguousarray(np.asarray(node))
+        h.update(f"{key}:{a.dtype.str}:{a.shape};".encode())
+        h.update(a.tobytes())
+
+    walk(tree, "")
+    return h.hexdigest()
+
+
+class Checkpointer:
+    """orbax CheckpointManager over the learning state (:func:`empty_state`), two kept.
+
+    Each saved step also gets ``state.sha256`` (:func:`state_digest`), so a restore detects bytes
+    that changed without orbax noticing; steps without it (older runs) are checked by orbax alone.
+    """
+
+    # What orbax/tensorstore raise for a checkpoint with missing, zeroed or flipped files
+    # (NOT_FOUND, DATA_LOSS, OUT_OF_RANGE, FAILED_PRECONDITION are ValueErrors; bad JSON too).
+    CORRUPT = (ValueError, OSError, KeyError, TypeError, EOFError)
+
+    def __init__(self, directory: Path):
+        import orbax.checkpoint as ocp
+
+        from mjx_imitation import devices
+
+        self._ocp = ocp
+        self.directory = Path(directory).resolve()
+        self._options = ocp.CheckpointManagerOptions(**{
+            "max_to_keep": 2, "create": True, "enable_async_checkpointing": False,
+            **devices.checkpoint_options(directory)})
+        self.manager = ocp.CheckpointManager(self.directory, options=self._options)
+
+    def latest(self):
+        return self.manager.latest_step()
+
+    def all_steps(self) -> list[int]:
+        return sorted(self.manager.all_steps())
+
+    def save(self, step: int, tree) -> None:
+        """Write checkpoint ``step`` and its state.sha256; Ctrl-C or SIGTERM arriving meanwhile is
+        held until both are written (an interrupted orbax save leaves a half-made step)."""
+        with _signals_held():
+            self.manager.save(step, args=self._ocp.args.StandardSave(tree))
+            self.manager.wait_until_finished()
+            step_dir = self.directory / str(step)
+            if step_dir.is_dir():  # orbax's finished step (absent only for another step-name format)
+                write_text_atomic(step_dir / DIGEST_FILE, state_digest(as_numpy(tree)) + "\n")
+
+    def restore(self, step: int, like):
+        return self.manager.restore(step, args=self._ocp.args.StandardRestore(like))
+
+    def restore_intact(self, step: int, like) -> dict:
+        """The state of checkpoint ``step`` as numpy arrays, checked: CorruptCheckpointError when
+        orbax cannot read it, its digest differs from state.sha256 or its ``step`` entry is wrong."""
+        where = self.directory / str(step)
+        try:
+            tree = as_numpy(self.restore(step, like))
+        except self.CORRUPT as err:
+            _drop_closed_loop_callbacks()
+            # A failed restore can leave the manager's item handlers set up for the broken step
+            # (a missing item makes it expect several): a fresh manager reads the next one.
+            self.manager.close()
+            self.manager = self._ocp.CheckpointManager(self.directory, options=self._options)
+            raise CorruptCheckpointError(where, step, f"cannot be restored ({type(err).__name__}: "
+                                                      f"{_first_line(err)})") from None
+        digest = where / DIGEST_FILE
+        if digest.is_file():
+            try:
+                want = digest.read_text().strip()
+            except (OSError, UnicodeDecodeError) as err:
+                raise CorruptCheckpointError(where, step, f"{DIGEST_FILE} cannot be read ({err})") from None
+            if state_digest(tree) != want:
+                raise CorruptCheckpointError(where, step, f"its state differs from its {DIGEST_FILE} "
+                                                          "(changed bytes)")
+        if "step" in tree and int(np.asarray(tree["step"])) != int(step):
+            raise CorruptCheckpointError(where, step, f"holds step {int(np.asarray(tree['step']))}, "
+                                                      f"not {step}")
+        return tree
+
+    def set_aside(self, step: int) -> Path:
+        """Move checkpoint ``step`` (a corrupt one) out of orbax's way, to DIR/corrupt_checkpoints/,
+        so a resumed run can write that step again; nothing is deleted. Returns where it went."""
+        src = self.directory / str(step)
+        dest_dir = self.directory.parent / "corrupt_checkpoints"
+        dest_dir.mkdir(exist_ok=True)
+        dest, n = dest_dir / str(step), 1
+        while dest.exists():
+            n += 1
+            dest = dest_dir / f"{step}.{n}"
+        os.replace(src, dest)
+        self.manager.reload()
+        return dest
+
+    def restore_latest_intact(self, like, warn: bool = True) -> tuple[int | None, dict | None, list]:
+        """The newest checkpoint that restores intact: (step, state, skipped), skipped = the newer
+        CorruptCheckpointErrors (each also an InputWarning unless ``warn`` is False); (None, None,
+        []) without any checkpoint. RunDirError when every checkpoint is corrupt."""
+        skipped = []
+        for step in reversed(self.all_steps()):
+            try:
+                tree = self.restore_intact(step, like)
+            except CorruptCheckpointError as err:
+                skipped.append(err)
+                continue
+            if warn:
+                for err in skipped:
+                    warnings.warn(InputWarning(f"{err.path}: corrupt checkpoint skipped for checkpoint "
+                                               f"{step}: {err.reason}"), stacklevel=2)
+            return step, tree, skipped
+        if skipped:
+            raise RunDirError(self.directory, "no intact checkpoint: " + "; ".join(
+                f"{e.step}: {e.reason}" for e in skipped))
+        return None, None, []
+
+    def close(self):
+        self.manager.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+def as_numpy(tree):
+    """A restored state tree with every leaf a numpy array (nested dicts as they are)."""
+    if isinstance(tree, dict):
+        return {k: as_numpy(v) for k, v in tree.items()}
+    return np.asarray(tree)
