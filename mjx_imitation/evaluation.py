@@ -83,7 +83,7 @@ def posture_similarity(robot_phi, target_phi, weights):
     :func:`similarity.similarity`, so an eager caller (imitation_bound) gets the same bits as
     before; under jit the two agree.
     """
-    s = similarity._masked_similarity(target_phi, robot_phi, weights)
+    s = similarity.masked_similarity(target_phi, robot_phi, weights)
     return jnp.where(jnp.sum(weights) > 0, s, 0.0)
 
 
