@@ -23,7 +23,6 @@ import contextlib
 import os
 import shutil
 import signal
-import sys
 import threading
 import time
 from pathlib import Path
@@ -39,7 +38,7 @@ from mjx_imitation import (devices, engine_mujoco, engines, resources, robustnes
                            servo_limits, sweep, sweep_mujoco)
 from mjx_imitation._mjx import mjx
 from mjx_imitation.errors import ConfigError, OutputError
-from mjx_imitation.progress import format_duration
+from mjx_imitation.progress import compiled_line, update_line
 
 
 class Programs:
@@ -239,17 +238,6 @@ def _default_progress(msg: str) -> None:
     print(msg, flush=True)
 
 
-# What a quiet launch still says (quiet_log): its warnings and where an interrupted run stopped.
-_ALWAYS_SHOWN = ("warning:", "interrupted at checkpoint")
-
-
-def quiet_log(msg: str) -> None:
-    """A ``log`` for :func:`train` that drops the progress lines and prints only warnings and the
-    interrupt notice, on stderr (``mjx-imitation train --quiet``)."""
-    if msg.startswith(_ALWAYS_SHOWN):
-        print(msg, file=sys.stderr, flush=True)
-
-
 def _plural(n: int, word: str) -> str:
     return f"{n} {word}" if n == 1 else f"{n} {word}s"
 
@@ -416,7 +404,7 @@ def train(source=None, out_dir=None, *, overrides=(), resume: bool = False,
         learning runs' via-point parameters after it, numpy, read-only to the callback).
       log: where text progress goes, one line per call: the header, a compile notice before the
         first update of each phase and its time after it, one line per update (with the ETA),
-        the final trial (:func:`quiet_log`: only warnings; ``lambda m: None``: nothing).
+        the final trial (``mjx_imitation.cli.train.quiet_log``: only warnings; ``lambda m: None``: nothing).
       programs: a :class:`Programs` to share compiled updates between launches (default: new).
     The report is not written here: ``mjx-imitation train`` and ``report.write_report`` do it.
     """
@@ -493,8 +481,8 @@ def _run(setup: rundir.Setup, run_dir: rundir.RunDir, resuming: bool, placement,
             new, info = loop.step(state_tree, step)
             state_tree, step = new, step + 1
             if info["compiled"]:
-                log(_compiled_line(info))
-            log(_progress_line(info))
+                log(compiled_line(info))
+            log(update_line(info))
             if info["phase"] == "learn" and info["update"] == 1:
                 line = _stock_fall_line(loop, state_tree)
                 if line:
@@ -596,34 +584,6 @@ def _compilations(update) -> int:
     """How many programs an update (sweep.make_update's) has compiled so far (0: none yet)."""
     program = getattr(update, "program", None)
     return len(program) if program is not None else 0
-
-
-def _eta_text(info: dict) -> str:
-    """``ETA 3m 15s`` (learning: the rest of the launch), ``ETA fit 12 s, launch ~3m 10s`` (the
-    baseline's fit: the launch's rest is a guess), or "" (nothing measured yet, or nothing left)."""
-    phase_s, launch_s = info.get("phase_eta_s"), info.get("launch_eta_s")
-    if launch_s is None or launch_s <= 0:
-        return ""
-    if info["phase"] == "learn":
-        return f"ETA {format_duration(launch_s)}"
-    fit = f"fit {format_duration(phase_s)}, " if phase_s else ""
-    return f"ETA {fit}launch ~{format_duration(launch_s)}"
-
-
-def _compiled_line(info: dict) -> str:
-    what = "the baseline's fit update" if info["phase"] == "fit" else "the learning update"
-    return f"compiled {what}: compile + update {info['update']} took {info['seconds']:.2f} s"
-
-
-def _progress_line(info: dict) -> str:
-    eta = _eta_text(info)
-    head = (f"[{info['phase']} {info['update']:>3}/{info['of']}] {info['seconds']:6.2f} s"
-            + (f"  {eta}" if eta else "") + f"  via-points of update {info['evaluated_update']}:")
-    parts = [f"{g}: D {v['distance_m']:.3f} S {v['similarity']:.3f} falls {v['cumulative_falls']:.0f}"
-             for g, v in info["groups"].items()]
-    if len(parts) > 4:
-        parts = parts[:2] + ["..."] + parts[-2:]
-    return head + "  " + " | ".join(parts)
 
 
 def _final_line(doc: dict, runs: sweep.Runs) -> str:

@@ -13,6 +13,7 @@ import pytest
 
 from conftest import PROJECT_ROOT
 from mjx_imitation import config, export, playback, progress, rundir, sweep, train
+from mjx_imitation.cli import train as cli_train
 from mjx_imitation.errors import ConfigError
 
 TINY = [
@@ -111,16 +112,16 @@ def test_progress_line_and_eta_format():
     groups = {"w_S=0.6": {"distance_m": 0.1234, "similarity": 0.5, "cumulative_falls": 2.0}}
     info = {"phase": "learn", "update": 3, "of": 12, "evaluated_update": 2, "seconds": 21.7,
             "groups": groups, "phase_eta_s": 195.0, "launch_eta_s": 195.0}
-    assert train._progress_line(info) == (
+    assert progress.update_line(info) == (
         "[learn   3/12]  21.70 s  ETA 3m 15s  via-points of update 2:  w_S=0.6: D 0.123 S 0.500 falls 2")
     fit = dict(info, phase="fit", update=1, of=4, phase_eta_s=None, launch_eta_s=None)
-    assert train._progress_line(fit).startswith("[fit   1/4]  21.70 s  via-points of update 2:")
+    assert progress.update_line(fit).startswith("[fit   1/4]  21.70 s  via-points of update 2:")
     fit.update(update=2, phase_eta_s=43.4, launch_eta_s=400.0)
-    assert "  ETA fit 43 s, launch ~6m 40s  via-points" in train._progress_line(fit)
+    assert "  ETA fit 43 s, launch ~6m 40s  via-points" in progress.update_line(fit)
     fit.update(update=4, phase_eta_s=0.0)
-    assert "  ETA launch ~6m 40s  via-points" in train._progress_line(fit)
+    assert "  ETA launch ~6m 40s  via-points" in progress.update_line(fit)
     done = dict(info, update=12, phase_eta_s=0.0, launch_eta_s=0.0)
-    assert "ETA" not in train._progress_line(done)
+    assert "ETA" not in progress.update_line(done)
 
 
 def test_fit_eta_counts_the_learning_phase_still_to_come():
@@ -145,7 +146,7 @@ def test_fit_eta_counts_the_learning_phase_still_to_come():
 def test_quiet_log_keeps_only_warnings(capsys):
     for msg in ("training: 2 runs", "[learn   1/3]   1.00 s  via-points of update 0:", "compiling the x ...",
                 "warning: checkpoints/4: corrupt", "interrupted at checkpoint 2 of 3; saved"):
-        train.quiet_log(msg)
+        cli_train.quiet_log(msg)
     out, err = capsys.readouterr()
     assert out == "" and err == "warning: checkpoints/4: corrupt\ninterrupted at checkpoint 2 of 3; saved\n"
 

@@ -90,7 +90,7 @@ def run(args) -> int:
         with output_errors(args.out), _live(sinks, args.out, args.rerun_walks or "checkpoints") as live:
             # progress lines on stdout unless --quiet; on a terminal a bar under them (stderr)
             with StatusBar(enabled=False if args.quiet else None) as status:
-                log = train.quiet_log if args.quiet else (lambda m: status.line(m, sys.stdout))
+                log = quiet_log if args.quiet else (lambda m: status.line(m, sys.stdout))
                 progress_fn = _progress(status if status.enabled else None, live)
                 extra = {} if progress_fn is None else {"progress_fn": progress_fn}
                 train.train(config_source(args.config), args.out, overrides=overrides,
@@ -105,6 +105,17 @@ def run(args) -> int:
     report = "" if args.no_report else ", report.md"
     print(f"run directory: {args.out} (metrics.json{report}, checkpoints/)")
     return 0
+
+
+# What a quiet launch still says (quiet_log): its warnings and where an interrupted run stopped.
+_ALWAYS_SHOWN = ("warning:", "interrupted at checkpoint")
+
+
+def quiet_log(msg: str) -> None:
+    """A ``log`` for :func:`train` that drops the progress lines and prints only warnings and the
+    interrupt notice, on stderr (``mjx-imitation train --quiet``)."""
+    if msg.startswith(_ALWAYS_SHOWN):
+        print(msg, file=sys.stderr, flush=True)
 
 
 def _progress(status, live):

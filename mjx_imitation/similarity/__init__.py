@@ -62,9 +62,10 @@ the smoothing of rho) ask for ``Precision.HIGHEST`` so that GPUs do not silently
 """
 
 from mjx_imitation.similarity.aligned import Alignment, aligned_similarity
-from mjx_imitation.similarity.common import masked_similarity
-from mjx_imitation.similarity.period import Period, autocorrelation, centred_autocorrelation, period, pick_period
-from mjx_imitation.similarity.phase import Phase, phase, sample_cycle, warp_cycle
+from mjx_imitation.similarity.common import masked_similarity, sample_clamped
+from mjx_imitation.similarity.period import (Period, autocorrelation, centred_autocorrelation, gaussian_kernel, period,
+                                            pick_period)
+from mjx_imitation.similarity.phase import Phase, circular_parabola_frac, phase, sample_cycle, warp_cycle
 from mjx_imitation.similarity.posture import similarity
 
 __all__ = [
@@ -74,10 +75,13 @@ __all__ = [
     "aligned_similarity",
     "autocorrelation",
     "centred_autocorrelation",
+    "circular_parabola_frac",
+    "gaussian_kernel",
     "masked_similarity",
     "period",
     "phase",
     "pick_period",
+    "sample_clamped",
     "sample_cycle",
     "similarity",
     "warp_cycle",

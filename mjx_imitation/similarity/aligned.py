@@ -11,7 +11,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from mjx_imitation.similarity.common import (_as_mask, _check_phi, _float_dtype, _jit, masked_similarity,
-                                             _sample_clamped)
+                                             sample_clamped)
 
 
 class Alignment(NamedTuple):
@@ -108,7 +108,7 @@ def aligned_similarity(
 
     def s_at(speed, offset):
         u = (offset + speed * t_h) * fs_r
-        return masked_similarity(human_phi, _sample_clamped(robot_phi, u, length), m)
+        return masked_similarity(human_phi, sample_clamped(robot_phi, u, length), m)
 
     grid = jax.vmap(lambda sp, offs: jax.vmap(lambda o: s_at(sp, o))(offs))(speeds, offsets)
     best = jnp.argmax(grid)

@@ -64,7 +64,7 @@ def _sample_wrapped(cycle_phi, u, length):
     return _safe_normalize(v)
 
 
-def _sample_clamped(phi, u, length):
+def sample_clamped(phi, u, length):
     """Postures at fractional frames u[...] clamped to [0, length - 1] (hold the ends), nlerp."""
     u = jnp.clip(u, 0.0, jnp.asarray(length - 1, u.dtype))
     u0 = jnp.floor(u)

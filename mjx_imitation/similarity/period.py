@@ -78,7 +78,10 @@ def _search_lags(frame_rate_hz: float, min_period_s: float, max_period_s: float)
     return lo, hi
 
 
-def _gaussian_kernel(smooth_s: float, frame_rate_hz: float):
+def gaussian_kernel(smooth_s: float, frame_rate_hz: float):
+    """(half width in frames, normalised weights [2 half + 1]) of the Gaussian that smooths rho over
+    lags (standard deviation ``smooth_s`` seconds at ``frame_rate_hz``); (0, [1]) below a quarter
+    frame. The segmentation smooths its per-frame scores with the same kernel."""
     sigma = smooth_s * frame_rate_hz
     if sigma < 0.25:
         return 0, np.ones((1,))
@@ -109,7 +112,7 @@ def _pick_period(
     last = num_lags - 1 - jnp.argmax(usable[::-1])
     rho = jnp.where(usable, rho, rho[last])
 
-    half, kernel = _gaussian_kernel(smooth_s, frame_rate_hz)
+    half, kernel = gaussian_kernel(smooth_s, frame_rate_hz)
     if half > 0:
         # static [L+1, L+1] smoothing matrix: Gaussian, mirrored at lag 0 (rho is even), edge
         # value held beyond the last lag.
@@ -326,7 +329,7 @@ def period(
             f"a window of {num_frames} frames at {frame_rate_hz} Hz cannot hold two cycles of "
             f"min_period_s = {min_period_s} s (needs >= {2 * lo + 2} frames)"
         )
-    half, _ = _gaussian_kernel(smooth_s, frame_rate_hz)
+    half, _ = gaussian_kernel(smooth_s, frame_rate_hz)
     max_lag = min(num_frames - 1, hi + 1 + half)
     dtype = _float_dtype(phi)
     m = _as_mask(mask, num_frames, dtype)

@@ -147,14 +147,14 @@ def phase(
 
     s = jax.vmap(s_at)(alphas)
     k = jnp.argmax(s)
-    frac = _circular_parabola_frac(s, k, num_alpha)
+    frac = circular_parabola_frac(s, k, num_alpha)
     frac = jnp.where(frac >= 1.0, 0.0, frac)
     bad = ~jnp.isfinite(s[k])
     frac = jnp.where(bad, jnp.nan, frac)
     return Phase(frac * big_p, frac, s, alphas, jnp.max(s))
 
 
-def _circular_parabola_frac(row, k, num: int):
+def circular_parabola_frac(row, k, num: int):
     """Sub-grid argmax of ``row`` [num], a circular grid (``num`` is static): the parabola through
     ``row`` at k - 1, k, k + 1 (wrapped), its vertex clipped to k +- 0.5 (k itself where the three
     do not curve down, or for fewer than 3 cells), as a fraction (k + delta) / num in [0, 1]
