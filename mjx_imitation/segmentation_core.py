@@ -72,7 +72,7 @@ class SegmentArrays(NamedTuple):
 
 
 def _smooth_postures(phi, m, smooth_s: float, rate_hz: float):
-    half, k = sim._gaussian_kernel(smooth_s, rate_hz)  # the period search's kernel
+    half, k = sim.gaussian_kernel(smooth_s, rate_hz)  # the period search's kernel
     if half == 0:  # sigma under a quarter frame
         return phi
     k = jnp.asarray(k, phi.dtype)
@@ -175,7 +175,7 @@ def _banks(rep: Repertoire, config: SegmentationConfig, num_frames: int):
         def one_a(motion, length):
             centres = jnp.asarray(offs, jnp.float32) * (length - 1).astype(jnp.float32) / fs_r
             times = centres[None, :, None] + sp[:, None, None] * (t_h - t_mid)[None, None, :]
-            return sim._sample_clamped(motion, times * fs_r, length)
+            return sim.sample_clamped(motion, times * fs_r, length)
 
         out_a = jax.vmap(one_a)(rep.mot_phi[:n], rep.mot_len[:n])
     return out_p, out_a
@@ -301,7 +301,7 @@ def _score_windows(phi_w, m_w, phi_pw, m_pw, rep: Repertoire, config: Segmentati
         s_p = jnp.take_along_axis(cs, j[..., None], -1)[..., 0]
         rows = jnp.take_along_axis(s, kbest[:, :, None, None], 2)[:, :, 0, :]  # [K, Mp, A]
         ka = jnp.argmax(rows, axis=-1)
-        frac = jax.vmap(jax.vmap(lambda r, k: sim._circular_parabola_frac(r, k, a)))(rows, ka)
+        frac = jax.vmap(jax.vmap(lambda r, k: sim.circular_parabola_frac(r, k, a)))(rows, ka)
         hp = big_p[None, :] / speeds[kbest]
         d_p = _activity_mismatch(sig_h[:, None, :], rep.cyc_sigma[None, :mp], config.activity_floor,
                                  config.activity_scales)
