@@ -69,6 +69,10 @@ Layers, one file each (this module is the pipeline and the public API, re-export
                                             whole runs of a label
   :mod:`mjx_imitation.segments`             numpy post-processing: runs, :class:`Segment`,
                                             :class:`SegmentationResult`
+  :mod:`mjx_imitation.segmentation_windows` a long recording in chunks of the analysis grid
+                                            (bounded memory, the labels of one pass)
+  :mod:`mjx_imitation.mocap.limits`         the bounds of a recording (frames, span, clock
+                                            gaps) checked before anything is resampled
   here                                      recording -> link postures
                                             (:func:`human_link_postures`), padding
                                             (:func:`pad_to`, :func:`bucket_length`),
@@ -83,8 +87,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from mjx_imitation import segmentation_windows as windows
 from mjx_imitation import segments, skeleton
 from mjx_imitation.errors import RecordingTooShortError
+from mjx_imitation.mocap import limits as recording_limits
+from mjx_imitation.mocap.limits import RecordingLimits
 from mjx_imitation.repertoire import Repertoire, build_repertoire
 from mjx_imitation.segmentation_config import (NO_VOTE_INDEX, UNKNOWN, UNKNOWN_INDEX,
                                                SegmentationConfig)
@@ -116,15 +123,23 @@ __all__ = [
 ]
 
 
-def human_link_postures(recording, config: SegmentationConfig | None = None):
+def human_link_postures(recording, config: SegmentationConfig | None = None, *, start: int = 0,
+                        stop: int | None = None, rows: int | None = None):
     """A recording resampled to ``config.rate_hz``: (phi [T, 11, 3] float32, mask [T], resampled).
 
     ``mask`` is False on frames in a tracking gap (farther than ``max_gap_s`` from every source
     frame). The resampled :class:`~mjx_imitation.mocap.Recording` keeps the map to the source.
+    ``start``, ``stop``: only the analysis frames start..stop-1, as the whole recording's;
+    ``rows``: the postures computed on that many rows (the last frame repeated), so that
+    stretches of different lengths share one compiled shape of each op.
     """
     config = config or SegmentationConfig()
-    res = recording.resample(config.rate_hz)
-    phi = np.asarray(skeleton.link_postures(jnp.asarray(res.joints, jnp.float32)))
+    res = recording.resample(config.rate_hz, start, stop)
+    joints = res.joints
+    if rows is not None and rows > len(joints):
+        tail = np.broadcast_to(joints[-1:], (rows - len(joints),) + joints.shape[1:])
+        joints = np.concatenate([joints, tail])
+    phi = np.asarray(skeleton.link_postures(jnp.asarray(joints, jnp.float32)))[: len(res)]
     src_t = recording.time
     idx = np.clip(np.searchsorted(src_t, res.time), 1, max(len(src_t) - 1, 1))
     if len(src_t) > 1:
@@ -163,7 +178,9 @@ def pad_to(phi, mask, length: int):
 
 
 def segment_recording(recording, repertoire: Repertoire | None = None,
-                      config: SegmentationConfig | None = None) -> SegmentationResult:
+                      config: SegmentationConfig | None = None, *, gaps: str = "refuse",
+                      limits: RecordingLimits | None = None,
+                      chunk_frames: int | None = None) -> SegmentationResult:
     """Segment a :class:`~mjx_imitation.mocap.Recording` (convenience wrapper, numpy out).
 
     Resamples to ``config.rate_hz`` (:func:`human_link_postures`), pads to
@@ -178,18 +195,57 @@ def segment_recording(recording, repertoire: Repertoire | None = None,
     (a clip under 0.6 s at the defaults, or one that is all tracking gaps). ``repertoire``: from
     :func:`build_repertoire`, built once by a caller that segments several recordings; None
     builds one for this call.
+
+    Bounds (``limits``, :class:`~mjx_imitation.mocap.limits.RecordingLimits`, checked before
+    anything is resampled): a step of the clock longer than ``limits.max_clock_gap_s`` is a gap,
+    never interpolated across: ``gaps="refuse"`` (default) raises ClockGapError, ``gaps="split"``
+    segments the pieces between gaps separately and joins their results (times on the file's
+    clock; a piece too short to segment gets no label, '' as in a tracking gap;
+    ``SegmentationResult.pieces``); a recording (or piece) spanning more than
+    ``limits.max_span_s`` raises RecordingLimitError.
+
+    Memory: a recording of at most ``IN_MEMORY_MAX_FRAMES`` analysis frames is segmented in one
+    piece, a longer one in chunks of ``chunk_frames`` (default ``CHUNK_FRAMES``) analysis frames
+    (:mod:`mjx_imitation.segmentation_windows`), with the same labels and segments;
+    ``chunk_frames`` given: chunks whenever the recording is longer than that.
     """
     config = config or SegmentationConfig()
     repertoire = repertoire if repertoire is not None else build_repertoire()
-    phi, mask, res = human_link_postures(recording, config)
-    t_len = len(phi)
-    bucket = bucket_length(t_len)
-    phi_p, mask_p = pad_to(phi, mask, bucket)
-    out = jax.device_get(segment_arrays(phi_p, mask_p, repertoire, config))
-    out = {k: np.asarray(v)[:t_len] for k, v in out._asdict().items()}
-    # the rules that need the joints or whole runs of a label (not in the core): unknown_rules
-    out["label"] = np.where(recording_unknown(out["label"], phi, res.joints, mask, repertoire, config),
-                            UNKNOWN_INDEX, out["label"])
+    parts = recording_limits.pieces(recording, limits, gaps)
+    if len(parts) == 1:
+        return _segment_piece(recording, repertoire, config, chunk_frames)
+    results = []
+    for rows in parts:
+        try:
+            results.append(_segment_piece(recording.take(rows), repertoire, config, chunk_frames))
+        except RecordingTooShortError:
+            results.append(None)
+    if all(r is None for r in results):
+        raise RecordingTooShortError(
+            f"{recording.path}: no analysable piece: each of the {len(parts)} pieces between its "
+            f"clock gaps is too short or all tracking gaps (no window with "
+            f"{config.min_window_valid:.0%} valid frames)")
+    return segments.join_results(recording, parts, results, repertoire)
+
+
+def _segment_piece(recording, repertoire: Repertoire, config: SegmentationConfig,
+                   chunk_frames: int | None) -> SegmentationResult:
+    t_len = windows.grid_length(recording, config.rate_hz)
+    limit = windows.IN_MEMORY_MAX_FRAMES if chunk_frames is None else chunk_frames
+    if t_len > limit:
+        out, grid_time = windows.segment_windowed(recording, repertoire, config,
+                                                  chunk_frames or windows.CHUNK_FRAMES)
+    else:
+        phi, mask, res = human_link_postures(recording, config)
+        t_len = len(phi)
+        bucket = bucket_length(t_len)
+        phi_p, mask_p = pad_to(phi, mask, bucket)
+        out = jax.device_get(segment_arrays(phi_p, mask_p, repertoire, config))
+        out = {k: np.asarray(v)[:t_len] for k, v in out._asdict().items()}
+        # the rules that need the joints or whole runs of a label (not in the core): unknown_rules
+        out["label"] = np.where(recording_unknown(out["label"], phi, res.joints, mask, repertoire,
+                                                  config), UNKNOWN_INDEX, out["label"])
+        grid_time = res.time
     if not out["valid"].any():
         need = config.min_window_valid * config.window_s
         if recording.duration < need:
@@ -203,4 +259,4 @@ def segment_recording(recording, repertoire: Repertoire | None = None,
             f"{config.min_window_valid:.0%} valid frames"
         )
     return segments.build_result(recording.path, recording.time, recording.source_frame,
-                                 res.time, out, repertoire, config)
+                                 grid_time, out, repertoire, config)

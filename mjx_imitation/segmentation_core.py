@@ -92,13 +92,16 @@ def _window_sigma(phi, m):
 
 
 def _box_sum(x, width: int):
-    """Centred moving sum of ``x`` [T, ...] over ``width`` frames along time (cumulative sums,
-    O(T); the box is cut at the ends)."""
-    c = jnp.concatenate([jnp.zeros((1,) + x.shape[1:], x.dtype), jnp.cumsum(x, axis=0)])
-    t = jnp.arange(x.shape[0])
-    lo = jnp.clip(t - width // 2, 0, x.shape[0])
-    hi = jnp.clip(t - width // 2 + width, 0, x.shape[0])
-    return c[hi] - c[lo]
+    """Centred moving sum of ``x`` [T, ...] over ``width`` frames along time: frame t sums frames
+    t - width // 2 ... t - width // 2 + width - 1 (the box is cut at the ends), O(T width).
+
+    Each sum adds its own box's frames in order, so a frame's value does not depend on where the
+    recording starts or how long it is (a running sum's rounding would: in float32 a sum over
+    hours of frames no longer resolves one box), and a recording segmented in chunks
+    (:mod:`mjx_imitation.segmentation_windows`) gets the same values."""
+    pad = ((width // 2, width - width // 2 - 1),) + ((0, 0),) * (x.ndim - 1)
+    return jax.lax.reduce_window(x, jnp.zeros((), x.dtype), jax.lax.add, (width,) + (1,) * (x.ndim - 1),
+                                 (1,) * x.ndim, pad)
 
 
 def _local_max_sigma(phi, m, width: int):
@@ -222,14 +225,16 @@ def _moving_part(rep: Repertoire, floor: float):
     return jnp.where(jnp.any(mov, axis=1, keepdims=True), mov, True)
 
 
-def _score_windows(phi_w, m_w, phi_pw, m_pw, rep: Repertoire, config: SegmentationConfig):
+def _score_windows(phi_w, m_w, phi_pw, m_pw, rep: Repertoire, config: SegmentationConfig,
+                   banks=None):
     """All windows at once: tau_m, and per module S, score, best human period and alpha, the
     robot frames the non-periodic modules' best cells align, and the per-link Eq. 2 terms at
     each module's best cell [K, M, N].
 
     phi_w: [K, W, N, 3] smoothed human windows; m_w: [K, W] masks; phi_pw, m_pw: the period
     windows [K, Wp, ...] with the same centres (tau_m). S of every alignment cell is
-    Eq. 2 over the window's valid frames, as one product of the masked windows with the banks.
+    Eq. 2 over the window's valid frames, as one product of the masked windows with the banks
+    (``banks``: :func:`_banks` of these windows' length, made here when None).
     """
     fs = config.rate_hz
     num_win, w = phi_w.shape[0], phi_w.shape[1]
@@ -248,7 +253,7 @@ def _score_windows(phi_w, m_w, phi_pw, m_pw, rep: Repertoire, config: Segmentati
     count = jnp.maximum(jnp.sum(m_w, axis=1), 1.0)  # [K]
     # per-link sums of Eq. 2's dot products: [N, K, W*3] x [N, C, W*3] -> [N, K, C]
     xl = jnp.transpose(phi_w * m_w[:, :, None, None], (2, 0, 1, 3)).reshape(nl, num_win, -1)
-    bank_p, bank_a = _banks(rep, config, w)
+    bank_p, bank_a = _banks(rep, config, w) if banks is None else banks
     hi = jax.lax.Precision.HIGHEST
     a_h = jnp.maximum(sig_h - config.activity_floor, 0.0)  # [K, N] human link activity
 
@@ -328,8 +333,13 @@ def _score_windows(phi_w, m_w, phi_pw, m_pw, rep: Repertoire, config: Segmentati
     return tau, s_all, score, hp_all, al_all, u_a, link_all
 
 
-@functools.partial(jax.jit, static_argnames=("config",))
-def _segment_arrays(link_postures, mask, repertoire, config):
+@functools.partial(jax.jit, static_argnames=("config", "nearest_valid"))
+def _segment_arrays(link_postures, mask, repertoire, config, nearest_valid=None, banks=None):
+    # nearest_valid: how a frame finds the window its period and phase come from; None: the
+    # nearest valid window's centre where the [frames, windows] distance matrix is small
+    # (<= 4e6 cells), else the nearest window's centre by arithmetic. The windowed pass
+    # (mjx_imitation.segmentation_windows) passes the rule the whole recording would get, and
+    # the robot banks (_banks, the same for every chunk) made once instead of per chunk.
     phi = jnp.asarray(link_postures, jnp.float32)
     t_len = phi.shape[0]
     m = jnp.asarray(mask).astype(phi.dtype)
@@ -351,7 +361,7 @@ def _segment_arrays(link_postures, mask, repertoire, config):
     starts_p = np.clip(centre - (wp - 1) // 2, 0, total - wp)
     idx_p = starts_p[:, None] + np.arange(wp)[None, :]
     tau, s_w, score_w, hp_w, al_w, u_a, link_w = _score_windows(phi_w, m_w, phi[idx_p], m[idx_p],
-                                                        repertoire, config)
+                                                        repertoire, config, banks)
     win_ok = jnp.sum(m_w, axis=1) >= config.min_window_valid * w
 
     # per frame: Hann-weighted mean over windows holding the frame
@@ -421,7 +431,9 @@ def _segment_arrays(link_postures, mask, repertoire, config):
     # period / phase from the nearest valid window centre
     t_idx = jnp.arange(total)
     centres = jnp.asarray(starts + 0.5 * (w - 1), phi.dtype)
-    dist = jnp.abs(t_idx[:, None] - centres[None, :]) if n_win * total <= 4_000_000 else None
+    if nearest_valid is None:
+        nearest_valid = n_win * total <= 4_000_000
+    dist = jnp.abs(t_idx[:, None] - centres[None, :]) if nearest_valid else None
     if dist is not None:
         dist = jnp.where(win_ok[None, :], dist, jnp.inf)
         near = jnp.argmin(dist, axis=1)

@@ -10,14 +10,17 @@ phase. :class:`SegmentationResult` holds it all and writes the JSON of ``mjx-imi
 from __future__ import annotations
 
 import dataclasses
+import itertools
+import json
 import math
 
 import numpy as np
 
 from mjx_imitation.repertoire import Repertoire
-from mjx_imitation.segmentation_config import UNKNOWN, UNKNOWN_INDEX, SegmentationConfig
+from mjx_imitation.segmentation_config import NO_VOTE_INDEX, UNKNOWN, UNKNOWN_INDEX, SegmentationConfig
 
-__all__ = ["Segment", "SegmentationResult", "build_result", "segment_ends"]
+__all__ = ["Segment", "SegmentationResult", "FrameRows", "build_result", "dumps", "join_results",
+           "segment_ends"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -82,6 +85,8 @@ class SegmentationResult:
       segments: contiguous runs (:class:`Segment`).
       analysis: the resampled-grid arrays (time, label index (UNKNOWN_INDEX: unknown),
         raw_label, score [T, M], s, period, phase, tau, valid) for plots.
+      pieces: ((start, end) s, ...), the stretches between the recording's clock gaps when it was
+        split there and segmented piece by piece (:func:`join_results`); () for one piece.
     """
 
     path: str
@@ -97,6 +102,7 @@ class SegmentationResult:
     analysis: dict
     motions: tuple[str, ...] = ()
     module: np.ndarray | None = None
+    pieces: tuple[tuple[float, float], ...] = ()
 
     def __post_init__(self):  # one style per motion unless told: modules are the motions
         if not self.motions:
@@ -104,24 +110,109 @@ class SegmentationResult:
         if self.module is None:
             object.__setattr__(self, "module", np.asarray(self.label, dtype=object).copy())
 
-    def to_json(self) -> dict:
+    def to_json(self, frames: bool = True) -> dict:
         """``{"frames": [{time, label, similarity}], "segments": [...], "repertoire": [...],
-        "motion_of": {module: motion}}``."""
-
-        def num(x):
-            x = float(x)
-            return round(x, 6) if math.isfinite(x) else None
-
-        frames = [
-            {"time": num(t), "label": (str(lab) or None), "similarity": num(s)}
-            for t, lab, s in zip(self.time, self.label, self.similarity)
-        ]
-        return {
-            "frames": frames,
+        "motion_of": {module: motion}}``, and ``"pieces": [{start, end}]`` when the recording
+        was split at clock gaps. ``frames=False``: "frames" is a :class:`FrameRows` of the same
+        rows, which :func:`dumps` writes as that list without making it (a long recording's
+        million frame objects)."""
+        rows = FrameRows(self.time, self.label, self.similarity)
+        doc = {
+            "frames": rows.to_list() if frames else rows,
             "segments": [s.to_json() for s in self.segments],
             "repertoire": list(self.repertoire),
             "motion_of": dict(zip(self.repertoire, self.motions)),
         }
+        if len(self.pieces) > 1:
+            doc["pieces"] = [{"start": _num(a), "end": _num(b)} for a, b in self.pieces]
+        return doc
+
+
+def _num(x):
+    x = float(x)
+    return round(x, 6) if math.isfinite(x) else None
+
+
+class FrameRows:
+    """The per-frame rows of :meth:`SegmentationResult.to_json` (time [F] s, label [F] str,
+    similarity [F]) kept as arrays: :func:`dumps` writes them as ``[{time, label, similarity}]``,
+    exactly as ``json.dumps`` writes that list, without making a dict per frame."""
+
+    def __init__(self, time, label, similarity):
+        self.time, self.label, self.similarity = time, label, similarity
+
+    def __len__(self) -> int:
+        return len(self.time)
+
+    def to_list(self) -> list[dict]:
+        return [{"time": _num(t), "label": (str(lab) or None), "similarity": _num(s)}
+                for t, lab, s in zip(self.time, self.label, self.similarity)]
+
+    def json_pieces(self, level: int, indent: int) -> list[str]:
+        """The list as ``json.dumps(self.to_list(), indent=indent)`` writes it nested ``level``
+        deep (from ``[`` to ``]``), in pieces of _ROWS_PER_PIECE rows: joined, that text."""
+        if not len(self):
+            return ["[]"]
+        pad = " " * (indent * (level + 1))
+        inner = " " * (indent * (level + 2))
+        names = {lab: json.dumps(str(lab) or None) for lab in dict.fromkeys(self.label)}
+        row = (pad + "{\n" + inner + '"time": %s,\n' + inner + '"label": %s,\n' + inner
+               + '"similarity": %s\n' + pad + "}")
+        out = ["[\n"]
+        for a in range(0, len(self), _ROWS_PER_PIECE):
+            b = a + _ROWS_PER_PIECE
+            if a:
+                out.append(",\n")
+            out.append(",\n".join(row % r for r in zip(
+                _json_numbers(self.time[a:b]), map(names.__getitem__, self.label[a:b]),
+                _json_numbers(self.similarity[a:b]))))
+        out.append("\n" + " " * (indent * level) + "]")
+        return out
+
+
+_ROWS_PER_PIECE = 1 << 16  # so that a million rows are never a million strings at once
+
+
+def _json_numbers(x) -> list[str]:
+    """[F] numbers as json writes :func:`_num` of each: ``repr(round(v, 6))``, ``null`` where
+    not finite."""
+    x = np.asarray(x, np.float64)
+    finite = np.isfinite(x)
+    if finite.all():
+        return list(map(float.__repr__, map(round, x.tolist(), itertools.repeat(6, len(x)))))
+    return [float.__repr__(round(v, 6)) if ok else "null" for v, ok in zip(x.tolist(), finite.tolist())]
+
+
+def _key(k) -> str:
+    """A dict key as json writes it (non-string keys become their JSON text)."""
+    return k if isinstance(k, str) else next(iter(json.loads(json.dumps({k: 0}))))
+
+
+def dumps(obj, indent: int = 2, end: str = "") -> str:
+    """``json.dumps(obj, indent=indent) + end``, where ``obj`` may hold :class:`FrameRows`
+    (written as their list): the same text, made in the time and memory of the text itself."""
+    out: list[str] = []
+
+    def enc(o, level):
+        if isinstance(o, FrameRows):
+            out.extend(o.json_pieces(level, indent))
+        elif isinstance(o, (dict, list, tuple)) and o:
+            pad = "\n" + " " * (indent * (level + 1))
+            items = o.items() if isinstance(o, dict) else o
+            out.append("{" if isinstance(o, dict) else "[")
+            for i, item in enumerate(items):
+                out.append(("," if i else "") + pad)
+                if isinstance(o, dict):
+                    out.append(json.dumps(_key(item[0])) + ": ")
+                    item = item[1]
+                enc(item, level + 1)
+            out.append("\n" + " " * (indent * level) + ("}" if isinstance(o, dict) else "]"))
+        else:
+            out.append(json.dumps(o, indent=indent))
+
+    enc(obj, 0)
+    out.append(end)
+    return "".join(out)
 
 
 def _min_duration(label: np.ndarray, score: np.ndarray, min_frames: int):
@@ -263,4 +354,56 @@ def build_result(path, time, source_frame, grid_time, out: dict, repertoire: Rep
         label=f_label, module=f_module, motions=motion_of, similarity=f_sim,
         scores=out["s"][k], period=f_period, phase=f_phase, segments=tuple(segments),
         analysis=analysis,
+    )  # fmt: skip
+
+
+def join_results(recording, parts, results, repertoire: Repertoire) -> SegmentationResult:
+    """One result of a recording segmented piece by piece (the stretches between its clock gaps).
+
+    Args:
+      recording: the whole recording; parts: the row slices of its pieces, in order;
+      results: each piece's :class:`SegmentationResult`, or None for a piece that could not be
+        segmented (too short): its frames get no label ('', similarity and scores NaN), as in a
+        tracking gap.
+    The per-frame arrays and the segments are the pieces' in order (no segment spans a gap); the
+    analysis arrays are the pieces' grids one after the other, with one row of no vote (NaN,
+    NO_VOTE_INDEX, not valid) in the middle of each gap, so that a plot draws nothing across it.
+    """
+    names = repertoire.names
+    num_mod = len(names)
+
+    def piece(res, rows):
+        if res is not None:
+            return res
+        n = rows.stop - rows.start
+        empty = np.full(n, "", dtype=object)
+        nan = np.full(n, np.nan)
+        return SegmentationResult(
+            path=recording.path, repertoire=names, time=recording.time[rows],
+            source_frame=recording.source_frame[rows], label=empty, module=empty.copy(),
+            motions=repertoire.module_motions, similarity=nan, scores=np.full((n, num_mod), np.nan),
+            period=nan, phase=nan, segments=(), analysis={})  # fmt: skip
+
+    full = [piece(r, rows) for r, rows in zip(results, parts)]
+    cat = lambda name: np.concatenate([getattr(r, name) for r in full])  # noqa: E731
+    time = np.asarray(recording.time)
+    done = [(r, rows) for r, rows in zip(results, parts) if r is not None]
+    analysis = {}
+    for k, first in done[0][0].analysis.items():
+        first = np.asarray(first)
+        fill = (np.nan if first.dtype.kind == "f" else False if first.dtype.kind == "b"
+                else NO_VOTE_INDEX)
+        pieces_k = []
+        for i, (r, rows) in enumerate(done):
+            if i:  # the gap before this piece
+                gap = 0.5 * (time[done[i - 1][1].stop - 1] + time[rows.start]) if k == "time" else fill
+                pieces_k.append(np.full((1,) + first.shape[1:], gap, first.dtype))
+            pieces_k.append(np.asarray(r.analysis[k]))
+        analysis[k] = np.concatenate(pieces_k)
+    return SegmentationResult(
+        path=recording.path, repertoire=names, time=time, source_frame=np.asarray(recording.source_frame),
+        label=cat("label"), module=cat("module"), motions=repertoire.module_motions,
+        similarity=cat("similarity"), scores=cat("scores"), period=cat("period"), phase=cat("phase"),
+        segments=tuple(seg for r in full for seg in r.segments), analysis=analysis,
+        pieces=tuple((float(time[rows.start]), float(time[rows.stop - 1])) for rows in parts),
     )  # fmt: skip

@@ -7,7 +7,9 @@ see, the joints in the recording's world frame or whole runs of one label, and a
 :func:`mjx_imitation.segmentation.segment_recording` to the core's label indices
 (``SegmentArrays.label``) before the ``min_segment_s`` merge. Each returns a [T] bool mask of
 the frames it makes unknown; :func:`recording_unknown` combines them, every rule reading the
-core's labels (so their order does not matter).
+core's labels (so their order does not matter). What the rules read of each frame is a function
+of that frame alone (:class:`FrameMeasures`); the windows and runs come after, so a long
+recording measured chunk by chunk and joined gets the same masks (:func:`measures_unknown`).
 
   travel       a ``walk`` whose pelvis does not travel (:func:`walk_without_travel`)
   deep bend    a ``bow`` whose chest turns more than ~73 deg forward, deeper than a bow
@@ -32,9 +34,11 @@ from mjx_imitation.repertoire import Repertoire
 from mjx_imitation.segmentation_config import SegmentationConfig
 from mjx_imitation.skeleton import JOINT_INDEX, LINKS
 
-__all__ = ["HandsFeatures", "pelvis_travel_speed", "walk_without_travel", "box_mean", "box_min",
-           "deep_bow", "hands_in_front", "periodic_hands_in_front", "seated_bow",
-           "thighs_forward", "recording_unknown"]
+__all__ = ["HandsFeatures", "FrameMeasures", "pelvis_travel_speed", "travel_speed",
+           "walk_without_travel", "box_mean", "box_min", "deep_bow", "hands_in_front",
+           "periodic_hands_in_front", "seated_bow", "thighs_forward", "thigh_measure",
+           "trunk_height", "frame_measures", "join_measures", "measures_unknown",
+           "recording_unknown"]
 
 _UPPER_TRUNK = LINKS.index(("SPINE", "SHOULDER_CENTER"))
 _FOREARMS = (LINKS.index(("ELBOW_LEFT", "WRIST_LEFT")), LINKS.index(("ELBOW_RIGHT", "WRIST_RIGHT")))
@@ -83,7 +87,14 @@ def pelvis_travel_speed(joints, mask, rate_hz: float, window_s: float) -> np.nda
     last frame over the time between them: the straight-line travel, so sensor jitter, which
     adds up along the path, does not count. 0 where no frame is valid.
     """
-    p = np.asarray(joints, float)[:, JOINT_INDEX["HIP_CENTER"], :2]
+    return travel_speed(np.asarray(joints, float)[:, JOINT_INDEX["HIP_CENTER"], :2], mask, rate_hz,
+                        window_s)
+
+
+def travel_speed(pelvis_xy, mask, rate_hz: float, window_s: float) -> np.ndarray:
+    """[T] float64, m/s: :func:`pelvis_travel_speed` of the pelvis track ``pelvis_xy`` [T, 2]
+    (HIP_CENTER x, y in m, world frame) alone."""
+    p = np.asarray(pelvis_xy, float)
     t_len = len(p)
     ok = np.asarray(mask, bool) & np.all(np.isfinite(p), axis=1)
     if not ok.any():
@@ -143,10 +154,13 @@ def deep_bow(label, link_postures, mask, repertoire: Repertoire, config: Segment
     the trunk ~35 deg (0.82), people's bows in the shared recordings down to ~0.38. All False
     when the threshold is None.
     """
+    return _deep_bow(label, trunk_height(link_postures), mask, repertoire, config)
+
+
+def _deep_bow(label, trunk_z, mask, repertoire: Repertoire, config: SegmentationConfig):
     label = np.asarray(label)
     if config.unknown_bow_trunk is None:
         return np.zeros(label.shape, bool)
-    trunk_z = np.asarray(link_postures, float)[:, _UPPER_TRUNK, 2]
     lowest = box_min(trunk_z, mask, _window(config))
     return _motion_of_label(label, repertoire, "bow") & (lowest < config.unknown_bow_trunk)
 
@@ -174,18 +188,13 @@ def hands_in_front(joints, link_postures, mask, config: SegmentationConfig) -> H
       joints: [T, 16, 3] joint positions (m, any frame: only distances are read);
         link_postures: [T, 11, 3] (Eq. 1); mask: [T] valid frames.
     """
-    phi = np.asarray(link_postures, float)
-    j = np.asarray(joints, float)
+    return _hands_features(frame_measures(link_postures, joints, mask), mask, config)
+
+
+def _hands_features(m: "FrameMeasures", mask, config: SegmentationConfig) -> HandsFeatures:
     w = _window(config)
-    fa = phi[:, np.asarray(_FOREARMS)]  # [T, 2, 3]
-    wrists = np.linalg.norm(j[:, JOINT_INDEX["WRIST_LEFT"]] - j[:, JOINT_INDEX["WRIST_RIGHT"]], axis=-1)
-    shoulders = np.linalg.norm(j[:, JOINT_INDEX["SHOULDER_LEFT"]] - j[:, JOINT_INDEX["SHOULDER_RIGHT"]],
-                               axis=-1)
-    ok = np.asarray(mask, bool) & np.isfinite(wrists) & (shoulders > 1e-3)
-    gap = np.where(ok, wrists / np.where(ok, shoulders, 1.0), 0.0)
-    return HandsFeatures(forward=box_mean(fa[:, :, 1].min(axis=1), mask, w),
-                         raised=box_mean(fa[:, :, 2].max(axis=1), mask, w),
-                         gap=box_mean(gap, ok, w))
+    return HandsFeatures(forward=box_mean(m.forward, mask, w), raised=box_mean(m.raised, mask, w),
+                         gap=box_mean(m.gap, m.gap_ok, w))
 
 
 def periodic_hands_in_front(label, hands: HandsFeatures, repertoire: Repertoire,
@@ -213,9 +222,20 @@ def thighs_forward(link_postures, mask, config: SegmentationConfig) -> np.ndarra
     """[T]: the horizontal part of the mean of the two thighs' postures (Eq. 1), box-averaged over
     ``unknown_window_s``: the measure of the core's thighs-forward rule
     (:func:`mjx_imitation.segmentation_core.held_posture_unknown`), ~0 standing, ~1 seated."""
+    return box_mean(thigh_measure(link_postures), mask, _window(config))
+
+
+def thigh_measure(link_postures) -> np.ndarray:
+    """[T] float64: the horizontal part of the mean of the two thighs' postures, per frame (the
+    measure :func:`thighs_forward` averages)."""
     phi = np.asarray(link_postures, float)
-    th = np.linalg.norm(phi[:, np.asarray(_THIGHS), :2].mean(axis=1), axis=-1)
-    return box_mean(th, mask, _window(config))
+    return np.linalg.norm(phi[:, np.asarray(_THIGHS), :2].mean(axis=1), axis=-1)
+
+
+def trunk_height(link_postures) -> np.ndarray:
+    """[T] float64: the upper trunk link's vertical component per frame (the cosine of its tilt,
+    the measure :func:`deep_bow` takes the minimum of)."""
+    return np.asarray(link_postures, float)[:, _UPPER_TRUNK, 2]
 
 
 def seated_bow(label, thighs, repertoire: Repertoire, config: SegmentationConfig):
@@ -254,15 +274,67 @@ def recording_unknown(label, link_postures, joints, mask, repertoire: Repertoire
         on the core's analysis grid (``config.rate_hz``).
     Frames without a vote (NO_VOTE_INDEX) are never made unknown (no rule matches them).
     """
+    return measures_unknown(label, frame_measures(link_postures, joints, mask), mask, repertoire,
+                            config)
+
+
+class FrameMeasures(NamedTuple):
+    """What the rules read of each frame, before any window (float64, [T] each; [T, 2] pelvis).
+
+    pelvis_xy: HIP_CENTER's horizontal position (m, world frame); trunk_z: :func:`trunk_height`;
+    forward, raised: the smaller forearm phi_y and the larger forearm phi_z (:class:`HandsFeatures`
+    before the box mean); gap: wrist distance over shoulder width, 0 where ``gap_ok`` is False
+    (an invalid frame, no wrist, shoulders closer than 1 mm); thighs: :func:`thigh_measure`.
+    Every field is a function of its own frame only, so the measures of a long recording can be
+    computed piece by piece and joined; the windows are applied to the joined arrays
+    (:func:`measures_unknown`).
+    """
+
+    pelvis_xy: np.ndarray
+    trunk_z: np.ndarray
+    forward: np.ndarray
+    raised: np.ndarray
+    gap: np.ndarray
+    gap_ok: np.ndarray
+    thighs: np.ndarray
+
+
+def frame_measures(link_postures, joints, mask) -> FrameMeasures:
+    """:class:`FrameMeasures` of link_postures [T, 11, 3], joints [T, 16, 3] (m, world frame, z
+    up) and mask [T] (valid frames)."""
+    phi = np.asarray(link_postures, float)
+    j = np.asarray(joints, float)
+    fa = phi[:, np.asarray(_FOREARMS)]  # [T, 2, 3]
+    wrists = np.linalg.norm(j[:, JOINT_INDEX["WRIST_LEFT"]] - j[:, JOINT_INDEX["WRIST_RIGHT"]], axis=-1)
+    shoulders = np.linalg.norm(j[:, JOINT_INDEX["SHOULDER_LEFT"]] - j[:, JOINT_INDEX["SHOULDER_RIGHT"]],
+                               axis=-1)
+    ok = np.asarray(mask, bool) & np.isfinite(wrists) & (shoulders > 1e-3)
+    gap = np.where(ok, wrists / np.where(ok, shoulders, 1.0), 0.0)
+    # copies, not views: a chunk's measures must not keep its joints and postures alive
+    return FrameMeasures(pelvis_xy=j[:, JOINT_INDEX["HIP_CENTER"], :2].copy(),
+                         trunk_z=trunk_height(phi).copy(), forward=fa[:, :, 1].min(axis=1),
+                         raised=fa[:, :, 2].max(axis=1), gap=gap, gap_ok=ok, thighs=thigh_measure(phi))
+
+
+def join_measures(parts) -> FrameMeasures:
+    """The :class:`FrameMeasures` of consecutive stretches of frames, joined in order."""
+    parts = list(parts)
+    return FrameMeasures(*(np.concatenate([getattr(p, f) for p in parts])
+                           for f in FrameMeasures._fields))
+
+
+def measures_unknown(label, measures: FrameMeasures, mask, repertoire: Repertoire,
+                     config: SegmentationConfig) -> np.ndarray:
+    """[T] bool: :func:`recording_unknown` from the frames' :class:`FrameMeasures`."""
     label = np.asarray(label)
     out = np.zeros(label.shape, bool)
     if config.unknown_walk_travel is not None:
-        travel = pelvis_travel_speed(joints, mask, config.rate_hz, config.unknown_travel_window_s)
+        travel = travel_speed(measures.pelvis_xy, mask, config.rate_hz, config.unknown_travel_window_s)
         out |= walk_without_travel(label, travel, repertoire, config)
-    out |= deep_bow(label, link_postures, mask, repertoire, config)
+    out |= _deep_bow(label, measures.trunk_z, mask, repertoire, config)
     if None not in (config.unknown_hands_forward, config.unknown_hands_raised, config.unknown_hands_gap):
-        out |= periodic_hands_in_front(label, hands_in_front(joints, link_postures, mask, config),
-                                       repertoire, config)
+        out |= periodic_hands_in_front(label, _hands_features(measures, mask, config), repertoire,
+                                       config)
     if config.unknown_seated_gap_s is not None and config.unknown_thigh_forward is not None:
-        out |= seated_bow(label, thighs_forward(link_postures, mask, config), repertoire, config)
+        out |= seated_bow(label, box_mean(measures.thighs, mask, _window(config)), repertoire, config)
     return out

@@ -26,6 +26,15 @@
    inside the searched [min_period_s, max_period_s].
 3. Speed: segmentation of a 10-minute, 30 Hz demonstrator recording (segment_recording, after a
    warm-up call that compiles), as x real time, with the number of CPU cores.
+
+    JAX_PLATFORMS=cpu .venv/bin/python scripts/bench_segmentation.py --long [FRAMES]
+        [--long-format npz,csv] [--long-dir DIR] [--json OUT]
+
+4. Long recordings (``--long``, alone): a real recording (UTKinect s01_e01, resampled to 30 Hz)
+   tiled to FRAMES frames (default 1,000,000: 9.3 h), written as a native NPZ and / or CSV, and
+   segmented by ``mjx-imitation segment FILE --json OUT`` in a fresh process each: its wall time
+   (x real time, reading, compiling and writing the JSON included) and peak RSS (the child's
+   ``ru_maxrss``), the frames labelled and the segments found.
 """
 
 from __future__ import annotations
@@ -116,10 +125,89 @@ def raw_period(rec: Recording, motion: str, rate: float = 30.0) -> float:
     return spectral_period(sig, rate)
 
 
+LONG_SOURCE = "utkinect/joints/joints_s01_e01.txt"
+
+
+def tiled_recording(data: Path, frames: int, rate_hz: float = 30.0):
+    """(time [F] s, joints [F, 16, 3] m, z up): the real recording LONG_SOURCE resampled to
+    ``rate_hz`` and repeated end to end, its clock running on, to ``frames`` frames."""
+    base = mocap.read(data / LONG_SOURCE).resample(rate_hz)
+    reps = -(-frames // len(base))
+    joints = np.concatenate([base.joints] * reps)[:frames]
+    return base.time[0] + np.arange(frames) / rate_hz, joints
+
+
+def run_measured(cmd: list[str]) -> tuple[int, float, float, float, str]:
+    """(exit code, wall s, peak RSS MB, CPU s, stderr) of ``cmd`` in a fresh process (its own
+    ``ru_maxrss`` and user + system time, from os.wait4)."""
+    import subprocess
+
+    t0 = time.perf_counter()
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    err = proc.stderr.read().decode(errors="replace")
+    _, status, usage = os.wait4(proc.pid, 0)
+    wall = time.perf_counter() - t0
+    proc.returncode = os.waitstatus_to_exitcode(status)
+    return proc.returncode, wall, usage.ru_maxrss / 1024.0, usage.ru_utime + usage.ru_stime, err
+
+
+def long_bench(args) -> int:
+    import shutil
+    import tempfile
+
+    frames = args.long
+    rate = 30.0
+    work = Path(args.long_dir) if args.long_dir else Path(tempfile.mkdtemp(prefix="mjx-long-"))
+    work.mkdir(parents=True, exist_ok=True)
+    t, j = tiled_recording(Path(args.data), frames, rate)
+    seconds = frames / rate
+    result = {"frames": frames, "rate_hz": rate, "recording_s": seconds, "source": LONG_SOURCE,
+              "cpu_cores": os.cpu_count(), "runs": []}
+    try:
+        for fmt in args.long_format.split(","):
+            path = work / f"long_{frames}.{fmt}"
+            mocap.write_native(path, t, j)
+            out = work / f"long_{frames}.{fmt}.json"
+            cmd = [sys.executable, "-m", "mjx_imitation", "segment", str(path), "--json", str(out)]
+            rc, wall, rss, cpu, err = run_measured(cmd)
+            run = {"format": fmt, "file_mb": path.stat().st_size / 2**20, "exit_code": rc,
+                   "seconds": wall, "x_real_time": seconds / wall, "peak_rss_mb": rss,
+                   "cpu_seconds": cpu}
+            if rc == 0:
+                doc = json.loads(out.read_text())
+                labels = [f["label"] for f in doc["frames"]]
+                run["frames_labelled"] = sum(lab is not None for lab in labels)
+                run["segments"] = len(doc["segments"])
+                run["labels"] = {m: labels.count(m) for m in sorted(set(labels) - {None})}
+            else:
+                run["stderr"] = err.strip().splitlines()[-1:] if err.strip() else []
+            result["runs"].append(run)
+            print(f"{fmt}: {frames} frames ({seconds / 3600:.1f} h at {rate:g} Hz, "
+                  f"{run['file_mb']:.0f} MB): exit {rc}, {wall:.1f} s = {seconds / wall:.0f}x real "
+                  f"time, peak RSS {rss:.0f} MB, CPU {cpu:.1f} s"
+                  + (f", {run['segments']} segments" if rc == 0 else f": {run['stderr']}"))
+            path.unlink()
+            out.unlink(missing_ok=True)
+    finally:
+        if not args.long_dir:
+            shutil.rmtree(work, ignore_errors=True)
+    if args.json:
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.json).write_text(json.dumps(result, indent=2) + "\n")
+    return 0 if all(r["exit_code"] == 0 for r in result["runs"]) else 1
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--data", default=str(ROOT.parent / "shared" / "data" / "mocap"))
     ap.add_argument("--json", help="write the summary JSON here")
+    ap.add_argument("--long", type=int, nargs="?", const=1_000_000, metavar="FRAMES",
+                    help="only the long-recording benchmark: a real recording tiled to FRAMES "
+                    "frames at 30 Hz (default 1000000), segmented by the command line")
+    ap.add_argument("--long-format", default="npz,csv",
+                    help="native formats to write and segment (comma-separated: npz, csv)")
+    ap.add_argument("--long-dir", help="where to write the long recordings (default: a temporary "
+                    "directory, removed)")
     ap.add_argument("--no-speed", action="store_true", help="skip the speed benchmark")
     ap.add_argument("--modules", help="comma-separated repertoire modules (default: every via-point "
                     "file), e.g. to score without the second wave styles")
@@ -130,6 +218,8 @@ def main(argv=None) -> int:
                     help="override a SegmentationConfig field (ablations), e.g. window_s=2.0; "
                     "null for None, a comma for a tuple (speeds=0.8,1.0)")
     args = ap.parse_args(argv)
+    if args.long:
+        return long_bench(args)
     data = Path(args.data)
     labels = read_labels(data)
     if not labels:

@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-import json
 import sys
 import time
 from pathlib import Path
 
-from mjx_imitation.cli._common import (check_output_dir, check_output_file, check_outputs_not_inputs,
-                                       output_errors, plural, write_json, write_text_atomic)
+from mjx_imitation.cli._common import (check_number, check_output_dir, check_output_file,
+                                       check_outputs_not_inputs, output_errors, plural,
+                                       write_text_atomic)
 from mjx_imitation.cli._terminal import StatusBar
 from mjx_imitation.errors import InputFileError, MjxImitationError, UsageError
 from mjx_imitation.progress import format_duration, remaining_s, status_text
@@ -38,7 +38,11 @@ def add_parser(subparsers):
         "than one cycle (1 s) is labelled, with period null. With several files, a file that "
         "cannot be segmented is named with its reason on stderr (one line, error: FILE: ...; "
         "{file, error} in the JSON list) and the others are still written; the exit code is "
-        "then 2.",
+        "then 2. A recording is bounded (--max-frames, --max-span, --max-gap): a step of its "
+        "clock longer than --max-gap is a gap, never interpolated across: refused, or with "
+        "--gaps split the pieces between gaps are segmented separately (each labelled on the "
+        "file's clock; \"pieces\": [{start, end}] in the JSON). Long recordings are segmented "
+        "in windows, in bounded memory, with the labels of one pass.",
     )
     p.add_argument("files", nargs="+", metavar="FILE", help="recording(s)")
     p.add_argument("--format", default="auto", choices=format_choices(),
@@ -50,11 +54,25 @@ def add_parser(subparsers):
     p.add_argument("--plot", metavar="PNG",
                    help="draw labels, similarity of every module, period and phase over time")
     p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
+    from mjx_imitation.mocap import limits
+
+    g = p.add_argument_group("bounds of a recording (mjx_imitation/mocap/limits.py)")
+    g.add_argument("--gaps", default="refuse", choices=limits.GAP_CHOICES,
+                   help="a clock gap (a step longer than --max-gap): refuse the file (default), or "
+                   "split it there and segment the pieces separately")
+    g.add_argument("--max-gap", type=float, metavar="S", default=limits.MAX_CLOCK_GAP_S,
+                   help=f"longest step of a recording's clock that is not a gap (default "
+                   f"{limits.MAX_CLOCK_GAP_S:g} s; shorter tracking gaps are masked, not labelled)")
+    g.add_argument("--max-span", type=float, metavar="S", default=limits.MAX_SPAN_S,
+                   help=f"longest span from first to last frame, of a recording or a piece "
+                   f"(default {limits.MAX_SPAN_S:g} s = {limits.MAX_SPAN_S / 3600:g} h)")
+    g.add_argument("--max-frames", type=int, metavar="N", default=limits.MAX_FRAMES,
+                   help=f"most frames a recording file may hold (default {limits.MAX_FRAMES})")
     p.set_defaults(func=run)
     return p
 
 
-def _segment_one(path: Path, fmt: str, repertoire, config):
+def _segment_one(path: Path, fmt: str, repertoire, config, gaps: str = "refuse", limits=None):
     """One file's SegmentationResult, or the MjxImitationError that refuses it."""
     from mjx_imitation import mocap, segmentation
 
@@ -62,12 +80,25 @@ def _segment_one(path: Path, fmt: str, repertoire, config):
         raise InputFileError(path, "no such file")
     if path.is_dir():
         raise InputFileError(path, "is a directory, not a recording")
-    return segmentation.segment_recording(mocap.read(path, fmt), repertoire, config)
+    return segmentation.segment_recording(mocap.read(path, fmt, limits=limits), repertoire, config,
+                                          gaps=gaps, limits=limits)
+
+
+def _limits(args):
+    """The RecordingLimits of the bound options (each checked: a finite number > 0)."""
+    from mjx_imitation.mocap.limits import RecordingLimits
+
+    check_number("--max-gap", args.max_gap, above=0, unit=" s")
+    check_number("--max-span", args.max_span, above=0, unit=" s")
+    check_number("--max-frames", args.max_frames, minimum=1)
+    return RecordingLimits(max_frames=args.max_frames, max_span_s=args.max_span,
+                           max_clock_gap_s=args.max_gap)
 
 
 def run(args) -> int:
-    from mjx_imitation import segmentation
+    from mjx_imitation import segmentation, segments
 
+    limits = _limits(args)
     files = [Path(f) for f in args.files]
     if args.out_dir and len({f.stem for f in files}) < len(files):
         raise UsageError("--out-dir needs input files with distinct stems")
@@ -91,7 +122,7 @@ def run(args) -> int:
         for i, f in enumerate(files):
             started = time.perf_counter()
             try:
-                res = _segment_one(f, args.format, repertoire, config)
+                res = _segment_one(f, args.format, repertoire, config, args.gaps, limits)
             except MjxImitationError as err:
                 if len(files) == 1:
                     raise
@@ -102,12 +133,13 @@ def run(args) -> int:
                 status.line(f"error: {reason}", sys.stderr)
                 file_seconds.append(time.perf_counter() - started)
                 continue
-            doc = res.to_json()
+            # the frames stay arrays until written (segments.dumps): a long recording has a
+            # million of them
+            doc = res.to_json(frames=False)
             docs[str(f)] = doc
             results.append(res)
             if args.out_dir:
-                write_text_atomic(Path(args.out_dir) / f"{f.stem}.json",
-                                  json.dumps(doc, indent=2) + "\n")
+                write_text_atomic(Path(args.out_dir) / f"{f.stem}.json", segments.dumps(doc, end="\n"))
             file_seconds.append(time.perf_counter() - started)
             if progress:
                 eta = remaining_s(file_seconds, len(files) - i - 1)
@@ -126,8 +158,11 @@ def run(args) -> int:
         obj = docs
     else:
         obj = [dict(file=str(f), **docs[str(f)]) for f in files]
-    if args.json or not args.out_dir:
-        write_json(obj, args.json)
+    if args.json or not args.out_dir:  # as _common.write_json does, with the frames' arrays
+        text = segments.dumps(obj, end="\n")
+        if args.json and args.json != "-":
+            write_text_atomic(args.json, text)
+        sys.stdout.write(text)
     if refused:
         print(f"error: {len(refused)} of {plural(len(files), 'file')} refused (named above); "
               f"the other {len(files) - len(refused)} written", file=sys.stderr)

@@ -20,6 +20,9 @@ refused before it is read. What is read but looks wrong is kept and reported wit
 :class:`~mjx_imitation.errors.InputWarning` and a count on the Recording: frames dropped because
 the clock jumps back (``clock_jumps``, ``dropped_frames``) and frames no standing person makes
 (``implausible_frames``: upside down, lying or collapsed; :mod:`mjx_imitation.mocap.plausibility`).
+A recording's frame count, and a native NPZ's declared array sizes, are bounded
+(:mod:`mjx_imitation.mocap.limits`, the ``limits=`` argument): over a bound, a one-line
+RecordingLimitError before the arrays are allocated.
 """
 
 from __future__ import annotations
@@ -30,12 +33,14 @@ from mjx_imitation import resources
 from mjx_imitation.errors import ConfigError
 from mjx_imitation.mocap import bvh, msr3d, msrc12, native, ntu, utkinect
 from mjx_imitation.mocap.auto import FORMATS, detect_format
+from mjx_imitation.mocap.limits import RecordingLimits, check_frames
 from mjx_imitation.mocap.native import write_native
 from mjx_imitation.mocap.recording import Recording, robot_frame_np, up_rotation
 
 __all__ = [
     "FORMATS",
     "Recording",
+    "RecordingLimits",
     "detect_format",
     "read",
     "robot_frame_np",
@@ -52,6 +57,7 @@ def read(
     bvh_name_map: dict[str, str] | None = None,
     bvh_scale: float | str | None = None,
     body: int | str | None = None,
+    limits: RecordingLimits | None = None,
 ) -> Recording:
     """Read a motion capture file into a :class:`Recording` (16 joints, metres, z up).
 
@@ -66,6 +72,10 @@ def read(
         detects the unit from the skeleton's size.
       body: NTU only: which body (0-based order of appearance, or the bodyID string); None
         takes the body present in the most frames.
+      limits: the bounds of a recording (:class:`~mjx_imitation.mocap.limits.RecordingLimits`,
+        default its defaults): more than ``limits.max_frames`` frames is refused
+        (RecordingLimitError), a native file before its arrays are allocated, another format
+        once parsed; a native NPZ also by the bytes its arrays declare.
     """
     if not isinstance(format, str) or format.lower() not in ("auto",) + FORMATS:
         raise ConfigError(
@@ -77,9 +87,14 @@ def read(
     resources.check_input_file(path, resources.RECORDING_FILE_MAX_BYTES, "motion capture")
     if fmt == "auto":
         fmt = detect_format(path)
+    limits = limits or RecordingLimits()
     if fmt == "bvh":
-        return bvh.read(path, up_axis=up_axis, name_map=bvh_name_map, scale=bvh_scale)
-    if fmt == "ntu":
-        return ntu.read(path, up_axis=up_axis, body=body)
-    reader = {"utkinect": utkinect, "msr3d": msr3d, "msrc12": msrc12, "native": native}[fmt]
-    return reader.read(path, up_axis=up_axis)
+        rec = bvh.read(path, up_axis=up_axis, name_map=bvh_name_map, scale=bvh_scale)
+    elif fmt == "ntu":
+        rec = ntu.read(path, up_axis=up_axis, body=body)
+    elif fmt == "native":
+        rec = native.read(path, up_axis=up_axis, limits=limits)
+    else:
+        rec = {"utkinect": utkinect, "msr3d": msr3d, "msrc12": msrc12}[fmt].read(path, up_axis=up_axis)
+    check_frames(path, int(rec.metadata.get("frames_in_file", len(rec))), limits)
+    return rec

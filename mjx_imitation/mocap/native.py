@@ -28,15 +28,17 @@ order) and optionally ``up`` (a string, default 'z') and ``confidence`` [T, 16] 
 
 from __future__ import annotations
 
+import os
 import re
 import zipfile
+import zlib
 from pathlib import Path
 
 import numpy as np
 
 from mjx_imitation.errors import InputFileError
-from mjx_imitation.mocap.recording import (Recording, _parse_up, default_up, finish, number_or_none,
-                                           read_text)
+from mjx_imitation.mocap.limits import RecordingLimits, check_frames
+from mjx_imitation.mocap.recording import Recording, _parse_up, default_up, finish, number_or_none
 from mjx_imitation.skeleton import JOINT_NAMES, NUM_JOINTS
 
 HEADER: tuple[str, ...] = ("time",) + tuple(f"{n}_{a}" for n in JOINT_NAMES for a in "xyz")
@@ -95,91 +97,206 @@ def is_npz(path) -> bool:
         return False
 
 
-def read(path, *, up_axis=None) -> Recording:
-    """Read a native CSV or NPZ recording (chosen by content: NPZ files are zip archives)."""
+def read(path, *, up_axis=None, limits: RecordingLimits | None = None) -> Recording:
+    """Read a native CSV or NPZ recording (chosen by content: NPZ files are zip archives).
+
+    ``limits`` (:class:`~mjx_imitation.mocap.limits.RecordingLimits`, default its defaults):
+    a CSV is refused at its first row past ``max_frames``; an NPZ whose headers declare more
+    than ``max_frames`` rows, more than ``npz_max_bytes``, or more than ``npz_max_ratio`` times
+    the file's size is refused before any array is loaded (RecordingLimitError).
+    """
     path = Path(path)
+    limits = limits or RecordingLimits()
     if is_npz(path):
-        return _read_npz(path, up_axis)
-    return _read_csv(path, up_axis)
+        return _read_npz(path, up_axis, limits)
+    return _read_csv(path, up_axis, limits)
 
 
-def _read_csv(path: Path, up_axis) -> Recording:
-    text = read_text(path)
-    lines = text.splitlines()
+# Data rows parsed at once (numpy's C parser), so that a long file is never held as Python
+# strings: a few MB of text at a time.
+_BATCH_ROWS = 1 << 15
+
+
+def _text_of(path: Path, raw: bytes, lineno: int) -> str:
+    """One line of the file as text; InputFileError naming the line at a non-UTF-8 byte."""
+    try:
+        return raw.decode("utf-8")
+    except UnicodeDecodeError as e:
+        raise InputFileError(
+            path, f"expected a text file, got the non-text byte 0x{raw[e.start]:02x}", lineno
+        ) from None
+
+
+def _file_lines(path: Path, f):
+    """(line number, stripped line) of a text file read as bytes, numbered as
+    ``str.splitlines`` numbers them; a line is bytes where its block of the file is plain ASCII
+    with only LF or CR LF line ends (the fast path), else str."""
+    lineno = 0
+    rest = b""
+    first = True
+    while True:
+        block = f.read(_BLOCK_BYTES)
+        if first:
+            first = False
+            if block.startswith(b"\xef\xbb\xbf"):
+                block = block[3:]
+        if not block:
+            break
+        block = rest + block
+        cut = block.rfind(b"\n") + 1
+        block, rest = block[:cut], block[cut:]
+        if not block:
+            continue
+        lines = block.split(b"\n")[:-1]
+        if block.isascii() and not _other_line_ends(block):
+            for raw in lines:
+                lineno += 1
+                yield lineno, raw.strip()
+            continue
+        for raw in lines:
+            for part in _split_line(path, raw, lineno + 1):
+                lineno += 1
+                yield lineno, part
+    if rest:
+        for part in _split_line(path, rest, lineno + 1):
+            lineno += 1
+            yield lineno, part
+
+
+_BLOCK_BYTES = 1 << 22  # read at once
+
+
+def _other_line_ends(block: bytes) -> bool:
+    """Whether ``block`` holds a line end str.splitlines knows besides LF and CR LF: a lone CR,
+    VT, FF, FS, GS or RS (the Unicode ones are not ASCII: such a block takes the slow path)."""
+    return (any(c in block for c in (b"\x0b", b"\x0c", b"\x1c", b"\x1d", b"\x1e"))
+            or block.count(b"\r") != block.count(b"\r\n"))
+
+
+def _split_line(path: Path, raw: bytes, lineno: int) -> list[str]:
+    """The stripped lines ``str.splitlines`` makes of one LF-ended line of the file."""
+    return [part.strip() for part in _text_of(path, raw, lineno).splitlines() or [""]]
+
+
+def _batch_values(path: Path, rows: list, linenos: list) -> np.ndarray:
+    """[n, NCOLS] float64 of n data rows (bytes or str); InputFileError at the first bad one."""
+    try:
+        values = np.loadtxt(rows, delimiter=",", dtype=np.float64, ndmin=2, comments=None,
+                            encoding="latin-1")
+        if values.shape == (len(rows), NCOLS) and np.all(np.isfinite(values)):
+            return values
+    except ValueError:
+        pass
+    # numpy refused something (or it is not finite): find the first bad row, or parse as Python
+    # does (float() takes a few spellings numpy's parser does not)
+    toks_all = []
+    for raw, ln in zip(rows, linenos, strict=True):
+        line = raw if isinstance(raw, str) else _text_of(path, raw, ln)
+        toks = line.split(",")
+        if len(toks) != NCOLS:
+            raise InputFileError(path, f"expected {NCOLS} numbers ({WHAT}), got {len(toks)}", ln)
+        for k, t in enumerate(toks):
+            v = number_or_none(t)
+            if v is None or not np.isfinite(v):
+                raise InputFileError(
+                    path, f"expected a number in column {k + 1} ({HEADER[k]}), got {t.strip()[:40]!r}",
+                    ln)
+        toks_all.append(toks)
+    return np.array(toks_all, dtype=np.float64)
+
+
+def _read_csv(path: Path, up_axis, limits: RecordingLimits) -> Recording:
+    try:
+        f = open(path, "rb")
+        size = os.fstat(f.fileno()).st_size
+    except OSError as e:
+        raise InputFileError(path, f"cannot read the file: {e.strerror or e}") from None
+    # At most this many rows fit in the file (a row is at least 2 * NCOLS - 1 bytes), and at
+    # most max_frames are read: the arrays are allocated once at that size (untouched pages
+    # take no memory) and filled batch by batch.
+    cap = min(size // (2 * NCOLS - 1) + 1, limits.max_frames + 1)
     up_decl = None
     header_line = None
-    data_rows: list[list[str]] = []
-    data_lines: list[int] = []
     comments = []
-    for i, raw in enumerate(lines):
-        s = raw.strip()
-        if not s:
-            continue
-        if s.startswith("#"):
-            comments.append(s)
-            m = _UP_RE.match(s)
-            if m:
-                up_decl = m.group(1)
-                try:
-                    _parse_up(up_decl)
-                except Exception:
-                    raise InputFileError(
-                        path,
-                        f"expected '# up: <axis>' with x, y, z, -x, -y or -z, got {s!r}",
-                        i + 1,
-                    ) from None
-            continue
-        if header_line is None:
-            cols = [c.strip() for c in s.split(",")]
-            if tuple(cols) != HEADER:
-                raise InputFileError(
-                    path,
-                    f"expected the header 'time,{HEADER[1]},{HEADER[2]},...,{HEADER[-1]}' "
-                    f"({NCOLS} columns: time then the 16 joints x, y, z in JOINT_NAMES order), "
-                    f"got {s[:60]!r}",
-                    i + 1,
-                )
-            header_line = i + 1
-            continue
-        data_rows.append(s.split(","))
-        data_lines.append(i + 1)
+    time = joints = None
+    line_of_row = None
+    n = 0
+    batch: list = []
+    batch_lines: list[int] = []
+
+    def flush():
+        nonlocal n
+        values = _batch_values(path, batch, batch_lines)
+        k = len(values)
+        time[n:n + k] = values[:, 0]
+        joints[n:n + k] = values[:, 1:]
+        line_of_row[n:n + k] = batch_lines
+        n += k
+        batch.clear()
+        batch_lines.clear()
+
+    with f:
+        try:
+            for lineno, s in _file_lines(path, f):
+                if not s:
+                    continue
+                if s[:1] in ("#", b"#"):
+                    s = s if isinstance(s, str) else s.decode("ascii")
+                    comments.append(s)
+                    m = _UP_RE.match(s)
+                    if m:
+                        up_decl = m.group(1)
+                        try:
+                            _parse_up(up_decl)
+                        except Exception:
+                            raise InputFileError(
+                                path,
+                                f"expected '# up: <axis>' with x, y, z, -x, -y or -z, got {s!r}",
+                                lineno,
+                            ) from None
+                    continue
+                if header_line is None:
+                    s = s if isinstance(s, str) else s.decode("ascii")
+                    cols = [c.strip() for c in s.split(",")]
+                    if tuple(cols) != HEADER:
+                        raise InputFileError(
+                            path,
+                            f"expected the header 'time,{HEADER[1]},{HEADER[2]},...,{HEADER[-1]}' "
+                            f"({NCOLS} columns: time then the 16 joints x, y, z in JOINT_NAMES order), "
+                            f"got {s[:60]!r}",
+                            lineno,
+                        )
+                    header_line = lineno
+                    time = np.empty(cap)
+                    joints = np.empty((cap, NCOLS - 1))
+                    line_of_row = np.empty(cap, np.int64)
+                    continue
+                if n + len(batch) >= limits.max_frames:
+                    check_frames(path, limits.max_frames + 1, limits, at_least=True)
+                batch.append(s)
+                batch_lines.append(lineno)
+                if len(batch) >= _BATCH_ROWS:
+                    flush()
+            if batch:
+                flush()
+        except OSError as e:
+            raise InputFileError(path, f"cannot read the file: {e.strerror or e}") from None
     if header_line is None:
         raise InputFileError(path, f"empty file: expected the header row 'time,{HEADER[1]},...'")
-    if not data_rows:
+    if not n:
         raise InputFileError(
             path, f"no frames: expected rows of {NCOLS} numbers ({WHAT}) after the header"
         )
-    try:
-        values = np.array(data_rows, dtype=np.float64)
-        ok = values.ndim == 2 and values.shape[1] == NCOLS and np.all(np.isfinite(values))
-    except ValueError:
-        ok = False
-    if not ok:
-        for toks, ln in zip(data_rows, data_lines, strict=True):
-            if len(toks) != NCOLS:
-                raise InputFileError(
-                    path, f"expected {NCOLS} numbers ({WHAT}), got {len(toks)}", ln
-                )
-            for k, t in enumerate(toks):
-                v = number_or_none(t)
-                if v is None or not np.isfinite(v):
-                    raise InputFileError(
-                        path,
-                        f"expected a number in column {k + 1} ({HEADER[k]}), "
-                        f"got {t.strip()[:40]!r}",
-                        ln,
-                    )
-        values = np.array(data_rows, dtype=np.float64)
     up = default_up(up_axis, up_decl if up_decl is not None else "z")
     return finish(
         path,
         "native",
-        time=values[:, 0],
-        joints=values[:, 1:].reshape(-1, NUM_JOINTS, 3),
-        source_frame=np.arange(values.shape[0]),
+        time=time[:n],
+        joints=joints[:n].reshape(n, NUM_JOINTS, 3),
+        source_frame=np.arange(n),
         confidence=None,
         up=up,
-        lines=np.asarray(data_lines),
+        lines=line_of_row[:n],
         metadata={
             "clock": "time column (s)",
             "units": "m",
@@ -189,35 +306,74 @@ def _read_csv(path: Path, up_axis) -> Recording:
     )
 
 
-def _read_npz(path: Path, up_axis) -> Recording:
+# The arrays of an NPZ that are read (any other is left in the archive).
+_NPZ_ARRAYS = ("time", "joints", "confidence", "up")
+
+
+def _npz_headers(path: Path) -> tuple[dict, int]:
+    """{name: (shape, dtype)} of the arrays of an NPZ that are read, from their .npy headers
+    (nothing is decompressed beyond the headers), and the file's size in bytes."""
     try:
-        with np.load(path, allow_pickle=False) as z:
-            arrays = {k: z[k] for k in z.files}
-    except (OSError, ValueError, zipfile.BadZipFile) as e:
+        size = path.stat().st_size
+        with zipfile.ZipFile(path) as zf:
+            names = set(zf.namelist())
+            out = {}
+            for key in _NPZ_ARRAYS:
+                member = key + ".npy"
+                if member not in names:
+                    continue
+                with zf.open(member) as fp:
+                    version = np.lib.format.read_magic(fp)
+                    if version == (1, 0):
+                        shape, _, dtype = np.lib.format.read_array_header_1_0(fp)
+                    elif version == (2, 0):
+                        shape, _, dtype = np.lib.format.read_array_header_2_0(fp)
+                    else:
+                        shape, _, dtype = np.lib.format._read_array_header(fp, version)
+                out[key] = (tuple(int(d) for d in shape), dtype)
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile, zlib.error) as e:
         raise InputFileError(
             path, f"expected a numpy .npz archive, could not read it: {e}"
         ) from None
+    return out, size
+
+
+def _read_npz(path: Path, up_axis, limits: RecordingLimits) -> Recording:
+    headers, size = _npz_headers(path)
     for key in ("time", "joints"):
-        if key not in arrays:
+        if key not in headers:
             raise InputFileError(
                 path, f"missing array {key!r}: expected arrays time[T] and joints[T,16,3]", key
             )
+    # shapes and kinds from the headers, so that nothing out of bounds is ever allocated
+    shape, dtype = headers["time"]
+    if len(shape) != 1 or not np.issubdtype(dtype, np.number):
+        raise InputFileError(
+            path, f"expected a 1-D numeric array time[T], got shape {shape} {dtype}", "time")
+    t = shape[0]
+    shape, dtype = headers["joints"]
+    if shape != (t, NUM_JOINTS, 3) or not np.issubdtype(dtype, np.number):
+        raise InputFileError(
+            path, f"expected joints of shape ({t}, {NUM_JOINTS}, 3) numbers, got {shape} {dtype}",
+            "joints")
+    if "confidence" in headers and (headers["confidence"][0] != (t, NUM_JOINTS)
+                                    or not np.issubdtype(headers["confidence"][1], np.number)):
+        raise InputFileError(
+            path, f"expected confidence of shape ({t}, {NUM_JOINTS}) in 0..1", "confidence")
+    if "up" in headers and int(np.prod(headers["up"][0])) * headers["up"][1].itemsize > 4096:
+        raise InputFileError(path, f"expected up to be x, y, z, -x, -y or -z, got an array of "
+                             f"shape {headers['up'][0]} {headers['up'][1]}", "up")
+    declared = sum(int(np.prod(sh)) * dt.itemsize for sh, dt in headers.values())
+    limits.check_npz(path, t, declared, size)
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            arrays = {k: z[k] for k in headers}
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile, zlib.error) as e:
+        raise InputFileError(
+            path, f"expected a numpy .npz archive, could not read it: {e}"
+        ) from None
     time = arrays["time"]
     joints = arrays["joints"]
-    if time.ndim != 1 or not np.issubdtype(time.dtype, np.number):
-        raise InputFileError(
-            path,
-            f"expected a 1-D numeric array time[T], got shape {time.shape} {time.dtype}",
-            "time",
-        )
-    t = time.shape[0]
-    if joints.shape != (t, NUM_JOINTS, 3) or not np.issubdtype(joints.dtype, np.number):
-        raise InputFileError(
-            path,
-            f"expected joints of shape ({t}, {NUM_JOINTS}, 3) numbers, "
-            f"got {joints.shape} {joints.dtype}",
-            "joints",
-        )
     if t == 0:
         raise InputFileError(path, "no frames: time and joints are empty", "time")
     for key, a in (("time", time), ("joints", joints)):
@@ -243,8 +399,8 @@ def _read_npz(path: Path, up_axis) -> Recording:
     return finish(
         path,
         "native",
-        time=time.astype(np.float64),
-        joints=joints.astype(np.float64),
+        time=np.asarray(time, dtype=np.float64),
+        joints=np.asarray(joints, dtype=np.float64),
         source_frame=np.arange(t),
         confidence=conf,
         up=up,

@@ -37,9 +37,18 @@ def worth_a_warning(counts: dict[str, int], frames: int) -> bool:
     return counts["implausible_frames"] > WARN_FRACTION * frames
 
 
+# Frames classified at once: a frame's class is its own, and a long recording's temporaries stay
+# a few MB.
+_BLOCK = 1 << 16
+
+
 def classify(joints: np.ndarray, confidence: np.ndarray) -> dict[str, np.ndarray]:
     """Per frame masks {"collapsed", "upside_down", "lying"} [T] bool (exclusive, in that order),
     for joints [T, 16, 3] (z up, metres) and confidence [T, 16]."""
+    if len(joints) > _BLOCK:
+        parts = [classify(joints[a:a + _BLOCK], confidence[a:a + _BLOCK])
+                 for a in range(0, len(joints), _BLOCK)]
+        return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
     joints = np.asarray(joints, np.float64)
     tracked = np.asarray(confidence) > 0.0
     big = np.where(tracked[..., None], joints, np.nan)

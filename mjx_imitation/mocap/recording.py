@@ -232,14 +232,15 @@ class Recording:
         return self.take((self.source_frame >= start) & (self.source_frame <= end))
 
     # -- resampling -----------------------------------------------------------------------
-    def resample(self, rate_hz: float) -> "Recording":
+    def resample(self, rate_hz: float, start: int = 0, stop: int | None = None) -> "Recording":
         """A regularly sampled copy: ``time = time[0] + k / rate_hz`` up to the last frame.
 
         Joints and confidence are interpolated linearly between the two source frames around
         each new time (across gaps too: see ``metadata['max_source_gap_s']``). The map back to
         the source is kept: ``source_frame`` and ``source_time`` are those of the source frame
         nearest in time, and ``metadata['resample_nearest_row']`` is that frame's row in this
-        (unresampled) recording.
+        (unresampled) recording. ``start``, ``stop``: only the frames k = start..stop-1 of that
+        grid (default: all), each computed as in the whole grid.
         """
         rate_hz = float(rate_hz)
         if not np.isfinite(rate_hz) or rate_hz <= 0:
@@ -249,7 +250,7 @@ class Recording:
         if n == 0:
             raise ValueError("cannot resample an empty recording")
         steps = int(np.floor((t_src[-1] - t_src[0]) * rate_hz + 1e-9))
-        t_new = t_src[0] + np.arange(steps + 1) / rate_hz
+        t_new = t_src[0] + np.arange(start, steps + 1 if stop is None else stop) / rate_hz
         if n == 1:
             lo = np.zeros(t_new.shape, dtype=np.int64)
             w = np.zeros(t_new.shape)
@@ -466,10 +467,15 @@ def finish(
             f"{path}: the clock jumps back {_times(meta['clock_jumps'])}: {meta['dropped_out_of_order']} of "
             f"{n} frames lie before an earlier frame's time and were dropped"), stacklevel=3)
     idx = idx[later]
+    # A long recording is several hundred MB of joints: no copy where every row is kept, no
+    # product with the identity (a z-up file): the same values either way.
+    every = len(idx) == n
     rot = up_rotation(up)
-    world = np.einsum("ij,tkj->tki", rot, joints[idx])
+    kept = joints if every else joints[idx]
+    world = kept if np.array_equal(rot, np.eye(3)) else np.einsum("ij,tkj->tki", rot, kept)
     meta["up_axis"] = up_axis_name(up)
-    kept_confidence = np.clip(confidence[idx], 0.0, 1.0)
+    kept_confidence = np.clip(confidence, 0.0, 1.0, out=confidence) if every else \
+        np.clip(confidence[idx], 0.0, 1.0)
     meta["implausible"] = plausibility.count_implausible(world, kept_confidence)
     if plausibility.worth_a_warning(meta["implausible"], len(idx)):
         warnings.warn(InputWarning(f"{path}: " + plausibility.describe(meta["implausible"], len(idx))),
@@ -477,9 +483,9 @@ def finish(
     return Recording(
         path=str(path),
         format=fmt,
-        time=time[idx],
+        time=time if every else time[idx],
         joints=world,
-        source_frame=np.asarray(source_frame)[idx],
+        source_frame=np.asarray(source_frame) if every else np.asarray(source_frame)[idx],
         confidence=kept_confidence,
         metadata=meta,
     )
