@@ -50,12 +50,13 @@ class LearningConfig:
     num_updates: updates per learning run (paper: 100).
     epsilon_deg: perturbation size epsilon for every learned parameter (degrees).
     eta_deg: step size eta (degrees).
-    step_rule: how the averages A+, A0, A- become a step (mjx_imitation.step_rules):
-      "paper" (Eq. 10: each parameter moves +-eta toward the side whose average beats both
-      others), "kohl_stone" (Kohl & Stone 2004: the adjustment vector A+ - A-, 0 where A0 is
-      best, scaled to the fixed total length eta) or "significant" (Eq. 10's +-eta, only where
-      |A+ - A-| exceeds significance_z standard errors). The former "normalised" (length
-      eta * sqrt(P)) is gone: asking for it is an error that names "kohl_stone".
+    step_rule: how the averages A+, A0, A- become a step (mjx_imitation.step_rules): a rule
+      registered in step_rules.RULES, packaged "paper" (Eq. 10: each parameter moves +-eta
+      toward the side whose average beats both others), "kohl_stone" (Kohl & Stone 2004: the
+      adjustment vector A+ - A-, 0 where A0 is best, scaled to the fixed total length eta) or
+      "significant" (Eq. 10's +-eta, only where |A+ - A-| exceeds significance_z standard
+      errors). The former "normalised" (length eta * sqrt(P)) is gone: asking for it is an error
+      that names "kohl_stone".
     significance_z: z of "significant": a parameter moves only where |A+ - A-| > z SE(A+ - A-).
     servo_limits: keep every via-point set learning plays or steps to inside the servo's speed
       limit and the joint ranges at every instant (mjx_imitation.servo_limits: perturbations and
@@ -88,8 +89,9 @@ class EvaluationConfig:
     distance_scale_m: D's unit in E_L (m).
     fall_penalty: P_L, subtracted from E_L when the trial falls.
     fall_penalty_m: P_M, subtracted from E_M (metres) when the trial falls.
-    similarity: the S_m that enters E_L: "posture" (Eq. 2) or "motion" (beyond the paper: the
-      oscillating part of the postures, each sequence centred on its mean; evaluation.py).
+    similarity: the S_m that enters E_L: a kind registered in similarity.KINDS, packaged
+      "posture" (Eq. 2) or "motion" (beyond the paper: the oscillating part of the postures, each
+      sequence centred on its mean; evaluation.py).
     similarity_frames: "before_fall" (S_m over the control steps before a fall, so a fall is
       priced once, by P_L) or "all" (the paper-literal mean over the whole trial, where the
       frames of a lying robot count too).
@@ -326,9 +328,7 @@ def validate(cfg: TrainConfig) -> TrainConfig:
         (L.step_rule != "normalised",
          "learning.step_rule: 'normalised' was removed (it scaled the step to eta * sqrt(P)); "
          "use 'kohl_stone' (Kohl & Stone's step of fixed length eta)"),
-        (L.step_rule in step_rules.NAMES,
-         f"learning.step_rule: expected one of {', '.join(map(repr, step_rules.NAMES))}, "
-         f"got {L.step_rule!r}"),
+        (L.step_rule in step_rules.RULES, f"learning.{step_rules.unknown_message(L.step_rule)}"),
         (L.significance_z >= 0,  # finite: _coerce refuses inf and nan
          f"learning.significance_z: must be a finite number >= 0, got {L.significance_z}"),
         (len(S.w_s) >= 1 or S.baseline, "sweep.w_s: give at least one weight (or baseline: true)"),
@@ -404,10 +404,11 @@ def _validate_sizes(cfg: TrainConfig) -> None:
 def _validate_evaluation(cfg: TrainConfig) -> None:
     """The S_m choices and the sweep's additions."""
     from mjx_imitation import evaluation
+    from mjx_imitation.similarity import KINDS
 
     E, S = cfg.evaluation, cfg.sweep
-    if E.similarity not in evaluation.SIMILARITY_KINDS:
-        raise ConfigError(f"evaluation.similarity: expected one of {', '.join(evaluation.SIMILARITY_KINDS)}, "
+    if E.similarity not in KINDS:
+        raise ConfigError(f"evaluation.similarity: expected one of {', '.join(KINDS.names())}, "
                           f"got {E.similarity!r}")
     if E.similarity_frames not in evaluation.SIMILARITY_FRAMES:
         raise ConfigError(f"evaluation.similarity_frames: expected one of "
@@ -423,6 +424,16 @@ def _validate_evaluation(cfg: TrainConfig) -> None:
     if not S.baseline_fit_eta_deg >= 0:  # finite: _coerce refuses inf and nan
         raise ConfigError(f"sweep.baseline_fit_eta_deg: must be >= 0 (0 = learning.eta_deg), "
                           f"got {S.baseline_fit_eta_deg}")
+
+
+def registry_help() -> dict[str, str]:
+    """The help texts of the keys whose values name registry entries, built from the registries
+    as they stand now: {"learning.step_rule": ..., "evaluation.similarity": ...}."""
+    from mjx_imitation.similarity import kinds
+
+    return {"learning.step_rule": "how the averages A+, A0, A- become a step (mjx_imitation.step_rules): "
+                                  + step_rules.choices_text(),
+            "evaluation.similarity": "the S_m that enters E_L: " + kinds.choices_text()}
 
 
 def _validate_robustness(r: RobustnessConfig) -> None:

@@ -23,8 +23,9 @@ S_m, two choices the paper leaves open (``config.EvaluationConfig``):
   demonstrated motion, 0 for a robot holding any fixed posture, and below 0 for a motion that
   moves the wrong way; both amplitude and phase count.
 
-Both kinds are always measured (``posture_similarity``, ``motion_similarity``); ``similarity`` is
-the configured one, the S_m that enters E_L.
+Every kind registered in :data:`mjx_imitation.similarity.KINDS` (``posture``, ``motion`` and any a
+user registers) is measured (``TrialResult.similarities``); ``similarity`` is the configured one,
+the S_m that enters E_L.
 """
 
 from __future__ import annotations
@@ -34,9 +35,10 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from mjx_imitation import rollout, similarity
+from mjx_imitation import rollout
+from mjx_imitation.similarity import kinds as similarity_kinds
+from mjx_imitation.similarity.kinds import motion_similarity, posture_similarity  # noqa: F401 (re-exported)
 
-SIMILARITY_KINDS = ("posture", "motion")
 SIMILARITY_FRAMES = ("before_fall", "all")
 FALL_TERMS = ("binary", "graded")
 
@@ -49,8 +51,8 @@ class TrialResult(NamedTuple):
     fell: whether the robot fell (robot.fallen, latched).
     fall_time: seconds from the start to the fall; the trial length when it did not fall.
     similarity: S_m of the configured kind over the configured frames (what E_L uses).
-    posture_similarity: Eq. 2 over the configured frames (dimensionless, <= 1).
-    motion_similarity: the centred variant above over the configured frames (<= 1).
+    similarities: {kind name: S_m of that kind over the configured frames}, every registered
+      kind (similarity.KINDS) in registration order (dimensionless, <= 1).
     upright_fraction: fall_time over the trial's length (1 when it did not fall).
     """
 
@@ -58,8 +60,7 @@ class TrialResult(NamedTuple):
     fell: jax.Array
     fall_time: jax.Array
     similarity: jax.Array
-    posture_similarity: jax.Array
-    motion_similarity: jax.Array
+    similarities: dict
     upright_fraction: jax.Array
 
 
@@ -75,44 +76,17 @@ class EvaluationParams(NamedTuple):
     graded_fall: jax.Array = 0.0
 
 
-def posture_similarity(robot_phi, target_phi, weights):
-    """Eq. 2 with frame weights [T] (0/1): mean over counted frames of (1/N) sum_i h_i . r_i.
-
-    robot_phi, target_phi: [T, N, 3] unit link postures. 0 when no frame is counted (where
-    Eq. 2 of :mod:`similarity` gives NaN). The un-jitted building block of
-    :func:`similarity.similarity`, so an eager caller (imitation_bound) gets the same bits as
-    before; under jit the two agree.
-    """
-    s = similarity.masked_similarity(target_phi, robot_phi, weights)
-    return jnp.where(jnp.sum(weights) > 0, s, 0.0)
-
-
-def motion_similarity(robot_phi, target_phi, weights):
-    """1 - |h~ - r~|^2 / |h~|^2 over counted frames, each sequence centred on its own mean there.
-
-    robot_phi, target_phi: [T, N, 3]; weights [T] (0/1). 0 when fewer than 2 frames are counted.
-    """
-    count = jnp.sum(weights)
-    w = weights[:, None, None]
-
-    def centred(phi):
-        mean = jnp.sum(phi * w, axis=0) / jnp.maximum(count, 1.0)
-        return (phi - mean) * w
-
-    h, r = centred(target_phi), centred(robot_phi)
-    human_var = jnp.sum(h * h)
-    error = jnp.sum((h - r) ** 2)
-    return jnp.where((count >= 2) & (human_var > 0), 1.0 - error / jnp.maximum(human_var, 1e-12), 0.0)
-
-
 def summarize_trial(traj: rollout.Trajectory, target_phi, control_dt: float,
-                    kind: str = "posture", frames: str = "before_fall") -> TrialResult:
+                    kind: str = "posture", frames: str = "before_fall", kinds=None) -> TrialResult:
     """Reduce a trajectory ([T] leading axis) to a TrialResult, with target_phi [T, 11, 3].
 
-    kind, frames: static choices of S_m (module docstring).
+    kind, frames: static choices of S_m (module docstring). kinds: the kinds to measure, a
+    registry or a sequence of SimilarityKind (default: similarity.KINDS as it is now).
     """
-    if kind not in SIMILARITY_KINDS:
-        raise ValueError(f"kind must be one of {SIMILARITY_KINDS}, got {kind!r}")
+    measured_kinds = similarity_kinds.kinds_of(kinds)
+    names = tuple(k.name for k in measured_kinds)
+    if kind not in names:
+        raise ValueError(f"kind must be one of {names}, got {kind!r}")
     if frames not in SIMILARITY_FRAMES:
         raise ValueError(f"frames must be one of {SIMILARITY_FRAMES}, got {frames!r}")
     num_steps = traj.fell.shape[0]
@@ -126,18 +100,16 @@ def summarize_trial(traj: rollout.Trajectory, target_phi, control_dt: float,
         weights = jnp.ones((num_steps,), dtype)
     else:  # the steps before the first fallen one (the latch is monotone)
         weights = jnp.logical_not(traj.fell).astype(dtype)
-    s_posture = posture_similarity(traj.link_postures, target_phi, weights)
-    s_motion = motion_similarity(traj.link_postures, target_phi, weights)
-    s_m = s_posture if kind == "posture" else s_motion
+    measured = {k.name: k.fn(traj.link_postures, target_phi, weights) for k in measured_kinds}
     upright = fall_time / (num_steps * control_dt)
-    return TrialResult(distance, fell, fall_time, s_m, s_posture, s_motion, upright)
+    return TrialResult(distance, fell, fall_time, measured[kind], measured, upright)
 
 
 def trial(mx, statics, viaset, spec: rollout.RolloutSpec, target_phi,
-          kind: str = "posture", frames: str = "before_fall") -> TrialResult:
+          kind: str = "posture", frames: str = "before_fall", kinds=None) -> TrialResult:
     """Play one via-point set (MJX) and evaluate it. Pure; vmap over via-point sets."""
     traj = rollout.rollout(mx, statics, viaset, spec)
-    return summarize_trial(traj, target_phi, spec.control_dt, kind, frames)
+    return summarize_trial(traj, target_phi, spec.control_dt, kind, frames, kinds)
 
 
 def fall_term(result: TrialResult, params: EvaluationParams):

@@ -9,8 +9,9 @@ human's, by maximising that bin's Eq. 2 term. The sequence of those best posture
 
   * ``posture``: Eq. 2 of the best postures against the cycle, an upper bound of the posture S_m
     of any walk (any walk's posture at a phase is one of the postures searched);
-  * ``motion``: the centred variant (evaluation.motion_similarity) of the same sequence, a
-    reachable value (not a bound: the motion kind rewards the whole sequence, not each bin).
+  * every other registered kind (similarity.KINDS; ``motion``: the centred variant of the same
+    sequence), a reachable value (not a bound: such a kind rewards the whole sequence, not each
+    bin).
 
 A kinematic retargeting, solved in MuJoCo C with scipy's bounded L-BFGS (numerical gradients),
 each bin started from the previous bin's answer.
@@ -26,11 +27,16 @@ from mjx_imitation import robot, skeleton
 
 
 class Bound(NamedTuple):
-    """posture, motion: S values (dimensionless); angles_rad [C, J] the best joint angles."""
+    """similarities: {kind name: S of the best postures' sequence} for every registered kind
+    (dimensionless; "posture" is the bound); angles_rad [C, J] the best joint angles."""
 
-    posture: float
-    motion: float
+    similarities: dict
     angles_rad: np.ndarray
+
+    @property
+    def posture(self) -> float:
+        """The highest posture S_m (Eq. 2) any walk can reach against the cycle."""
+        return self.similarities["posture"]
 
 
 def _postures(model, data, qpos_base, joint_index, angles, site_ids):
@@ -50,7 +56,7 @@ def reachable_similarity(cycle: np.ndarray, joints, physics: robot.PhysicsConfig
     import mujoco
     from scipy import optimize
 
-    from mjx_imitation import evaluation
+    from mjx_imitation.similarity import kinds as similarity_kinds
 
     physics = physics or robot.PhysicsConfig()
     model = robot.load_model(physics)
@@ -74,8 +80,9 @@ def reachable_similarity(cycle: np.ndarray, joints, physics: robot.PhysicsConfig
     phi = np.asarray(best_phi, np.float32)
     target = np.asarray(cycle, np.float32)
     weights = np.ones(len(phi), np.float32)
-    posture = float(evaluation.posture_similarity(phi, target, weights))
-    motion = float(evaluation.motion_similarity(phi, target, weights))
+    measured = {"posture": float(similarity_kinds.posture_similarity(phi, target, weights))}
+    measured.update({k.name: float(k.fn(phi, target, weights)) for k in similarity_kinds.kinds_of()
+                     if k.name != "posture"})
     angles = np.zeros((len(phi), len(robot.JOINT_NAMES)))
     angles[:, joint_index] = np.asarray(best_angles)
-    return Bound(posture, motion, angles)
+    return Bound(measured, angles)

@@ -1,8 +1,10 @@
 """The repertoire and playing one motion: what ``mjx-imitation play`` does.
 
-The repertoire is the set of via-point files in ``mjx_imitation/assets/motions/`` (package data) (stand, walk, bow, wave_right,
-wave_left, and the waves' second style wave_right_sweep, wave_left_sweep); a motion is named by its
-file stem or given as a path to any via-point file.
+The repertoire is the set of via-point files in ``mjx_imitation/assets/motions/`` (package data): the
+motions of the demonstrator's registry (``demonstrator.MOTIONS``: stand, walk, bow, wave_right,
+wave_left) first, in its order, then the waves' second style (wave_left_sweep, wave_right_sweep),
+and the via-point file of any registered motion that brings its own (``Motion.viapoints``). A
+motion is named by its file stem or given as a path to any via-point file.
 """
 
 from __future__ import annotations
@@ -19,7 +21,6 @@ from mjx_imitation._mjx import mjx
 from mjx_imitation import engine_mujoco, robot, rollout, viapoint_files, viapoints
 from mjx_imitation.errors import InputFileError
 
-REPERTOIRE = ("stand", "walk", "bow", "wave_right", "wave_left")
 _SUFFIXES = (".yaml", ".yml", ".json")
 
 
@@ -30,6 +31,9 @@ def motion_path(motion: str | Path) -> Path:
         if not p.exists():
             raise InputFileError(p, "no such via-point file")
         return p
+    registered = _registered_files().get(str(motion))
+    if registered is not None:
+        return registered
     for suffix in _SUFFIXES:
         candidate = robot.MOTIONS_DIR / f"{motion}{suffix}"
         if candidate.exists():
@@ -38,11 +42,27 @@ def motion_path(motion: str | Path) -> Path:
     raise InputFileError(p, f"not a via-point file and not a repertoire motion (known: {known})")
 
 
+def motion_names() -> tuple[str, ...]:
+    """The motions of the demonstrator's registry (the paper's: stand, walk, bow, wave_right,
+    wave_left, and any registered since), in its order: what the CLI help lists."""
+    from mjx_imitation.demonstrator.motions import motion_names as registered
+
+    return registered()
+
+
+def _registered_files() -> dict[str, Path]:
+    """{name: via-point file} of the registered motions that bring their own file."""
+    from mjx_imitation.demonstrator.motions import MOTIONS
+
+    return {m.name: Path(m.viapoints) for m in MOTIONS if m.viapoints is not None}
+
+
 def repertoire_names() -> list[str]:
-    """Names of the via-point files in assets/motions (each one a module of the repertoire)."""
-    names = sorted({p.stem for s in _SUFFIXES for p in robot.MOTIONS_DIR.glob(f"*{s}")})
-    ordered = [n for n in REPERTOIRE if n in names]
-    return ordered + [n for n in names if n not in ordered]
+    """Names of the repertoire's modules: the via-point files in assets/motions and those of the
+    registered motions, the registry's motions first, in its order, then the others sorted."""
+    names = {p.stem for s in _SUFFIXES for p in robot.MOTIONS_DIR.glob(f"*{s}")} | set(_registered_files())
+    ordered = [n for n in motion_names() if n in names]
+    return ordered + sorted(n for n in names if n not in ordered)
 
 
 def listed_joints(motion: str | Path) -> list[str]:

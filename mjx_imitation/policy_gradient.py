@@ -136,7 +136,7 @@ def tell(state: KohlStoneState, signs, scores, params: KohlStoneParams, rule: st
     """One update from the evaluations scores [M] of the asked policies (signs [M, P]).
 
     Non-finite scores (a broken trial) count as BROKEN_SCORE, far below any real evaluation.
-    rule: static, one of step_rules.NAMES. The step is the rule's ascent step, added to theta and
+    rule: static, a name registered in step_rules.RULES. The step is the rule's ascent step, added to theta and
     clipped to [lower, upper].
     Returns: (new state, TellInfo).
     """

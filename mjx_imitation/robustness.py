@@ -200,7 +200,7 @@ def _replay_mjx(physics, conds, starts, cmds, spec):
 def _exported(setup, theta):
     """The via-point set an export of theta [P] (rad) writes (float64, rounded to 1e-6 deg), so
     training's replay, the report, view and export play the same curve."""
-    from mjx_imitation.export_viapoints import exported_viaset
+    from mjx_imitation.export.viaset import exported_viaset
 
     return exported_viaset(setup.layout, np.asarray(theta, np.float32), robot.joint_ranges_deg(setup.model))[0]
 

@@ -42,10 +42,11 @@ Data flow::
     sim.phase / sim.aligned_similarity cell by cell).
   then (numpy, :func:`segment_recording`): the whole-recording unknown rules
   (:mod:`mjx_imitation.unknown_rules`: a walk without travel, a bow deeper than a bow or
-  begun or ended seated, a walk or wave while both hands are held together in front); runs
-  shorter than ``min_segment_s`` are merged into a
-  neighbour; frames are mapped back to the source file's frames and clock; segments (runs of
-  ``unknown`` frames are segments too: nothing there is imitated).
+  begun or ended seated, a walk or wave while both hands are held together in front); a wave
+  with both hands read as the right arm's (:mod:`mjx_imitation.two_hand_wave`); frames are
+  mapped back to the source file's frames and clock; runs shorter than ``min_segment_s`` there
+  are merged into a neighbour; segments (runs of ``unknown`` frames are segments too: nothing
+  there is imitated).
 
 A motion may have several modules, its styles (a via-point file's ``motion`` key: the waves
 are also performed as an arm sweep in front of the body): modules are scored separately, a frame
@@ -67,6 +68,7 @@ Layers, one file each (this module is the pipeline and the public API, re-export
   :mod:`mjx_imitation.segmentation_core`    the jitted core :func:`segment_arrays`
   :mod:`mjx_imitation.unknown_rules`        numpy: the unknown rules that read the joints or
                                             whole runs of a label
+  :mod:`mjx_imitation.two_hand_wave`        numpy: one label for a wave with both hands
   :mod:`mjx_imitation.segments`             numpy post-processing: runs, :class:`Segment`,
                                             :class:`SegmentationResult`
   :mod:`mjx_imitation.segmentation_windows` a long recording in chunks of the analysis grid
@@ -98,6 +100,7 @@ from mjx_imitation.segmentation_config import (NO_VOTE_INDEX, UNKNOWN, UNKNOWN_I
 from mjx_imitation.segmentation_core import (SegmentArrays, held_posture_unknown, segment_arrays,
                                              unknown_frames)
 from mjx_imitation.segments import Segment, SegmentationResult
+from mjx_imitation.two_hand_wave import lower_forearm, two_hand_wave
 from mjx_imitation.unknown_rules import (pelvis_travel_speed, recording_unknown,
                                          walk_without_travel)
 
@@ -189,7 +192,9 @@ def segment_recording(recording, repertoire: Repertoire | None = None,
     builds the segments (:func:`mjx_imitation.segments.build_result`). Before the merge, the
     whole-recording ``unknown`` rules (:func:`mjx_imitation.unknown_rules.recording_unknown`:
     a walk whose pelvis does not travel, a bow deeper than a bow or begun or ended seated, a
-    periodic label while the hands are held together in front) label their frames unknown. A
+    periodic label while the hands are held together in front) label their frames unknown, and
+    a wave with both hands is labelled ``wave_right``
+    (:func:`mjx_imitation.two_hand_wave.two_hand_wave`). A
     clip shorter than one cycle (``config.min_cycle_s``) is labelled, with no period. Raises RecordingTooShortError
     (naming the file) when no window holds ``config.min_window_valid`` of its frames valid
     (a clip under 0.6 s at the defaults, or one that is all tracking gaps). ``repertoire``: from
@@ -245,6 +250,8 @@ def _segment_piece(recording, repertoire: Repertoire, config: SegmentationConfig
         # the rules that need the joints or whole runs of a label (not in the core): unknown_rules
         out["label"] = np.where(recording_unknown(out["label"], phi, res.joints, mask, repertoire,
                                                   config), UNKNOWN_INDEX, out["label"])
+        out["label"] = two_hand_wave(out["label"], out["score"], lower_forearm(phi), mask,
+                                     repertoire, config)
         grid_time = res.time
     if not out["valid"].any():
         need = config.min_window_valid * config.window_s

@@ -177,11 +177,22 @@ class SegmentationConfig:
         0.921. Push, pull, throw and a raised hand held still keep a wave's arm postures.
 
     Labels:
-      min_segment_s: runs of one label shorter than this (unknown too) are merged into a
-        neighbouring run (0.5 s): the one whose mean score for that stretch is higher; a run
-        next to an unknown stretch joins its other neighbour where that module may label it,
-        else the unknown stretch. Applied by :func:`segment_recording`, not by
-        :func:`segment_arrays`.
+      two_hand_raised: a wave (a run of frames labelled wave_right or wave_left, any style)
+        with a frame where both forearms point up (the lower forearm's vertical component
+        phi_z, averaged over the unknown_window_s box, above this: -0.3, neither forearm more
+        than ~17 deg below horizontal; None: off) is a wave with both hands and is labelled
+        ``wave_right`` throughout (:mod:`mjx_imitation.two_hand_wave`): one stable answer where
+        the two one-hand modules match about equally. In the shared recordings the resting
+        forearm of a one-hand wave averages -0.66 or lower, the two-hand waves' median -0.37 to
+        0.87 per clip.
+      min_segment_s: runs of one label (a module, or unknown) shorter than this are merged
+        into a neighbouring run (0.5 s), shortest first: the neighbour whose module's mean score
+        for that stretch is higher; a run next to an unknown stretch joins its other neighbour
+        where that module may label it, else the unknown stretch. A run is measured as a
+        segment is, from its first to its last frame on the file's clock, so no segment is
+        shorter; a run with no labelled neighbour (between tracking gaps or clock gaps, or a
+        whole recording) stays. Applied by :func:`segment_recording`, not by
+        :func:`segment_arrays` (:func:`mjx_imitation.segments.merge_short_runs`).
     """
 
     rate_hz: float = 30.0
@@ -225,6 +236,7 @@ class SegmentationConfig:
     unknown_hands_raised: float | None = 0.5
     unknown_hands_gap: float | None = 1.5
     unknown_seated_gap_s: float | None = 1.0
+    two_hand_raised: float | None = -0.3
     min_segment_s: float = 0.5
 
     def __post_init__(self):
@@ -255,7 +267,8 @@ class SegmentationConfig:
             if v is not None and not (isinstance(v, (int, float)) and 0.0 <= v <= 1.0):
                 raise ConfigError(f"SegmentationConfig.{name} must be None or a number in "
                                   f"[0, 1] (the sine of an angle), got {v!r}")
-        for name in ("unknown_bow_trunk", "unknown_hands_forward", "unknown_hands_raised"):
+        for name in ("unknown_bow_trunk", "unknown_hands_forward", "unknown_hands_raised",
+                     "two_hand_raised"):
             v = getattr(self, name)
             if v is not None and not (isinstance(v, (int, float)) and -1.0 <= v <= 1.0):
                 raise ConfigError(f"SegmentationConfig.{name} must be None or a number in "

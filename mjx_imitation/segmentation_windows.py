@@ -20,9 +20,10 @@ recordings, alone and tiled.
 The rules that read whole runs of a label or longer stretches of joints
 (:mod:`mjx_imitation.unknown_rules`) get per-frame measures from each chunk
 (:func:`mjx_imitation.unknown_rules.frame_measures`) and run once over the joined recording,
-as in one piece. Memory: the recording itself, one chunk of the core (about 400 MB at
-CHUNK_FRAMES, the compiled program's buffers), and about 140 bytes per analysis frame for the
-joined per-frame arrays (label, scores, measures).
+as in one piece; so does the two-hand wave rule (:mod:`mjx_imitation.two_hand_wave`).
+Memory: the recording itself, one chunk of the core (about 400 MB at CHUNK_FRAMES, the compiled
+program's buffers), and about 150 bytes per analysis frame for the joined per-frame arrays
+(label, scores, measures).
 """
 
 from __future__ import annotations
@@ -35,6 +36,7 @@ import numpy as np
 from mjx_imitation import similarity as sim
 from mjx_imitation.segmentation_config import UNKNOWN_INDEX, SegmentationConfig
 from mjx_imitation.segmentation_core import _banks, _segment_arrays
+from mjx_imitation.two_hand_wave import two_hand_wave
 from mjx_imitation.unknown_rules import FrameMeasures, frame_measures, join_measures, measures_unknown
 
 __all__ = ["CHUNK_FRAMES", "IN_MEMORY_MAX_FRAMES", "chunk_count", "context_frames", "grid_length",
@@ -150,8 +152,8 @@ def segment_windowed(recording, repertoire, config: SegmentationConfig,
     """The core's per-frame outputs and the whole-recording unknown rules, chunk by chunk.
 
     Returns (out, grid_time): ``out`` the dict :func:`mjx_imitation.segments.build_result` takes
-    (label with the unknown rules applied, similarity, score [T, M], s [T, M], period, phase,
-    tau, valid, each [T] on the analysis grid) and grid_time [T] (s, the file's clock), equal to
+    (label with the unknown and two-hand wave rules applied, similarity, score [T, M], s [T, M],
+    period, phase, tau, valid, each [T] on the analysis grid) and grid_time [T] (s, the file's clock), equal to
     what :func:`mjx_imitation.segmentation.segment_recording` computes in one piece.
     """
     from mjx_imitation.segmentation import human_link_postures, pad_to
@@ -185,6 +187,8 @@ def segment_windowed(recording, repertoire, config: SegmentationConfig,
     del measures
     unknown = measures_unknown(out["label"], joined, mask_all, repertoire, config)
     out["label"] = np.where(unknown, UNKNOWN_INDEX, out["label"]).astype(np.int32)
+    out["label"] = two_hand_wave(out["label"], out["score"], joined.lower, mask_all, repertoire,
+                                 config)
     grid_time = recording.time[0] + np.arange(t_len) / float(config.rate_hz)
     return out, grid_time
 

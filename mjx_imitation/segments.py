@@ -1,8 +1,9 @@
 """Post-processing of the segmentation (numpy): runs, the minimum duration, segments, the result.
 
 The jitted core (:mod:`mjx_imitation.segmentation_core`) labels the frames of a regular analysis
-grid; :func:`build_result` merges runs shorter than ``config.min_segment_s`` into a neighbour,
-maps the grid back onto the recording's own frames and clock, and cuts them into
+grid; :func:`build_result` maps the grid back onto the recording's own frames and clock, merges
+runs shorter than ``config.min_segment_s`` there into a neighbour (:func:`merge_short_runs`:
+measured on the file's clock, as the segments are) and cuts the frames into
 :class:`Segment` runs of one motion, with their similarity, period (and where it comes from) and
 phase. :class:`SegmentationResult` holds it all and writes the JSON of ``mjx-imitation segment``.
 """
@@ -10,6 +11,7 @@ phase. :class:`SegmentationResult` holds it all and writes the JSON of ``mjx-imi
 from __future__ import annotations
 
 import dataclasses
+import heapq
 import itertools
 import json
 import math
@@ -20,7 +22,7 @@ from mjx_imitation.repertoire import Repertoire
 from mjx_imitation.segmentation_config import NO_VOTE_INDEX, UNKNOWN, UNKNOWN_INDEX, SegmentationConfig
 
 __all__ = ["Segment", "SegmentationResult", "FrameRows", "build_result", "dumps", "join_results",
-           "segment_ends"]
+           "merge_short_runs", "segment_ends"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -215,43 +217,94 @@ def dumps(obj, indent: int = 2, end: str = "") -> str:
     return "".join(out)
 
 
-def _min_duration(label: np.ndarray, score: np.ndarray, min_frames: int):
-    """Merge runs shorter than ``min_frames`` into a neighbour run.
+def merge_short_runs(label, score, frame_of, time, min_s: float):
+    """[T] int32: ``label`` with every run of one label shorter than ``min_s`` merged into a
+    neighbouring run, shortest first (the ``min_segment_s`` rule).
 
-    The neighbour module scoring higher over the run wins, provided that it may label at least
-    half of the run (finite score); an unknown neighbour (UNKNOWN_INDEX) takes the run only
-    where no neighbouring module may; frames without a vote (NO_VOTE_INDEX) are no neighbour.
+    Args:
+      label: [T] the core's label indices on the analysis grid (module index, UNKNOWN_INDEX,
+        NO_VOTE_INDEX); score: [T, M] every module's score (NaN where it may not label a frame).
+      frame_of: [F] int, the grid frame each source frame is mapped to (nondecreasing);
+        time: [F] s, the source frames' times (file clock); min_s: the shortest run kept (s).
+    A run is a stretch of grid frames of one module (a style of a motion) or of ``unknown``;
+    its duration is from the first to the last source frame mapped into it (0 when none is),
+    so a run is judged on the file's own clock, as its segment is, not on the grid. A segment
+    (a run of one motion: one or more module runs) then lasts at least ``min_s``. Merging short
+    style runs, not only motion runs, also cleans a change of motion, where the core often
+    labels a few frames with the other style of the motion that ends.
+    The short run joins the neighbour whose module has the higher mean score over it, provided
+    that it may label at least half of the run (finite score); an unknown neighbour takes the
+    run only where no neighbouring module may; frames without a vote (NO_VOTE_INDEX) are no
+    neighbour, so a short run between two tracking gaps, or a whole recording shorter than
+    ``min_s``, stays. The joined run (with the run past the short one, when it has the same
+    label) is measured again.
     """
-    label = label.copy()
+    label = np.asarray(label).astype(np.int32)
+    t_len = len(label)
+    if t_len == 0:
+        return label
+    frame_of = np.clip(np.asarray(frame_of, int), 0, t_len - 1)
+    time = np.asarray(time, float)
+    first = np.full(t_len, np.inf)
+    last = np.full(t_len, -np.inf)
+    np.minimum.at(first, frame_of, time)
+    np.maximum.at(last, frame_of, time)
+    runs = _runs(label)
+    n = len(runs)
+    start = np.array([r[0] for r in runs])
+    stop = np.array([r[1] for r in runs])
+    kind = np.where(label[start] == NO_VOTE_INDEX, -1, 1)  # 1: labelled (a module or unknown)
+    t_first = np.array([first[a:b].min() for a, b in runs])
+    t_last = np.array([last[a:b].max() for a, b in runs])
+    prev = np.arange(n) - 1
+    nxt = np.arange(n) + 1
+    nxt[-1] = -1
+    alive = np.ones(n, bool)
 
-    def labelled(k) -> bool:
-        return k >= 0 or k == UNKNOWN_INDEX
+    def duration(r) -> float:  # to the microsecond: equal runs are equal, and the earlier goes first
+        return round(float(t_last[r] - t_first[r]), 6) if np.isfinite(t_first[r]) else 0.0
 
-    for _ in range(50):
-        runs = _runs(label)
-        short = [(a, b) for a, b in runs if b - a < min_frames and labelled(label[a])]
-        if not short:
+    heap = [(duration(r), int(start[r]), r) for r in range(n) if kind[r] > 0]
+    heapq.heapify(heap)
+
+    def rank(k, a, b):  # (eligible module: 1 / unknown: 0 / module not eligible: -1, mean score)
+        if k == UNKNOWN_INDEX:
+            return (0, 0.0)
+        v = np.asarray(score[a:b, k], float)
+        v = v[np.isfinite(v)]
+        return (1, float(v.mean())) if len(v) and len(v) * 2 >= b - a else (-1, 0.0)
+
+    def join(r, o):  # run o (a neighbour of r) absorbed into run r
+        start[r], stop[r] = min(start[r], start[o]), max(stop[r], stop[o])
+        t_first[r], t_last[r] = min(t_first[r], t_first[o]), max(t_last[r], t_last[o])
+        alive[o] = False
+        if o == prev[r]:
+            prev[r] = prev[o]
+            if prev[r] >= 0:
+                nxt[prev[r]] = r
+        else:
+            nxt[r] = nxt[o]
+            if nxt[r] >= 0:
+                prev[nxt[r]] = r
+
+    while heap:
+        d, a0, r = heapq.heappop(heap)
+        if not alive[r] or a0 != start[r] or d != duration(r):
+            continue  # superseded by a later entry of the same run
+        if d >= min_s - 1e-6:  # (a clock's times are rounded: 15 frames at 30 Hz are 0.5 s)
             break
-        a, b = min(short, key=lambda r: r[1] - r[0])
-        cands = []
-        if a > 0 and labelled(label[a - 1]):
-            cands.append(label[a - 1])
-        if b < len(label) and labelled(label[b]):
-            cands.append(label[b])
+        a, b = int(start[r]), int(stop[r])
+        cands = [(int(label[a - 1]), p) for p in [prev[r]] if p >= 0 and kind[p] > 0]
+        cands += [(int(label[b]), q) for q in [nxt[r]] if q >= 0 and kind[q] > 0]
         if not cands:
-            break  # an isolated short run between gaps stays
-
-        def rank(k):  # (eligible module: 1 / unknown: 0 / module not eligible: -1, mean score)
-            if k == UNKNOWN_INDEX:
-                return (0, 0.0)
-            v = score[a:b, k]
-            v = v[np.isfinite(v)]
-            return (1, float(v.mean())) if len(v) and len(v) * 2 >= b - a else (-1, 0.0)
-
-        best = max(cands, key=rank)
-        if best == label[a]:
-            break
+            continue  # no labelled neighbour: the run stays
+        best, into = max(cands, key=lambda c: rank(c[0], a, b))
         label[a:b] = best
+        join(into, r)
+        for o in (prev[into], nxt[into]):
+            if o >= 0 and label[start[o]] == best:  # the run past the short one, of that label
+                join(into, o)
+        heapq.heappush(heap, (duration(into), int(start[into]), into))
     return label
 
 
@@ -274,17 +327,18 @@ def build_result(path, time, source_frame, grid_time, out: dict, repertoire: Rep
       out: the core's :class:`~mjx_imitation.segmentation_core.SegmentArrays` as numpy arrays,
         cut to T frames (``{field: array}``).
       repertoire, config: those the core ran with.
-    Applies the ``min_segment_s`` rule on the grid, maps every source frame to the nearest grid
-    frame and cuts the frames into segments, one per run of one motion (any of its styles).
+    Maps every source frame to the nearest grid frame, applies the ``min_segment_s`` rule
+    (:func:`merge_short_runs`: to the grid labels, each run measured by the source frames
+    mapped into it) and cuts the frames into segments, one per run of one motion (any of its
+    styles).
     """
     time = np.asarray(time)
     t_len = len(grid_time)
-    min_frames = int(round(config.min_segment_s * config.rate_hz))
-    lab = _min_duration(out["label"], out["score"], min_frames)
     names = repertoire.names
     # map back: each source frame -> the nearest resampled frame
     k = np.clip(np.round((time - grid_time[0]) * config.rate_hz).astype(int), 0,
                 t_len - 1)
+    lab = merge_short_runs(out["label"], out["score"], k, time, config.min_segment_s)
     f_lab_i = lab[k]
     motion_of = repertoire.module_motions
 

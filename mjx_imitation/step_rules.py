@@ -13,7 +13,9 @@ to the step added to theta (radians). Unlike optax's descent convention (updates
 ``-lr * grad``), the step here is ASCENT: ``theta + step`` climbs the evaluation. Every piece is
 stateless (``optax.EmptyState``) and works on any pytree; eta and z may be traced (per-run arrays
 under vmap). A new rule is a chain of these pieces (and optax's own, for example
-``optax.scale``); :func:`by_name` builds the configured ones (``learning.step_rule``):
+``optax.scale``). :data:`RULES` is the registry of the named rules (``learning.step_rule``), each a
+:class:`StepRule` whose ``build(eta=..., significance_z=...)`` returns its chain; :func:`by_name`
+builds the configured one. Packaged:
 
   * ``paper``: Eq. 10 literally. chain(sign, scale(eta)): +eta where A+ beats A0 and A-, -eta
     where A- beats A0 and A+, 0 otherwise. Every parameter with a winner moves by eta, however
@@ -28,17 +30,22 @@ under vmap). A new rule is a chain of these pieces (and optax's own, for example
     parameter never moves). Where it moves it moves as far as ``paper``; a parameter whose
     difference is within its noise stays. (A Kohl & Stone step over the significant entries
     only would be chain(mask_insignificant(z), zero_nonfinite(), unit_norm(), scale(eta)).)
+
+A new rule is a :class:`StepRule` given to ``RULES.register`` (or ``RULES.registered`` in a
+``with`` block); the config accepts its name from then on.
 """
 
 from __future__ import annotations
+
+import dataclasses
+from typing import Callable
 
 import jax
 import jax.numpy as jnp
 import optax
 
 from mjx_imitation.errors import ConfigError
-
-NAMES = ("paper", "kohl_stone", "significant")
+from mjx_imitation.registry import Registry
 
 
 def _stateless(update_leaf) -> optax.GradientTransformation:
@@ -89,17 +96,69 @@ def mask_insignificant(z) -> optax.GradientTransformationExtraArgs:
     return optax.GradientTransformationExtraArgs(lambda params: optax.EmptyState(), update_fn)
 
 
+@dataclasses.dataclass(frozen=True)
+class StepRule:
+    """One named step rule.
+
+    name: the config value (``learning.step_rule``).
+    build: ``build(*, eta, significance_z) -> optax.GradientTransformationExtraArgs``; eta (rad)
+      and significance_z may be traced; the update is called as ``update(a, state, params, se=se)``.
+    summary: what it does, for the config help.
+    """
+
+    name: str
+    build: Callable
+    summary: str
+
+
+def _paper(*, eta, significance_z):
+    del significance_z
+    return optax.chain(sign(), optax.scale(eta))
+
+
+def _kohl_stone(*, eta, significance_z):
+    del significance_z
+    return optax.chain(zero_nonfinite(), unit_norm(), optax.scale(eta))
+
+
+def _significant(*, eta, significance_z):
+    return optax.chain(mask_insignificant(significance_z), sign(), optax.scale(eta))
+
+
+RULES: Registry[StepRule] = Registry("step rule", (
+    StepRule("paper", _paper, "Eq. 10: each parameter moves +-eta toward the side whose average beats "
+                              "both others"),
+    StepRule("kohl_stone", _kohl_stone, "Kohl & Stone 2004: the adjustment vector A+ - A-, 0 where A0 is "
+                                        "best, scaled to the fixed total length eta"),
+    StepRule("significant", _significant, "Eq. 10's +-eta, only where |A+ - A-| exceeds significance_z "
+                                          "standard errors"),
+))
+
+
+def names() -> tuple[str, ...]:
+    """The registered rules' names, in registration order."""
+    return RULES.names()
+
+
+def unknown_message(name) -> str:
+    """The one-line error for a rule name that is not registered."""
+    return f"step_rule: expected one of {', '.join(map(repr, names()))}, got {name!r}"
+
+
+def choices_text() -> str:
+    """The rules for a help text: '"paper" (...), "kohl_stone" (...) or "significant" (...)'."""
+    parts = [f'"{r.name}" ({r.summary})' for r in RULES]
+    return parts[0] if len(parts) == 1 else ", ".join(parts[:-1]) + " or " + parts[-1]
+
+
 def by_name(name: str, *, eta, significance_z=2.0) -> optax.GradientTransformationExtraArgs:
-    """The configured rule (see the module docstring) as one optax chain.
+    """The registered rule ``name`` (see the module docstring) as one optax chain.
 
     eta: step size (rad), scalar, may be traced. significance_z: z of ``significant`` (ignored by
     the others). Call the result's update as ``update(a, state, params, se=se)``; ``se`` is the
     standard error of A+ - A- (only ``significant`` reads it). ``name`` is static.
     """
-    if name == "paper":
-        return optax.chain(sign(), optax.scale(eta))
-    if name == "kohl_stone":
-        return optax.chain(zero_nonfinite(), unit_norm(), optax.scale(eta))
-    if name == "significant":
-        return optax.chain(mask_insignificant(significance_z), sign(), optax.scale(eta))
-    raise ConfigError(f"step_rule: expected one of {', '.join(map(repr, NAMES))}, got {name!r}")
+    rule = RULES.get(name) if isinstance(name, str) else None
+    if rule is None:
+        raise ConfigError(unknown_message(name))
+    return rule.build(eta=eta, significance_z=significance_z)

@@ -29,6 +29,8 @@ from mjx_imitation import (devices, evaluation, policy_gradient, randomize, robo
                            viapoints)
 from mjx_imitation.config import TrainConfig
 from mjx_imitation.errors import ConfigError
+from mjx_imitation.similarity import kinds as similarity_kinds
+from mjx_imitation.update_metrics import UpdateMetrics, metric_fields, trial_fields  # noqa: F401 (re-exported)
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -188,48 +190,6 @@ class RunParams(NamedTuple):
     control_w_s: jax.Array
 
 
-class UpdateMetrics(NamedTuple):
-    """Per run [R], for one update.
-
-    The current via-points' own trial (the via-points this update starts from, i.e. those
-    checkpointed after the previous update): distance (m), similarity (S_m, the configured kind),
-    posture_similarity, motion_similarity, e_m (m), e_l, fell (0/1).
-    Over the M perturbed trials: trials_distance, trials_similarity, trials_e_m, trials_e_l (means),
-    trials_falls (count), cumulative_falls (count, all updates so far), trials_fall_fraction,
-    trials_posture_upright / trials_motion_upright (mean S over the non-fallen trials; NaN if all
-    fell) and their standard deviations trials_posture_upright_std / trials_motion_upright_std.
-    The step (Eq. 10): moved_up, moved_down, stayed (parameter counts), diff_se (mean over the
-    parameters of the standard error of A+ - A-, E_L units).
-    """
-
-    distance: jax.Array
-    similarity: jax.Array
-    posture_similarity: jax.Array
-    motion_similarity: jax.Array
-    e_m: jax.Array
-    e_l: jax.Array
-    fell: jax.Array
-    trials_distance: jax.Array
-    trials_similarity: jax.Array
-    trials_e_m: jax.Array
-    trials_e_l: jax.Array
-    trials_falls: jax.Array
-    cumulative_falls: jax.Array
-    trials_fall_fraction: jax.Array
-    trials_posture_upright: jax.Array
-    trials_posture_upright_std: jax.Array
-    trials_motion_upright: jax.Array
-    trials_motion_upright_std: jax.Array
-    moved_up: jax.Array
-    moved_down: jax.Array
-    stayed: jax.Array
-    diff_se: jax.Array
-
-
-# The fields that describe the current via-points' own trial (the "final" trial has these only).
-TRIAL_FIELDS = ("distance", "similarity", "posture_similarity", "motion_similarity", "e_m", "e_l", "fell")
-
-
 class RunState(NamedTuple):
     """The learning state of every run: theta [R, P] (rad), cumulative_falls [R] (trials fallen)."""
 
@@ -308,9 +268,11 @@ class Learner(NamedTuple):
 
 
 def make_learner(layout: ParameterLayout, cfg: TrainConfig, num_policies: int | None = None, *,
-                 eta_deg: float | None = None, limits: servo_limits.Limits | None = None) -> Learner:
+                 eta_deg: float | None = None, limits: servo_limits.Limits | None = None,
+                 kinds=None) -> Learner:
     """The :class:`Learner` of a config (num_policies: M, default cfg.learning.num_policies;
-    eta_deg: the step, default cfg.learning.eta_deg).
+    eta_deg: the step, default cfg.learning.eta_deg; kinds: the similarity kinds its trials
+    measure, default similarity.KINDS as it is now).
 
     limits: the servo's speed limit and the joint ranges (servo_limits.limits_of); with
     ``learning.servo_limits`` (the default) every perturbed set the learner asks for and every
@@ -328,6 +290,7 @@ def make_learner(layout: ParameterLayout, cfg: TrainConfig, num_policies: int | 
         significance_z=jnp.float32(L.significance_z),
     )
     rule, frames = L.step_rule, E.similarity_frames
+    measured = similarity_kinds.kinds_of(kinds)
     if L.servo_limits and limits is None:
         raise ValueError("make_learner: learning.servo_limits needs the robot's limits")
 
@@ -366,23 +329,23 @@ def make_learner(layout: ParameterLayout, cfg: TrainConfig, num_policies: int | 
         fell = results.fell[1:]
         falls = jnp.sum(fell.astype(jnp.int32))
         upright = jnp.logical_not(fell)
-        posture_mean, posture_std = _upright_mean_std(results.posture_similarity[1:], upright)
-        motion_mean, motion_std = _upright_mean_std(results.motion_similarity[1:], upright)
         step = new_theta - theta  # the step taken, after the projection
-        metrics = UpdateMetrics(
-            distance=results.distance[0], similarity=results.similarity[0],
-            posture_similarity=results.posture_similarity[0], motion_similarity=results.motion_similarity[0],
+        values = {"distance": results.distance[0], "similarity": results.similarity[0]}
+        values.update({k.field: results.similarities[k.name][0] for k in measured})
+        values.update(
             e_m=e_m[0], e_l=e_l[0], fell=results.fell[0],
             trials_distance=jnp.mean(results.distance[1:]),
             trials_similarity=jnp.mean(results.similarity[1:]),
             trials_e_m=jnp.mean(e_m[1:]), trials_e_l=jnp.mean(e_l[1:]), trials_falls=falls,
             cumulative_falls=cumulative_falls + falls,
             trials_fall_fraction=falls / M,
-            trials_posture_upright=posture_mean, trials_posture_upright_std=posture_std,
-            trials_motion_upright=motion_mean, trials_motion_upright_std=motion_std,
-            moved_up=jnp.sum(step > 0), moved_down=jnp.sum(step < 0), stayed=jnp.sum(step == 0),
-            diff_se=_finite_mean(info.averages.diff_se),
         )
+        for k in measured:
+            values[k.upright_field], values[k.upright_field + "_std"] = _upright_mean_std(
+                results.similarities[k.name][1:], upright)
+        values.update(moved_up=jnp.sum(step > 0), moved_down=jnp.sum(step < 0), stayed=jnp.sum(step == 0),
+                      diff_se=_finite_mean(info.averages.diff_se))
+        metrics = UpdateMetrics(**{f: values[f] for f in metric_fields(measured)})
         return new_theta, cumulative_falls + falls, metrics
 
     def conditions(key):
@@ -395,13 +358,13 @@ def make_learner(layout: ParameterLayout, cfg: TrainConfig, num_policies: int | 
 
 def make_update(mx, statics, layout: ParameterLayout, spec: rollout.RolloutSpec, target_phi,
                 cfg: TrainConfig, num_policies: int | None = None, *, eta_deg: float | None = None,
-                limits: servo_limits.Limits | None = None):
+                limits: servo_limits.Limits | None = None, kinds=None):
     """Build the MJX engine's ``update(state, run_params, keys[R]) -> (state, UpdateMetrics)``.
 
     run_params: a :class:`RunParams` of [R] arrays (Runs.learning_params / Runs.fit_params).
     num_policies: M (default cfg.learning.num_policies; the baseline's fit uses its own).
     eta_deg: the step (default cfg.learning.eta_deg; the baseline's fit may use its own).
-    limits: the servo's limits (make_learner).
+    limits: the servo's limits (make_learner). kinds: the similarity kinds measured (make_learner).
     The learner's ask, the M + 1 MJX trials and its tell are one program. The update takes host
     or device arrays with any number of runs R and returns numpy arrays with
     the R runs. The runs go in chunks of C = devices.chunk_size(R, cfg.chunks) through one jitted vmap over C
@@ -415,18 +378,19 @@ def make_update(mx, statics, layout: ParameterLayout, spec: rollout.RolloutSpec,
     The metrics' current-trial fields are of ``state.theta`` as passed in (before the step); the
     returned state holds the stepped parameters.
     """
-    learner = make_learner(layout, cfg, num_policies, eta_deg=eta_deg, limits=limits)
+    measured = similarity_kinds.kinds_of(kinds)
+    learner = make_learner(layout, cfg, num_policies, eta_deg=eta_deg, limits=limits, kinds=measured)
     target = jnp.asarray(target_phi, jnp.float32)
     kind, frames = cfg.evaluation.similarity, cfg.evaluation.similarity_frames
 
     def trial(theta, condition):
         if condition is None:
-            return evaluation.trial(mx, statics, layout.viaset(theta), spec, target, kind, frames)
+            return evaluation.trial(mx, statics, layout.viaset(theta), spec, target, kind, frames, measured)
         start, commands = rollout.commands_for(layout.viaset(theta), spec)
         model = rollout.scaled_model(mx, condition.friction, condition.gain, condition.mass)
         traj = rollout.play_commands(model, statics, start + condition.noise,
                                      randomize.delayed(start, commands, condition.delay_ticks), spec)
-        return evaluation.summarize_trial(traj, target, spec.control_dt, kind, frames)
+        return evaluation.summarize_trial(traj, target, spec.control_dt, kind, frames, measured)
 
     trials = jax.vmap(trial)  # over the M + 1 parameter vectors (and conditions) of one run
 

@@ -25,6 +25,11 @@ import numpy as np
 
 from mjx_imitation import engine_mujoco, evaluation, randomize, rollout, servo_limits, sweep
 from mjx_imitation.config import TrainConfig
+from mjx_imitation.similarity import kinds as similarity_kinds
+
+
+# Trials per block of the summary step (see MujocoUpdate.__init__).
+SUMMARY_BLOCK = 16
 
 
 class MujocoUpdate:
@@ -35,9 +40,11 @@ class MujocoUpdate:
 
     def __init__(self, model, layout: sweep.ParameterLayout, spec: rollout.RolloutSpec, target_phi,
                  cfg: TrainConfig, num_policies: int | None = None, *, eta_deg: float | None = None,
-                 threads: int = 0, memory_bytes: int = engine_mujoco.DEFAULT_MEMORY_BYTES):
+                 threads: int = 0, memory_bytes: int = engine_mujoco.DEFAULT_MEMORY_BYTES, kinds=None):
         limits = servo_limits.limits_of(model)
-        self.learner = sweep.make_learner(layout, cfg, num_policies, eta_deg=eta_deg, limits=limits)
+        measured = similarity_kinds.kinds_of(kinds)  # the similarity kinds measured (sweep.make_learner)
+        self.learner = sweep.make_learner(layout, cfg, num_policies, eta_deg=eta_deg, limits=limits,
+                                          kinds=measured)
         self.engine = engine_mujoco.MujocoEngine(model, spec, threads=threads, memory_bytes=memory_bytes)
         target = jnp.asarray(target_phi, jnp.float32)
         kind, frames, dt = cfg.evaluation.similarity, cfg.evaluation.similarity_frames, spec.control_dt
@@ -46,8 +53,12 @@ class MujocoUpdate:
                             else lambda keys: None)
         self._tell = jax.jit(jax.vmap(self.learner.tell))
         self._commands = jax.jit(jax.vmap(lambda th: rollout.commands_for(layout.viaset(th), spec)))
-        self._summarize = jax.jit(jax.vmap(
-            lambda traj: evaluation.summarize_trial(traj, target, dt, kind, frames)))
+        # A trial's summary must not depend on how many trials share its batch (XLA:CPU may reduce
+        # a [N, ...] batch in an order that depends on N, changing the last bit of S_m), so the
+        # summaries are computed in blocks of SUMMARY_BLOCK trials, one compiled block body for
+        # every chunk size: bitwise the same for any engine_memory_gb.
+        one_block = jax.vmap(lambda traj: evaluation.summarize_trial(traj, target, dt, kind, frames, measured))
+        self._summarize = jax.jit(lambda blocks: jax.lax.map(one_block, blocks))
         self.program = self
         self._calls = 0
         # the jitted steps, each compiled by the first call (every call sees the same shapes)
@@ -90,10 +101,18 @@ class MujocoUpdate:
                 c = randomize.TrialConditions(*(a[lo:lo + real] for a in conditions))
                 obs = self.engine.play(start + c.noise, randomize.delayed_np(start, commands, c.delay_ticks),
                                        scales=(c.friction, c.gain, c.mass))
-            traj = rollout.Trajectory(*(_pad(np.asarray(getattr(obs, f)), size)
-                                        for f in rollout.Trajectory._fields))
-            parts.append(jax.tree_util.tree_map(lambda a: np.asarray(a)[:real], self._summarize(traj)))
+            parts.append(self._summaries(obs, real, size))
         return jax.tree_util.tree_map(lambda *xs: np.concatenate(xs), *parts)
+
+    def _summaries(self, obs: engine_mujoco.Observation, real: int, size: int) -> evaluation.TrialResult:
+        """TrialResult [real] of a chunk's observation, summarised in [blocks, SUMMARY_BLOCK] rows
+        (padded with copies of the last trial; one shape per launch)."""
+        blocks = -(-size // SUMMARY_BLOCK)
+        traj = rollout.Trajectory(*(_pad(np.asarray(getattr(obs, f)), blocks * SUMMARY_BLOCK)
+                                    .reshape(blocks, SUMMARY_BLOCK, *np.shape(getattr(obs, f))[1:])
+                                    for f in rollout.Trajectory._fields))
+        return jax.tree_util.tree_map(lambda a: np.asarray(a).reshape(blocks * SUMMARY_BLOCK, *a.shape[2:])[:real],
+                                      self._summarize(traj))
 
     def __call__(self, state: sweep.RunState, params: sweep.RunParams, keys):
         thetas, signs = self._ask(jnp.asarray(state.theta), jnp.asarray(keys))

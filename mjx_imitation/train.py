@@ -22,8 +22,6 @@ from __future__ import annotations
 import contextlib
 import os
 import shutil
-import signal
-import threading
 import time
 from pathlib import Path
 from typing import Callable
@@ -90,37 +88,6 @@ def _memory_bytes(cfg: config_lib.TrainConfig) -> int:
 def _check_demo(cfg: config_lib.TrainConfig) -> None:
     if cfg.demo.path != "demonstrator" and not Path(cfg.demo.path).exists():
         raise ConfigError(f"demo.path: no such recording: {cfg.demo.path}")
-
-
-class Terminated(KeyboardInterrupt):
-    """SIGTERM during :func:`train` (a scheduler, ``docker stop``): saved as Ctrl-C is, then raised."""
-
-
-@contextlib.contextmanager
-def _sigterm_saves():
-    """While train() runs in the main thread, SIGTERM raises :class:`Terminated` there (once; a
-    second SIGTERM during the save is ignored), and a SIGINT that this process inherited ignored
-    (a job started in the background of a shell without job control, e.g. ``cmd &`` in a script,
-    as ``timeout -s INT`` then signals it) raises KeyboardInterrupt as Ctrl-C does, so that either
-    signal saves the run; the previous handlers are put back afterwards."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-
-    def handler(signum, frame):
-        signal.signal(signal.SIGTERM, signal.SIG_IGN)
-        raise Terminated(f"signal {signum} (SIGTERM)")
-
-    old = signal.signal(signal.SIGTERM, handler)
-    old_int = signal.getsignal(signal.SIGINT)
-    if old_int is signal.SIG_IGN:
-        signal.signal(signal.SIGINT, signal.default_int_handler)
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGTERM, old)
-        if old_int is signal.SIG_IGN:
-            signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 def _new_entries(path: Path) -> list[str]:
@@ -234,8 +201,8 @@ def prepare_demonstration(cfg, out: Path, walk, progress: Callable[[str], None])
     return demo
 
 
-def _default_progress(msg: str) -> None:
-    print(msg, flush=True)
+def _no_log(msg: str) -> None:
+    """train's default ``log``: nothing (the command line prints the lines: cli/train.py)."""
 
 
 def _plural(n: int, word: str) -> str:
@@ -370,7 +337,7 @@ class _Loop:
         keys = sweep.run_keys(cfg.seed, self.setup.runs, sweep.LEARN_PHASE, cfg.learning.num_updates)
         state = sweep.RunState(jnp.asarray(tree["theta"]), jnp.asarray(tree["cumulative_falls"]))
         _, metrics = self.update(state, self.learn_params, keys)
-        for f in sweep.TRIAL_FIELDS:
+        for f in sweep.trial_fields():
             tree["final"][f] = np.asarray(getattr(metrics, f), np.float32)
         tree["final_done"] = np.asarray(1, np.int32)
 
@@ -385,7 +352,7 @@ class _Loop:
 
 
 def train(source=None, out_dir=None, *, overrides=(), resume: bool = False,
-          progress_fn: Callable[[dict], None] | None = None, log: Callable[[str], None] = _default_progress,
+          progress_fn: Callable[[dict], None] | None = None, log: Callable[[str], None] = _no_log,
           programs: Programs | None = None) -> dict:
     """Run (or resume) a training launch; returns the metrics dict written to metrics.json.
 
@@ -404,9 +371,13 @@ def train(source=None, out_dir=None, *, overrides=(), resume: bool = False,
         learning runs' via-point parameters after it, numpy, read-only to the callback).
       log: where text progress goes, one line per call: the header, a compile notice before the
         first update of each phase and its time after it, one line per update (with the ETA),
-        the final trial (``mjx_imitation.cli.train.quiet_log``: only warnings; ``lambda m: None``: nothing).
+        the final trial (default: nothing; ``print``: every line; ``mjx_imitation.cli.train.quiet_log``:
+        only warnings).
       programs: a :class:`Programs` to share compiled updates between launches (default: new).
     The report is not written here: ``mjx-imitation train`` and ``report.write_report`` do it.
+    A KeyboardInterrupt inside (Ctrl-C; ``mjx-imitation train`` raises one for SIGTERM too) saves
+    the last finished update's checkpoint and metrics.json, then goes on up: ``resume=True``
+    continues the run to the same result. train installs no signal handler.
     """
     if out_dir is None:
         raise ConfigError("train: an output directory is required (--out DIR)")
@@ -427,7 +398,7 @@ def train(source=None, out_dir=None, *, overrides=(), resume: bool = False,
     own = programs is None
     programs = programs if programs is not None else Programs()
     try:
-        with _sigterm_saves(), _launch_dir(cfg, run_dir, resume) as resuming:
+        with _launch_dir(cfg, run_dir, resume) as resuming:
             log(engines.describe(cfg, engine_why))
             return _run(setup, run_dir, resuming, placement, progress_fn, log, programs)
     finally:
@@ -494,6 +465,15 @@ def _run(setup: rundir.Setup, run_dir: rundir.RunDir, resuming: bool, placement,
             if checkpoint:
                 ckpt.save(step, state_tree)
                 loop.write_metrics(state_tree)
+        # the robustness replay and the last metrics.json too: an interrupt there says where the
+        # run stands as well (its last checkpoint is saved; a resume redoes what follows it)
+        if int(state_tree["final_done"]) and cfg.evaluate_robustness:
+            t0 = time.perf_counter()
+            loop.robustness = robustness.run_replays(setup, state_tree["theta"])
+            log(f"robustness set: every run's final walk over {loop.robustness['conditions']} conditions "
+                f"(MuJoCo C, {time.perf_counter() - t0:.1f} s); the stock walk falls in "
+                f"{loop.robustness['stock']['fall_fraction']:.1%}")
+        doc = loop.write_metrics(state_tree)
     except KeyboardInterrupt:
         step = int(state_tree["step"])  # the last committed update
         if step and ckpt.latest() != step:
@@ -503,13 +483,6 @@ def _run(setup: rundir.Setup, run_dir: rundir.RunDir, resuming: bool, placement,
         log(f"interrupted at checkpoint {step} of {total}; saved: resume with --resume")
         raise
     ckpt.close()
-    if int(state_tree["final_done"]) and cfg.evaluate_robustness:
-        t0 = time.perf_counter()
-        loop.robustness = robustness.run_replays(setup, state_tree["theta"])
-        log(f"robustness set: every run's final walk over {loop.robustness['conditions']} conditions "
-            f"(MuJoCo C, {time.perf_counter() - t0:.1f} s); the stock walk falls in "
-            f"{loop.robustness['stock']['fall_fraction']:.1%}")
-    doc = loop.write_metrics(state_tree)
     if doc["final"] is not None:
         log(_final_line(doc, runs))
     return doc
@@ -555,7 +528,7 @@ def _apply_update(update_fn, tree: dict, prefix: str, u: int, params: sweep.RunP
     st, metrics = update_fn(st, params, keys)
     tree[f"{prefix}theta"] = np.asarray(st.theta)
     tree[falls_key] = np.asarray(st.cumulative_falls)
-    for f in sweep.UpdateMetrics._fields:
+    for f in sweep.metric_fields():
         tree[f"{prefix}metrics"][f][u] = np.asarray(getattr(metrics, f), np.float32)
     return metrics
 
@@ -574,7 +547,7 @@ def _progress_info(phase, u, of, seconds, metrics, runs: sweep.Runs) -> dict:
         "distance_m": metrics.distance, "similarity": metrics.similarity, "e_m": metrics.e_m,
         "fell": metrics.fell, "cumulative_falls": metrics.cumulative_falls,
     }
-    per_run = {f: np.asarray(getattr(metrics, f)) for f in (*sweep.TRIAL_FIELDS, "cumulative_falls")}
+    per_run = {f: np.asarray(getattr(metrics, f)) for f in (*sweep.trial_fields(), "cumulative_falls")}
     return {"phase": "fit" if phase == sweep.FIT_PHASE else "learn", "update": u + 1, "of": of,
             "evaluated_update": u, "seconds": seconds, "groups": _group_means(m, runs),
             "per_run": per_run}

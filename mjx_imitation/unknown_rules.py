@@ -284,7 +284,8 @@ class FrameMeasures(NamedTuple):
     pelvis_xy: HIP_CENTER's horizontal position (m, world frame); trunk_z: :func:`trunk_height`;
     forward, raised: the smaller forearm phi_y and the larger forearm phi_z (:class:`HandsFeatures`
     before the box mean); gap: wrist distance over shoulder width, 0 where ``gap_ok`` is False
-    (an invalid frame, no wrist, shoulders closer than 1 mm); thighs: :func:`thigh_measure`.
+    (an invalid frame, no wrist, shoulders closer than 1 mm); thighs: :func:`thigh_measure`;
+    lower: the smaller forearm phi_z (the measure of :mod:`mjx_imitation.two_hand_wave`).
     Every field is a function of its own frame only, so the measures of a long recording can be
     computed piece by piece and joined; the windows are applied to the joined arrays
     (:func:`measures_unknown`).
@@ -297,6 +298,7 @@ class FrameMeasures(NamedTuple):
     gap: np.ndarray
     gap_ok: np.ndarray
     thighs: np.ndarray
+    lower: np.ndarray
 
 
 def frame_measures(link_postures, joints, mask) -> FrameMeasures:
@@ -313,7 +315,8 @@ def frame_measures(link_postures, joints, mask) -> FrameMeasures:
     # copies, not views: a chunk's measures must not keep its joints and postures alive
     return FrameMeasures(pelvis_xy=j[:, JOINT_INDEX["HIP_CENTER"], :2].copy(),
                          trunk_z=trunk_height(phi).copy(), forward=fa[:, :, 1].min(axis=1),
-                         raised=fa[:, :, 2].max(axis=1), gap=gap, gap_ok=ok, thighs=thigh_measure(phi))
+                         raised=fa[:, :, 2].max(axis=1), gap=gap, gap_ok=ok, thighs=thigh_measure(phi),
+                         lower=fa[:, :, 2].min(axis=1))
 
 
 def join_measures(parts) -> FrameMeasures:

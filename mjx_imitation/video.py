@@ -1,5 +1,5 @@
 """MP4 files: frames [H, W, 3] uint8 written as H.264 (yuv420p, plays everywhere) and read back,
-through imageio-ffmpeg (the video file layer of :mod:`mjx_imitation.render`)."""
+through imageio-ffmpeg (the video file layer of :mod:`mjx_imitation.viz.render`)."""
 
 from __future__ import annotations
 

@@ -155,8 +155,9 @@ _EIGEN_FLAG = "--xla_cpu_multi_thread_eigen=false"
 # On the GPU, XLA's scatter-adds and some reductions use atomics, so identical trials gave
 # distances 0.15858-0.15924 m in one paper run and a resumed run could not end as an uninterrupted
 # one. With this flag XLA:GPU picks deterministic kernels; XLA:CPU knows the flag and ignores it.
-# What it costs per update on one H100 is not measured yet (scripts/gpu_probe.py measures it; the
-# measurement had to wait); a user turns it off with XLA_FLAGS=--xla_gpu_deterministic_ops=false.
+# It is on by default although it costs 77% per update on one H100 (paper settings, chunks 1: 6.77 s
+# against 3.82 s; scripts/gpu_probe.py, docs/perf.md): the same seed must give the same result, on
+# a resume too. A user who trades that for speed sets XLA_FLAGS=--xla_gpu_deterministic_ops=false.
 _DETERMINISTIC_GPU_FLAG = "--xla_gpu_deterministic_ops=true"
 
 

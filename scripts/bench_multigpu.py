@@ -43,9 +43,9 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from mjx_imitation import cli  # noqa: E402
+from mjx_imitation.cli import _common as cli_common  # noqa: E402
 
-cli._quiet_imports()
+cli_common.quiet_imports()
 
 import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
@@ -79,7 +79,7 @@ def _time_updates(setup, target, n, updates, programs, compiled_before):
         keys = sweep.run_keys(cfg.seed, runs, sweep.LEARN_PHASE, u)
         st, metrics = update(sweep.RunState(jnp.asarray(theta), jnp.asarray(falls)), params, keys)
         theta, falls = np.asarray(st.theta), np.asarray(st.cumulative_falls)
-        for f in sweep.UpdateMetrics._fields:
+        for f in sweep.metric_fields():
             np.asarray(getattr(metrics, f))
 
     t0 = time.perf_counter()

@@ -35,6 +35,9 @@
    segmented by ``mjx-imitation segment FILE --json OUT`` in a fresh process each: its wall time
    (x real time, reading, compiling and writing the JSON included) and peak RSS (the child's
    ``ru_maxrss``), the frames labelled and the segments found.
+
+5. Generalisation (``--lopo``, alone): leave-one-person-out and leave-one-dataset-out, every
+   rule and open-set threshold chosen inside the fold (``scripts/bench_lopo.py``).
 """
 
 from __future__ import annotations
@@ -208,6 +211,9 @@ def main(argv=None) -> int:
                     help="native formats to write and segment (comma-separated: npz, csv)")
     ap.add_argument("--long-dir", help="where to write the long recordings (default: a temporary "
                     "directory, removed)")
+    ap.add_argument("--lopo", action="store_true",
+                    help="only the leave-one-person-out and leave-one-dataset-out evaluation "
+                    "(scripts/bench_lopo.py; --json docs/bench/segmentation_lopo.json)")
     ap.add_argument("--no-speed", action="store_true", help="skip the speed benchmark")
     ap.add_argument("--modules", help="comma-separated repertoire modules (default: every via-point "
                     "file), e.g. to score without the second wave styles")
@@ -220,6 +226,10 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     if args.long:
         return long_bench(args)
+    if args.lopo:
+        from bench_lopo import main as lopo_main
+
+        return lopo_main(["--data", args.data] + (["--json", args.json] if args.json else []))
     data = Path(args.data)
     labels = read_labels(data)
     if not labels:

@@ -25,9 +25,9 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from mjx_imitation import cli  # noqa: E402
+from mjx_imitation.cli import _common as cli_common  # noqa: E402
 
-cli._quiet_imports()
+cli_common.quiet_imports()
 
 import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402

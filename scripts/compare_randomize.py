@@ -26,6 +26,7 @@ import sys
 from pathlib import Path
 
 from mjx_imitation import claims
+from mjx_imitation.rundir import files as rundir_files
 from mjx_imitation.report import declared as report_declared
 
 COMMON = ["sweep.w_s=[0.6]", "sweep.controls=[]", "sweep.baseline=false", "evaluate_robustness=true"]
@@ -100,7 +101,7 @@ def main(argv=None) -> int:
                "tests": [{"text": t.text, "estimate": t.estimate, "p": t.p, "p_reverse": t.p_reverse,
                           "no_evidence": t.no_evidence} for t in c.tests],
                "groups": {n: per_run(d) for n, d in docs.items()}}
-    (args.out / "comparison.json").write_text(json.dumps(summary, indent=1, allow_nan=True) + "\n")
+    rundir_files.write_json_atomic(args.out / "comparison.json", summary)  # NaN p-values: null
     lines = ["# Domain randomisation while learning, against plain learning", "",
              f"`{args.config}` at w_S = 0.6, {len(docs['plain']['runs'])} runs a group"
              + (f", with {' '.join('--set ' + o for o in args.overrides)}" if args.overrides else "") + ".", ""]
@@ -112,7 +113,7 @@ def main(argv=None) -> int:
         for i, (f, d) in enumerate(zip(r["fall_fraction"], r["distance_mean_m"])):
             lines.append(f"| {name} | {i} | {f:.3f} | {d:.3f} |")
     lines += ["", "![fall fraction against distance](comparison.png)", ""]
-    (args.out / "comparison.md").write_text("\n".join(lines))
+    rundir_files.write_text_atomic(args.out / "comparison.md", "\n".join(lines))
     figure(docs, args.out / "comparison.png")
     print(f"R1: {c.verdict}" + (f" ({c.why})" if c.why else "") + f"; {args.out / 'comparison.md'}")
     return 0

@@ -22,9 +22,9 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from mjx_imitation import cli  # noqa: E402  (quiet MJX import first)
+from mjx_imitation.cli import _common as cli_common  # noqa: E402  (quiet MJX import first)
 
-cli._quiet_imports()
+cli_common.quiet_imports()
 
 import numpy as np  # noqa: E402
 
@@ -80,7 +80,7 @@ def segment_demonstration() -> Path:
 
 def learn() -> Path:
     run = OUT / "run"
-    train.train(ROOT / "configs" / "quick.yaml", run, resume=True)  # engine: auto (says which)
+    train.train(ROOT / "configs" / "quick.yaml", run, resume=True, log=print)  # engine: auto (says which)
     run_evaluation.evaluate(run, log=lambda m: print(f"evaluate: {m}"))  # what the report shows beyond learning
     report.write_report(run)
     return run
@@ -121,7 +121,7 @@ def render_walks(run: Path, recording: Path) -> list[Path]:
     """The stock walk and the best learned walk (the one `export` would write) as MP4 + PNG, and
     the demonstration: the robot playing each recognised motion, the person's skeleton beside."""
     try:
-        from mjx_imitation import render, render_recording
+        from mjx_imitation.viz import render, render_recording
     except ImportError as err:  # the render extra is optional: say why and carry on
         print(f"  videos skipped: {err}")
         return []

@@ -12,6 +12,7 @@
 #   detoff     the detprobe without deterministic ops only (compare with a sweep's update times)
 #   chunkprobe the same at chunks = 8 (the config default), deterministic ops as chosen
 #   paper      configs/paper.yaml (the paper's settings), resumed if runs/gpu/paper exists
+#   paper_randomized  the same with domain randomisation while learning (randomize.enabled)
 #   improved   configs/improved.yaml, resumed likewise
 #   improved_c configs/improved.yaml on the MuJoCo C engine (engine: mujoco, JAX on the CPU), on the
 #              machine's CPU cores, in the background beside the stages after it (the GPU ones):
@@ -82,6 +83,8 @@ PY
       timeout "$(( $(left) - 30 ))" python3 scripts/gpu_probe.py configs/paper.yaml 8 --updates 2 \
           --out "$out/probe.jsonl" ;;
     paper) launch paper $(( $(left) - 30 )) configs/paper.yaml ;;
+    paper_randomized) launch paper_randomized $(( $(left) - 30 )) configs/paper.yaml \
+                        --set randomize.enabled=true ;;
     improved) launch improved $(( $(left) - 30 )) configs/improved.yaml ;;
     improved_c) JAX_PLATFORMS=cpu launch improved_c $(( $(left) - 30 )) configs/improved.yaml \
                   --set engine=mujoco & ;;

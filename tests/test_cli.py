@@ -124,7 +124,7 @@ def test_package_data_lives_in_the_package():
 def test_train_quiet_drops_the_progress_lines(tmp_path, monkeypatch, capsys, quiet):
     from mjx_imitation import train
 
-    def fake_train(source, out, *, overrides=(), resume=False, log=train._default_progress, **kw):
+    def fake_train(source, out, *, overrides=(), resume=False, log=train._no_log, **kw):
         log("compiling the learning update (2 runs x 4 trials of 1 step; once per launch) ...")
         log("[learn   2/3]   1.00 s  ETA 2 s  via-points of update 1:  w_S=0.0: D 0.010 S 0.500 falls 0")
         log("warning: something to know")
@@ -320,16 +320,16 @@ def test_train_rerun_errors_are_one_line_before_any_work(tmp_path, monkeypatch, 
     assert not out.exists() and not list(tmp_path.iterdir())
 
 
-def test_in_gc_callback_sees_the_collectors_callbacks():
+def test_a_signal_waits_inside_the_collectors_callbacks():
     import gc
     import sys
 
-    from mjx_imitation.cli import _in_gc_callback
+    from mjx_imitation.cli._signals import must_wait
 
     seen = []
 
     def callback(phase, info):
-        seen.append(_in_gc_callback(sys._getframe()))
+        seen.append(must_wait(sys._getframe()))
 
     gc.callbacks.append(callback)
     try:
@@ -337,13 +337,13 @@ def test_in_gc_callback_sees_the_collectors_callbacks():
     finally:
         gc.callbacks.remove(callback)
     assert seen and all(seen)
-    assert not _in_gc_callback(sys._getframe())
+    assert not must_wait(sys._getframe())
 
 
 @pytest.mark.parametrize("delay_s", [0.3, 0.7, 1.2])
 def test_ctrl_c_in_the_first_second_interrupts_the_command(tmp_path, delay_s):
-    """Ctrl-C while the command loads and imports JAX (whose garbage-collector callback used to
-    swallow the KeyboardInterrupt, so the command ran to the end): exit 130, one line
+    """Ctrl-C while the command loads and imports JAX (native extensions initialising, the import
+    machinery's locks, JAX's garbage-collector callback, code built by eval): exit 130, one line
     `interrupted`, no output written."""
     import os
     import signal

@@ -96,8 +96,8 @@ def test_results_do_not_depend_on_threads_or_memory_chunks(world):
             assert update.engine.chunk == (5 if memory < 1e8 else update.engine.chunk)
             results.append(update.evaluate(thetas))
     for other in results[1:]:
-        for field in evaluation.TrialResult._fields:
-            np.testing.assert_array_equal(getattr(other, field), getattr(results[0], field), err_msg=field)
+        for (path, a), b in zip(jax.tree_util.tree_flatten_with_path(other)[0], jax.tree.leaves(results[0])):
+            np.testing.assert_array_equal(a, b, err_msg=jax.tree_util.keystr(path))
 
 
 def test_a_trial_that_does_not_fit_the_memory_budget_is_refused(world):
@@ -121,7 +121,7 @@ def test_engines_agree_on_walks_far_from_a_fall(both):
     assert not c.fell[calm].any() and not j.fell[calm].any()
     np.testing.assert_allclose(c.distance[calm], j.distance[calm], atol=2e-3)
     np.testing.assert_allclose(c.similarity[calm], j.similarity[calm], atol=2e-4)
-    np.testing.assert_allclose(c.motion_similarity[calm], j.motion_similarity[calm], atol=0.025)
+    np.testing.assert_allclose(c.similarities["motion"][calm], j.similarities["motion"][calm], atol=0.025)
     np.testing.assert_array_equal(c.fall_time[calm], j.fall_time[calm])
 
 

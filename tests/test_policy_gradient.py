@@ -179,6 +179,7 @@ def test_unknown_rule_is_a_config_error():
 def _results(distance, fell, similarity):
     n = len(distance)
     zeros = {name: jnp.zeros(n) for name in evaluation.TrialResult._fields}
+    zeros["similarities"] = {"posture": jnp.zeros(n), "motion": jnp.zeros(n)}
     return evaluation.TrialResult(**zeros)._replace(
         distance=jnp.asarray(distance, jnp.float32), fell=jnp.asarray(fell),
         similarity=jnp.asarray(similarity, jnp.float32))

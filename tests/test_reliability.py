@@ -1,6 +1,7 @@
 """Each case of the reliability list, kept: run directories that are not runs, corrupt
 checkpoints, resource bounds, values accepted silently, one-line errors for bad output paths, a
-failed launch that leaves nothing behind, the lock and SIGTERM.
+failed launch that leaves nothing behind, the lock and SIGTERM (the checkpoint files' own checks, a
+checkpoint older than files.sha256 and Ctrl-C on the command line: tests/test_quiet_recovery.py).
 
 The launches share one tiny program (1 run, M = 2, 2 updates of 1 walking step, a checkpoint
 after each), compiled once for the module. The slower cases (kills at several moments in a
@@ -123,6 +124,9 @@ def test_second_launch_on_a_locked_directory_fails_at_once(finished, tmp_path):
 
 
 def test_sigterm_saves_like_sigint_and_the_resumed_run_ends_the_same(finished, tmp_path):
+    """SIGTERM as ``mjx-imitation train`` takes it (cli._signals.terminations around train)."""
+    from mjx_imitation.cli import _signals
+
     out = tmp_path / "term"
     previous = signal.getsignal(signal.SIGTERM)
 
@@ -130,25 +134,13 @@ def test_sigterm_saves_like_sigint_and_the_resumed_run_ends_the_same(finished, t
         if info["update"] == 1:
             os.kill(os.getpid(), signal.SIGTERM)
 
-    with pytest.raises(train.Terminated):
-        launch(out, progress_fn=term_after_first)
+    with pytest.raises(_signals.Terminated):
+        with _signals.terminations():
+            launch(out, progress_fn=term_after_first)
     assert signal.getsignal(signal.SIGTERM) is previous  # the handler is put back
     assert sorted(p.name for p in (out / "checkpoints").iterdir() if p.name.isdigit()) == ["1"]
     launch(out, resume=True)
     assert learned(out) == learned(finished[0])
-
-
-def test_a_signal_during_a_checkpoint_save_waits_for_the_save():
-    got = []
-    previous = signal.signal(signal.SIGTERM, lambda signum, frame: got.append(("handled", signum)))
-    try:
-        with rundir._signals_held():
-            os.kill(os.getpid(), signal.SIGTERM)
-            time.sleep(0.05)
-            got.append("saved")
-        assert got == ["saved", ("handled", signal.SIGTERM)]
-    finally:
-        signal.signal(signal.SIGTERM, previous)
 
 
 # ------------------------------------------------------------------------------------------------
@@ -177,7 +169,7 @@ CORRUPTIONS = {
     "data zeroed": lambda d: [p.write_bytes(bytes(p.stat().st_size)) for p in _data_files(d)],
     "bytes flipped": lambda d: [_flip(p) for p in _data_files(d) if "ocdbt.process_0" in str(p)],
     "index flipped": lambda d: [_flip(p) for p in _data_files(d) if "ocdbt.process_0" not in str(p)],
-    "other valid data": _swap_in_step_1,  # caught by state.sha256 alone
+    "other valid data": _swap_in_step_1,  # orbax reads it: caught by files.sha256 and state.sha256
     "data missing": lambda d: [p.unlink() for p in _data_files(d)],
     "item missing": lambda d: shutil.rmtree(d / "default"),
 }
@@ -200,7 +192,7 @@ def test_every_checkpoint_corrupt_is_one_error(finished, tmp_path):
     out = copy_run(finished, tmp_path)
     for step in ("1", "2"):
         (out / "checkpoints" / step / "default" / "manifest.ocdbt").unlink()
-    with pytest.raises(rundir.RunDirError, match=r"no intact checkpoint: 2: cannot be restored .*; 1: "):
+    with pytest.raises(rundir.RunDirError, match=r"no intact checkpoint: 2: default/manifest.ocdbt missing; 1: "):
         rundir.restore(out)
 
 
@@ -210,7 +202,8 @@ def test_resume_skips_a_corrupt_checkpoint_and_ends_the_same(finished, tmp_path,
     CORRUPTIONS["other valid data"](out / "checkpoints" / "2")
     lines = []
     launch(out, resume=True, log=lines.append)
-    assert any(re.search(r"checkpoints/2: corrupt checkpoint skipped for checkpoint 1: .*state.sha256.*"
+    assert any(re.search(r"checkpoints/2: corrupt checkpoint skipped for checkpoint 1: "
+                         r".*(missing|differs from files.sha256).*"
                          r"moved to .*corrupt_checkpoints/2", m) for m in lines), lines
     assert learned(out) == learned(finished[0])
     assert (out / "corrupt_checkpoints" / "2").is_dir()  # set aside, not deleted
@@ -222,7 +215,8 @@ def test_view_skips_a_corrupt_checkpoint(finished, tmp_path, capsys):
     rrd = tmp_path / "v.rrd"
     assert cli.main(["view", str(out), "--save", str(rrd), "--seconds", "0.1", "--quiet"]) == 0
     err = capsys.readouterr().err
-    assert re.search(r"^warning: .*checkpoints/2: corrupt checkpoint skipped for checkpoint 1: .*NOT_FOUND",
+    assert re.search(r"^warning: .*checkpoints/2: corrupt checkpoint skipped for checkpoint 1: "
+                     r"default/manifest.ocdbt missing",
                      err, re.M), err
     assert rrd.is_file() and not list(tmp_path.glob(".v.*"))
 

@@ -15,9 +15,10 @@ import os
 import numpy as np
 import pytest
 
-from mjx_imitation import engine_mujoco, render, robot, rollout
+from mjx_imitation import engine_mujoco, robot, rollout
 from mjx_imitation.cli import render as render_cli
 from mjx_imitation.errors import ConfigError, MjxImitationError, RenderUnavailableError
+from mjx_imitation.viz import render
 
 SMALL = render.RenderSettings(width=160, height=120, fps=25.0, strip_frames=4, strip_height=60)
 SECONDS = 1.0
@@ -259,7 +260,7 @@ def test_mp4_writer_leaves_no_partial_file_on_error(tmp_path):
 
 def test_human_pose_beside_faces_the_robots_way_at_its_size():
     from mjx_imitation import skeleton
-    from mjx_imitation.render_recording import human_pose_beside
+    from mjx_imitation.viz.render_recording import human_pose_beside
 
     # a person facing world +y (so their right is +x), hips 1 m above a floor at z = 0.1 m
     joints = np.zeros((skeleton.NUM_JOINTS, 3))
@@ -279,7 +280,7 @@ def test_human_pose_beside_faces_the_robots_way_at_its_size():
 def test_robot_stands_plays_then_holds():
     from types import SimpleNamespace
 
-    from mjx_imitation.render_recording import _robot_qpos_at
+    from mjx_imitation.viz.render_recording import _robot_qpos_at
 
     rest = np.array([-1.0])
     track = {"start": 1.0, "end": 1.06, "qpos": np.array([[0.0], [1.0], [2.0]]),
@@ -296,7 +297,7 @@ def test_a_recording_is_segmented_and_filmed_with_the_person_beside(rendered, tm
     from PIL import Image
 
     from mjx_imitation import demonstrator as dm
-    from mjx_imitation.render_recording import render_recording
+    from mjx_imitation.viz.render_recording import render_recording
 
     path = tmp_path / "person.csv"
     dm.write(path, dm.demonstrate([dm.Segment("stand", 1.0), dm.Segment("wave_right", 2.0)], seed=4))

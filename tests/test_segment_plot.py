@@ -2,7 +2,7 @@
 
 The figure is drawn from a hand-made SegmentationResult (no segmentation run): a 0.3 s stand
 between long walks, an unknown stretch, and a segment at the very start of the axis, where a
-centred label used to be clipped ("stand" became "and").
+centred label could be clipped ("stand" drawn as "and").
 """
 
 from __future__ import annotations

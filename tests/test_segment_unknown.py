@@ -109,8 +109,12 @@ def test_unknown_thresholds_are_checked(field):
 
 
 def _merge(label, score, min_frames=3):
+    """The merge on a clock of one source frame per grid frame, 1 s apart: a run of n frames
+    lasts n - 1 s, so runs of fewer than ``min_frames`` frames are short."""
     label = np.asarray(label)
-    return segments_mod._min_duration(label, np.asarray(score, float), min_frames)
+    frames = np.arange(len(label))
+    return segments_mod.merge_short_runs(label, np.asarray(score, float), frames,
+                                         frames.astype(float), min_frames - 1)
 
 
 def test_min_duration_merges_unknown_like_any_label():

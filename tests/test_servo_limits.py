@@ -123,8 +123,9 @@ def test_every_set_learning_plays_or_steps_to_is_inside_the_limits():
     n = 9  # the current set and M = 8 perturbed ones, distances rising so some parameters win
     results = evaluation.TrialResult(
         distance=jnp.linspace(0.0, 0.2, n), fell=jnp.zeros(n, bool), fall_time=jnp.ones(n),
-        similarity=jnp.linspace(0.9, 0.95, n), posture_similarity=jnp.linspace(0.9, 0.95, n),
-        motion_similarity=jnp.linspace(0.1, 0.5, n), upright_fraction=jnp.ones(n))
+        similarity=jnp.linspace(0.9, 0.95, n),
+        similarities={"posture": jnp.linspace(0.9, 0.95, n), "motion": jnp.linspace(0.1, 0.5, n)},
+        upright_fraction=jnp.ones(n))
     params = sweep.RunParams(*(jnp.float32(v) for v in (0.5, 0.5, 1.0, 0.0, 0.0)))
     new_theta, _, metrics = jax.jit(learner.tell)(theta, jnp.int32(0), params, signs, results)
     assert inside(new_theta[None]).all()

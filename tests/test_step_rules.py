@@ -146,11 +146,11 @@ def learned():
     compile: 4 s of CPU against 8 s for three)."""
     keys = jax.random.split(jax.random.PRNGKey(0), SEEDS)
     every_rule = jax.jit(lambda keys: {rule: jax.vmap(lambda k: _learn(k, rule))(keys)
-                                       for rule in step_rules.NAMES})
+                                       for rule in step_rules.names()})
     return jax.tree.map(np.asarray, every_rule(keys))
 
 
-@pytest.mark.parametrize("rule", step_rules.NAMES)
+@pytest.mark.parametrize("rule", step_rules.names())
 def test_every_rule_climbs_the_noisy_objective(learned, rule):
     """From f = -5, 100 updates (eta = 0.05, 4 seeds) reach, measured 2026-12-15: paper -0.156,
     kohl_stone -0.132, significant -0.151 (mean gain 4.84, 4.87, 4.85)."""

@@ -44,10 +44,11 @@ def test_auto_picks_the_c_engine_on_a_cpu_and_records_it(reference):
     assert np.all(np.isfinite(np.asarray(doc["per_run"]["trials_distance"], float)))
 
 
-def test_same_metrics_for_any_thread_count_and_memory_chunks(reference, tmp_path):
+@pytest.mark.parametrize("other_settings", [["engine_threads=1", "engine_memory_gb=0.002"],  # chunks of 14
+                                            ["engine_memory_gb=0.004"]])  # chunks of 20
+def test_same_metrics_for_any_thread_count_and_memory_chunks(reference, tmp_path, other_settings):
     _, doc, _ = reference
-    other = train.train(QUICK, tmp_path / "one", overrides=SMALL + ["engine_threads=1", "engine_memory_gb=0.002"],
-                        log=lambda m: None)
+    other = train.train(QUICK, tmp_path / "one", overrides=SMALL + other_settings, log=lambda m: None)
     assert _compared(other) == _compared(doc)
 
 

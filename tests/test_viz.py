@@ -21,9 +21,13 @@ pytest.importorskip("rerun")
 
 from mjx_imitation import demonstrator as dm  # noqa: E402
 from mjx_imitation import engine_mujoco, mocap, playback, robot, skeleton, viz  # noqa: E402
-from mjx_imitation import (  # noqa: E402
-    viz_blueprint, viz_geometry, viz_live, viz_log, viz_recording, viz_run, viz_sinks,
-)
+from mjx_imitation.viz import blueprint as viz_blueprint  # noqa: E402
+from mjx_imitation.viz import geometry as viz_geometry  # noqa: E402
+from mjx_imitation.viz import live as viz_live  # noqa: E402
+from mjx_imitation.viz import log as viz_log  # noqa: E402
+from mjx_imitation.viz import recording_view as viz_recording  # noqa: E402
+from mjx_imitation.viz import run_view as viz_run  # noqa: E402
+from mjx_imitation.viz import sinks as viz_sinks  # noqa: E402
 from mjx_imitation import segmentation as sg  # noqa: E402
 from mjx_imitation.cli import view as view_cli  # noqa: E402
 from mjx_imitation.errors import ConfigError, InputFileError, MjxImitationError  # noqa: E402
@@ -38,7 +42,7 @@ SCRIPT = [dm.Segment("stand", 1.5), dm.Segment("walk", 2.0, period=1.1),
 
 def truth_segmentation(recording, labels_doc) -> sg.SegmentationResult:
     """The demonstrator's ground truth as a SegmentationResult of the recording's frames."""
-    names = tuple(playback.REPERTOIRE)
+    names = tuple(playback.motion_names())
     fr = labels_doc["frames"]
     k = np.clip(np.searchsorted(fr["time"], recording.time - 1e-9), 0, len(fr["time"]) - 1)
     label = np.array([str(x) for x in fr["label"][k]], dtype=object)
@@ -47,7 +51,7 @@ def truth_segmentation(recording, labels_doc) -> sg.SegmentationResult:
     scores[np.arange(len(label)), idx] = 0.9
     segs = []
     for a, b in viz._runs_of(list(label)):
-        per = np.nanmean(fr["period"][k[a:b]]) if label[a] in dm.PERIODIC_MOTIONS else None
+        per = np.nanmean(fr["period"][k[a:b]]) if label[a] in dm.periodic_motions() else None
         segs.append(sg.Segment(motion=label[a], start=float(recording.time[a]),
                                end=float(recording.time[b - 1]), similarity=0.9,
                                period=None if per is None else float(per),

@@ -16,10 +16,12 @@ MAX_STEPS = 10_000  # --steps: walking steps (10,000 of the stock walk last 83 s
 
 
 def add_parser(subparsers):
+    from mjx_imitation.demonstrator.motions import motion_names
+
     p = subparsers.add_parser(
         NAME,
         help="play a repertoire motion or a via-point file on the simulated robot",
-        description="Play a motion (stand, walk, bow, wave_right, wave_left, or a via-point file) "
+        description=f"Play a motion ({', '.join(motion_names())}, or a via-point file) "
         "from its first via-point's pose and report what the robot did as JSON: motion, engine, "
         "sim_seconds, distance_m, heading_deg, fell, steps (walking steps taken; null if not a walk). "
         "The MJX engine compiles its rollout first (about a minute on CPU) and says so on stderr.",

@@ -21,6 +21,8 @@ _PHYSICS_OPTIONS = ("config", "timestep", "control_hz", "friction_scale", "gain_
 
 
 def add_parser(subparsers):
+    from mjx_imitation.demonstrator.motions import motion_names
+
     p = subparsers.add_parser(
         NAME,
         help="render a motion, a via-point file, a training run's walk or a recording of a person "
@@ -28,7 +30,7 @@ def add_parser(subparsers):
         description="Play SOURCE in MuJoCo C (the same playback as `play --engine mujoco`) and "
         "film it with MuJoCo's offscreen renderer: FILE.mp4 (H.264, real time) and, beside it, "
         "FILE.png, a strip of key frames labelled with their times. SOURCE is a repertoire motion "
-        "(stand, walk, bow, wave_right, wave_left, ...), a via-point file (.yaml/.json, as `play` "
+        f"({', '.join(motion_names())}, ...), a via-point file (.yaml/.json, as `play` "
         "and `export` write them) or a training run directory (or DIR/checkpoints/<step>): then "
         "its learned walk, the run chosen as `export` chooses it (--run, default the best final "
         "E_M). SOURCE may also be a recording of a person (any other file: the formats of "
@@ -72,7 +74,7 @@ def add_parser(subparsers):
 
 
 def run(args) -> int:
-    from mjx_imitation import render
+    from mjx_imitation.viz import render
 
     check_number("--seconds", args.seconds, above=0, maximum=resources.SIM_MAX_SECONDS, unit=" s",
                  note=f" ({resources.SIM_MAX_SECONDS / 3600:g} h)")
@@ -115,7 +117,7 @@ def run(args) -> int:
 
 
 def _run_recording(args, settings, physics) -> int:
-    from mjx_imitation import render, render_recording
+    from mjx_imitation.viz import render, render_recording
 
     if args.run is not None:
         raise UsageError(f"--run selects a run of a training run directory; {args.source} is a "

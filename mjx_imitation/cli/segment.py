@@ -54,6 +54,18 @@ def add_parser(subparsers):
     p.add_argument("--plot", metavar="PNG",
                    help="draw labels, similarity of every module, period and phase over time")
     p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
+    live = p.add_argument_group("live (mjx_imitation/segmentation_live.py)")
+    live.add_argument("--live", action="store_true",
+                      help="replay one recording frame by frame at its own clock through the "
+                      "streaming segmenter: print each label change as it is decided, with its "
+                      "latency; --json OUT then holds {file, live: {max_latency_s, mean_latency_s, "
+                      "agreement_with_offline, ...}}")
+    live.add_argument("--latency", type=float, metavar="S", default=None,
+                      help="--live: the deadline of each label after its frame (default 0.35 s)")
+    live.add_argument("--realtime", action="store_true",
+                      help="--live: push each frame when the wall clock reaches its time and "
+                      "measure latency on the wall clock (default: as fast as possible, latency = "
+                      "decision time - frame time on the stream clock + compute time)")
     from mjx_imitation.mocap import limits
 
     g = p.add_argument_group("bounds of a recording (mjx_imitation/mocap/limits.py)")
@@ -100,6 +112,8 @@ def run(args) -> int:
 
     limits = _limits(args)
     files = [Path(f) for f in args.files]
+    if args.live or args.realtime or args.latency is not None:
+        return _run_live(args, files, limits)
     if args.out_dir and len({f.stem for f in files}) < len(files):
         raise UsageError("--out-dir needs input files with distinct stems")
     # outputs are checked before the work, not after it, and none may be an input
@@ -167,4 +181,60 @@ def run(args) -> int:
         print(f"error: {len(refused)} of {plural(len(files), 'file')} refused (named above); "
               f"the other {len(files) - len(refused)} written", file=sys.stderr)
         return 2
+    return 0
+
+
+def _run_live(args, files, limits) -> int:
+    """``segment FILE --live``: the recording replayed through the streaming segmenter."""
+    import json
+    import math
+
+    from mjx_imitation import mocap, segmentation, segmentation_live as live
+
+    if not args.live:
+        raise UsageError("--latency and --realtime need --live")
+    if len(files) != 1:
+        raise UsageError(f"--live replays one recording, got {len(files)}")
+    for flag, given in (("--out-dir", args.out_dir), ("--plot", args.plot), ("--by-file", args.by_file),
+                        ("--gaps split", args.gaps == "split")):
+        if given:
+            raise UsageError(f"--live does not take {flag}")
+    latency = live.LATENCY_S if args.latency is None else args.latency
+    check_number("--latency", latency, minimum=0, unit=" s")
+    check_outputs_not_inputs([("--json", args.json)], files)
+    if args.json:
+        check_output_file(args.json, "--json")
+    path = files[0]
+    if not path.exists():
+        raise InputFileError(path, "no such file")
+    if path.is_dir():
+        raise InputFileError(path, "is a directory, not a recording")
+    recording = mocap.read(path, args.format, limits=limits)
+    repertoire = segmentation.build_repertoire()
+    config = segmentation.SegmentationConfig()
+    offline = segmentation.segment_recording(recording, repertoire, config, limits=limits)
+
+    def show(x):
+        print(f"{x.time:9.3f} s  {x.label or '(no vote)':<11}  decided at {x.decided_at:.3f} s, "
+              f"latency {x.latency_s:.3f} s", flush=True)
+
+    res = live.replay(recording, repertoire, config, latency_s=latency, realtime=args.realtime,
+                      on_change=show)
+    agree, compared = live.agreement(res, offline, repertoire, config)
+    summary = {
+        "max_latency_s": res.max_latency_s, "mean_latency_s": res.mean_latency_s,
+        "agreement_with_offline": agree, "frames": len(res.labels), "frames_compared": compared,
+        "latency_budget_s": latency, "clock": "wall" if args.realtime else "stream+compute",
+        "changes": [{"time": x.time, "label": x.label, "module": x.module,
+                     "decided_at": x.decided_at, "latency_s": x.latency_s} for x in res.changes],
+    }  # fmt: skip
+    print(f"live: {len(res.labels)} frames, max latency {res.max_latency_s:.3f} s, mean "
+          f"{res.mean_latency_s:.3f} s, agreement with offline {agree:.1%} of {compared} frames",
+          flush=True)
+    if args.json and args.json != "-":
+        def num(v):  # NaN (nothing compared) is null in JSON
+            return None if isinstance(v, float) and not math.isfinite(v) else v
+
+        summary = {k: num(v) for k, v in summary.items()}
+        write_text_atomic(args.json, json.dumps({"file": str(path), "live": summary}, indent=2) + "\n")
     return 0

@@ -10,6 +10,7 @@ import sys
 import textwrap
 from pathlib import Path
 
+from mjx_imitation.cli import _signals
 from mjx_imitation.cli._common import (check_output_dir, check_output_file, check_outputs_not_inputs, int_arg,
                                        output_errors)
 from mjx_imitation.cli._terminal import StatusBar
@@ -93,11 +94,12 @@ def run(args) -> int:
                 log = quiet_log if args.quiet else (lambda m: status.line(m, sys.stdout))
                 progress_fn = _progress(status if status.enabled else None, live)
                 extra = {} if progress_fn is None else {"progress_fn": progress_fn}
-                train.train(config_source(args.config), args.out, overrides=overrides,
-                            resume=args.resume, log=log, **extra)
+                with _signals.terminations():  # SIGTERM saves the run as Ctrl-C does
+                    train.train(config_source(args.config), args.out, overrides=overrides,
+                                resume=args.resume, log=log, **extra)
             if not args.no_report:
                 _write_report(args.out)
-    except train.Terminated:
+    except _signals.Terminated:
         print("terminated (SIGTERM)", file=sys.stderr)  # train's log said what it saved
         return 143  # 128 + SIGTERM, as a shell reports it
     if sinks is not None and sinks.save is not None:
@@ -276,7 +278,7 @@ def config_keys(cls=None, prefix: str = "", default=None) -> list[tuple[str, str
         if dataclasses.is_dataclass(value):
             rows.extend(config_keys(type(value), key + ".", value))
         else:
-            rows.append((key, _yaml_value(value), docs.get(f.name, "")))
+            rows.append((key, _yaml_value(value), config.registry_help().get(key) or docs.get(f.name, "")))
     return rows
 
 

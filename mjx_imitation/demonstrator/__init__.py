@@ -8,7 +8,8 @@ from one motion to the next, and optionally made sensor-like (Gaussian jitter, d
 KINECT camera coordinates). Every frame carries its ground truth: the motion's name, and for the
 periodic motions (walk, wave) the cycle period and the phase within the cycle.
 
-Numpy only, and deterministic given a seed.
+Numpy only, and deterministic given a seed. The motions are the records of the registry
+:data:`MOTIONS` (:mod:`mjx_imitation.demonstrator.motions`); a user registers more.
 
 Frames and conventions
 ----------------------
@@ -46,15 +47,17 @@ and blending two motions blends angles, never positions.
 
 from mjx_imitation.demonstrator.body import Body, walk_stride_length
 from mjx_imitation.demonstrator.files import labels_path, read_labels, write
-from mjx_imitation.demonstrator.motions import DEFAULT_PERIOD_S, MOTION_PARAMS, MOTIONS, PERIODIC_MOTIONS
+from mjx_imitation.demonstrator.motions import ANGLES, MOTIONS, Motion, motion_names, periodic_motions, stand_pose
 from mjx_imitation.demonstrator.perform import Demonstration, Options, camera_to_world, demonstrate
 from mjx_imitation.demonstrator.script import Segment, SegmentSpan, default_script, speed_change_walk_script
 
 __all__ = [
     "MOTIONS",
-    "PERIODIC_MOTIONS",
-    "DEFAULT_PERIOD_S",
-    "MOTION_PARAMS",
+    "ANGLES",
+    "Motion",
+    "motion_names",
+    "periodic_motions",
+    "stand_pose",
     "Body",
     "Segment",
     "SegmentSpan",

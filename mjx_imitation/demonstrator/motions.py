@@ -1,28 +1,56 @@
-"""The demonstrator's motions: their names, periods and options, and the joint-angle curves of each
-(the gait tables of a walk, a wave, a bow, quiet standing), in degrees in the tables, radians out."""
+"""The demonstrator's motions: :data:`MOTIONS`, a registry of one :class:`Motion` record each (its
+name, period, options, sway, the joint-angle curves it performs), and the curves themselves (the
+gait tables of a walk, a wave, a bow, quiet standing), in degrees in the tables, radians out.
+
+A record's name is also the robot's repertoire module of that motion (``playback``): the packaged
+via-point file of the same name in ``assets/motions``, or the record's own ``viapoints`` file. A
+new motion is a :class:`Motion` given to ``MOTIONS.register`` (or ``MOTIONS.registered`` in a
+``with`` block): scripts may perform it, its frames carry its name as ground truth, and with a
+via-point file the segmentation's repertoire recognises it.
+"""
 
 from __future__ import annotations
 
+import dataclasses
 import math
+from pathlib import Path
+from typing import Callable, Mapping
 
 import numpy as np
 
+from mjx_imitation.registry import Registry
 
 
-MOTIONS: tuple[str, ...] = ("stand", "walk", "bow", "wave_right", "wave_left")
-PERIODIC_MOTIONS: frozenset[str] = frozenset({"walk", "wave_right", "wave_left"})
-# Default cycle periods (s): a comfortable walk (cadence ~109 steps/min) and a ~1.4 Hz wave.
-DEFAULT_PERIOD_S: dict[str, float] = {"walk": 1.1, "wave_right": 0.7, "wave_left": 0.7}
-# Motion options a Segment's ``params`` may set, with their defaults.
-MOTION_PARAMS: dict[str, dict[str, float]] = {
-    "stand": {},
-    "walk": {},
-    "bow": {"depth_deg": 45.0, "bow_s": 2.5},
-    "wave_right": {"amplitude_deg": 25.0},
-    "wave_left": {"amplitude_deg": 25.0},
-}
-# How much of the quiet-standing sway each motion carries.
-_SWAY_WEIGHT = {"stand": 1.0, "walk": 0.0, "bow": 0.3, "wave_right": 0.5, "wave_left": 0.5}
+@dataclasses.dataclass(frozen=True)
+class Motion:
+    """One motion of the demonstrator (and the robot's module of the same name).
+
+    name: the Segment's ``motion`` and the ground-truth label of its frames.
+    pose: ``pose(segment, tau, phase, blend_s) -> {angle: [M] rad}``, the motion's own joint
+      angles at the M frames where a segment of it is active: tau [M] segment times (s), phase
+      [M] cycle phase (cycles) of a periodic motion (None otherwise), blend_s the segment's
+      blend-in (s). Every name of :data:`ANGLES` must be present (start from
+      :func:`stand_pose`).
+    period_s: the default cycle period (s) of a periodic motion; None: not periodic.
+    params: the options a Segment's ``params`` may set, with their defaults.
+    sway_weight: how much of the quiet-standing sway the motion carries (0..1).
+    travels: the pelvis moves forward at stride / period (a walk).
+    viapoints: the robot's via-point file of this motion, a repertoire module; None: the
+      packaged file ``assets/motions/<name>.yaml`` where there is one.
+    """
+
+    name: str
+    pose: Callable
+    period_s: float | None = None
+    params: Mapping[str, float] = dataclasses.field(default_factory=dict)
+    sway_weight: float = 1.0
+    travels: bool = False
+    viapoints: Path | None = None
+
+    @property
+    def periodic(self) -> bool:
+        return self.period_s is not None
+
 
 _D = math.pi / 180.0
 
@@ -76,7 +104,7 @@ _HIP_MEAN = float(np.real(_HIP_FOURIER[0][0])) * _D
 # Poses
 # ----------------------------------------------------------------------------------------------
 
-_ANGLES = (
+ANGLES = (
     "pelvis_yaw", "trunk_pitch", "trunk_roll", "trunk_yaw", "head_flex",
     "hip_flex_l", "hip_abd_l", "knee_l", "hip_flex_r", "hip_abd_r", "knee_r",
     "sh_flex_l", "sh_abd_l", "sh_rot_l", "elbow_l", "sh_flex_r", "sh_abd_r", "sh_rot_r", "elbow_r",
@@ -92,8 +120,10 @@ _STAND = {
 }  # fmt: skip
 
 
-def _stand_pose(n: int) -> dict[str, np.ndarray]:
+def stand_pose(n: int) -> dict[str, np.ndarray]:
+    """Quiet standing at n frames: {angle: [n] rad}, every name of :data:`ANGLES`."""
     return {k: np.full(n, v * _D) for k, v in _STAND.items()}
+
 
 
 def _smootherstep(x):
@@ -103,7 +133,7 @@ def _smootherstep(x):
 
 def _walk_pose(phase: np.ndarray) -> dict[str, np.ndarray]:
     """Walking angles at cycle phase (0 = left heel strike, the right leg half a cycle later)."""
-    pose = _stand_pose(len(phase))
+    pose = stand_pose(len(phase))
     hip_l, hip_r = _hip_curve(phase), _hip_curve(phase + 0.5)
     pose.update(
         hip_flex_l=hip_l, knee_l=_knee_curve(phase), hip_abd_l=np.full_like(phase, 2.0 * _D),
@@ -125,7 +155,7 @@ def _walk_pose(phase: np.ndarray) -> dict[str, np.ndarray]:
 
 def _wave_pose(phase: np.ndarray, side: str, amplitude_deg: float) -> dict[str, np.ndarray]:
     """One arm raised to the side, forearm up, swinging side to side about the elbow."""
-    pose = _stand_pose(len(phase))
+    pose = stand_pose(len(phase))
     pose[f"sh_flex_{side}"] = np.full_like(phase, 15.0 * _D)
     pose[f"sh_abd_{side}"] = np.full_like(phase, 85.0 * _D)
     pose[f"sh_rot_{side}"] = np.full_like(phase, 90.0 * _D)
@@ -137,7 +167,7 @@ def _wave_pose(phase: np.ndarray, side: str, amplitude_deg: float) -> dict[str, 
 
 def _bow_pose(tau: np.ndarray, start: float, bow_s: float, depth_deg: float):
     """Trunk flexes to ``depth_deg`` and back over ``bow_s`` seconds from ``start``."""
-    pose = _stand_pose(len(tau))
+    pose = stand_pose(len(tau))
     u = (tau - start) / bow_s
     ramp = 0.35
     profile = np.where(u < 0.5, _smootherstep(u / ramp), _smootherstep((1.0 - u) / ramp))
@@ -147,3 +177,50 @@ def _bow_pose(tau: np.ndarray, start: float, bow_s: float, depth_deg: float):
     pose["sh_flex_l"] = pose["sh_flex_l"] - 5.0 * _D * profile
     pose["sh_flex_r"] = pose["sh_flex_r"] - 5.0 * _D * profile
     return pose
+
+
+# ----------------------------------------------------------------------------------------------
+# The packaged motions
+# ----------------------------------------------------------------------------------------------
+
+
+def _stand(seg, tau, phase, blend_s):
+    return stand_pose(len(tau))
+
+
+def _walk(seg, tau, phase, blend_s):
+    return _walk_pose(phase)
+
+
+def _bow(seg, tau, phase, blend_s):
+    bow_s = min(seg.param("bow_s"), seg.duration - blend_s)
+    if bow_s <= 0:
+        raise ValueError(f"bow of {seg.duration} s leaves no time after the transition")
+    return _bow_pose(tau, blend_s, bow_s, seg.param("depth_deg"))
+
+
+def _wave(side: str):
+    def pose(seg, tau, phase, blend_s):
+        return _wave_pose(phase, side, seg.param("amplitude_deg"))
+
+    return pose
+
+
+# Default cycle periods (s): a comfortable walk (cadence ~109 steps/min) and a ~1.4 Hz wave.
+MOTIONS: Registry[Motion] = Registry("demonstrator motion", (
+    Motion("stand", _stand, sway_weight=1.0),
+    Motion("walk", _walk, period_s=1.1, sway_weight=0.0, travels=True),
+    Motion("bow", _bow, params={"depth_deg": 45.0, "bow_s": 2.5}, sway_weight=0.3),
+    Motion("wave_right", _wave("r"), period_s=0.7, params={"amplitude_deg": 25.0}, sway_weight=0.5),
+    Motion("wave_left", _wave("l"), period_s=0.7, params={"amplitude_deg": 25.0}, sway_weight=0.5),
+))
+
+
+def motion_names() -> tuple[str, ...]:
+    """The registered motions' names, in registration order."""
+    return MOTIONS.names()
+
+
+def periodic_motions() -> frozenset[str]:
+    """The names of the registered periodic motions."""
+    return frozenset(m.name for m in MOTIONS if m.periodic)

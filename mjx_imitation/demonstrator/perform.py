@@ -10,8 +10,7 @@ from typing import Sequence
 import numpy as np
 
 from mjx_imitation.demonstrator.body import Body, _forward_kinematics, _gait_profile, _pelvis_speed_factor
-from mjx_imitation.demonstrator.motions import (_ANGLES, _D, _SWAY_WEIGHT, _bow_pose, _smootherstep, _stand_pose,
-                                                _walk_pose, _wave_pose)
+from mjx_imitation.demonstrator.motions import ANGLES, MOTIONS, _D, _smootherstep
 from mjx_imitation.demonstrator.script import Segment, SegmentSpan
 
 
@@ -326,7 +325,7 @@ class _Performance:
     """The blended motion of a script, frame by frame (N frames).
 
     Attributes:
-      pose: every angle of :data:`_ANGLES` (rad), [N] each.
+      pose: every angle of :data:`ANGLES` (rad), [N] each.
       speed: [N] mean walking speed (m/s; ground truth), stride / period blended.
       pelvis_speed: [N] instantaneous pelvis speed (m/s), with the within-cycle fluctuation.
       sway_weight: [N] how much of the quiet-standing sway the blended motion carries (0..1).
@@ -344,17 +343,7 @@ def _segment_pose(seg: Segment, tau: np.ndarray, phase, blend_s: float) -> dict[
     ``tau``: [M] segment times (s); ``phase``: [M] cycle phase of a periodic segment (None
     otherwise); ``blend_s``: the segment's blend-in (a bow starts after it).
     """
-    if seg.motion == "stand":
-        return _stand_pose(len(tau))
-    if seg.motion == "walk":
-        return _walk_pose(phase)
-    if seg.motion == "bow":
-        bow_s = min(seg.param("bow_s"), seg.duration - blend_s)
-        if bow_s <= 0:
-            raise ValueError(f"bow of {seg.duration} s leaves no time after the transition")
-        return _bow_pose(tau, blend_s, bow_s, seg.param("depth_deg"))
-    side = "r" if seg.motion == "wave_right" else "l"
-    return _wave_pose(phase, side, seg.param("amplitude_deg"))
+    return MOTIONS[seg.motion].pose(seg, tau, phase, blend_s)
 
 
 def _perform(script: Sequence[Segment], clock: _Timeline, phases: list, periods: list,
@@ -365,7 +354,7 @@ def _perform(script: Sequence[Segment], clock: _Timeline, phases: list, periods:
     pelvis speed profile over a cycle, mean 1): from :func:`_gait_profile` of the body.
     """
     time, n = clock.time, len(clock.time)
-    pose = {name: np.zeros(n) for name in _ANGLES}
+    pose = {name: np.zeros(n) for name in ANGLES}
     speed = np.zeros(n)
     pelvis_speed = np.zeros(n)
     sway_w = np.zeros(n)
@@ -376,13 +365,13 @@ def _perform(script: Sequence[Segment], clock: _Timeline, phases: list, periods:
             continue
         ph = phases[k][active] if seg.periodic else None
         p = _segment_pose(seg, time[active] - clock.starts[k], ph, clock.blends[k])
-        if seg.motion == "walk":
+        if MOTIONS[seg.motion].travels:
             mean_speed = stride / periods[k][active]
             speed[active] += w[active] * mean_speed
             pelvis_speed[active] += w[active] * mean_speed * _pelvis_speed_factor(gait, ph)
-        for name in _ANGLES:
+        for name in ANGLES:
             pose[name][active] += w[active] * p[name]
-        sway_w[active] += w[active] * _SWAY_WEIGHT[seg.motion]
+        sway_w[active] += w[active] * MOTIONS[seg.motion].sway_weight
     return _Performance(pose, speed, pelvis_speed, sway_w)
 
 

@@ -8,7 +8,7 @@ from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
-from mjx_imitation.demonstrator.motions import DEFAULT_PERIOD_S, MOTION_PARAMS, MOTIONS, PERIODIC_MOTIONS
+from mjx_imitation.demonstrator.motions import MOTIONS
 
 
 # ----------------------------------------------------------------------------------------------
@@ -23,17 +23,17 @@ class Segment:
     """One motion of a script.
 
     Attributes:
-      motion: one of :data:`MOTIONS`.
+      motion: the name of a motion registered in :data:`MOTIONS`.
       duration: seconds (> 0). The blend into this motion takes the first ``transition_s`` of it.
       period: periodic motions only (walk, wave_*): the cycle period in seconds, as a number; or a
         schedule of ``(t, period)`` knots, t in seconds from the segment's start, interpolated
         linearly and held constant outside the knots (a step is two knots close together); or a
         callable mapping segment times [N] (s) to periods [N] (s). None: the motion's default
-        (:data:`DEFAULT_PERIOD_S`). The phase is the integral of 1/period, so a changing period
+        (``Motion.period_s``). The phase is the integral of 1/period, so a changing period
         keeps the motion smooth and the ground truth exact.
       heading_deg: where the body faces/walks during this segment (degrees, counter-clockwise
         from world +y); None: the ``heading_deg`` given to :func:`demonstrate`.
-      params: motion options, see :data:`MOTION_PARAMS` (bow: depth_deg, bow_s; wave:
+      params: motion options, see ``Motion.params`` (bow: depth_deg, bow_s; wave:
         amplitude_deg).
     """
 
@@ -45,10 +45,10 @@ class Segment:
 
     def __post_init__(self):
         if self.motion not in MOTIONS:
-            raise ValueError(f"unknown motion {self.motion!r}; expected one of {MOTIONS}")
+            raise ValueError(f"unknown motion {self.motion!r}; expected one of {MOTIONS.names()}")
         if not (np.isfinite(self.duration) and self.duration > 0):
             raise ValueError(f"{self.motion}: duration must be > 0 s, got {self.duration}")
-        if self.period is not None and self.motion not in PERIODIC_MOTIONS:
+        if self.period is not None and not MOTIONS[self.motion].periodic:
             raise ValueError(f"{self.motion} is not periodic and takes no period")
         if self.period is not None and not callable(self.period):
             if np.ndim(self.period) == 0:
@@ -62,23 +62,23 @@ class Segment:
                     raise ValueError(
                         f"{self.motion}: schedule times must not decrease and periods must be > 0"
                     )
-        unknown = set(self.params) - set(MOTION_PARAMS[self.motion])
+        unknown = set(self.params) - set(MOTIONS[self.motion].params)
         if unknown:
             raise ValueError(f"{self.motion}: unknown params {sorted(unknown)}")
 
     @property
     def periodic(self) -> bool:
-        return self.motion in PERIODIC_MOTIONS
+        return MOTIONS[self.motion].periodic
 
     def param(self, name: str) -> float:
-        return float(self.params.get(name, MOTION_PARAMS[self.motion][name]))
+        return float(self.params.get(name, MOTIONS[self.motion].params[name]))
 
     def period_at(self, tau) -> np.ndarray:
         """Cycle period (s) at segment times ``tau`` (s); NaN for a non-periodic motion."""
         tau = np.asarray(tau, dtype=float)
         if not self.periodic:
             return np.full(tau.shape, np.nan)
-        spec = self.period if self.period is not None else DEFAULT_PERIOD_S[self.motion]
+        spec = self.period if self.period is not None else MOTIONS[self.motion].period_s
         if callable(spec):
             out = np.broadcast_to(np.asarray(spec(tau), dtype=float), tau.shape).copy()
             if np.any(~(out > 0)):

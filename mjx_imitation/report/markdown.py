@@ -12,19 +12,20 @@ from mjx_imitation.report.analysis import Analysis, Group
 from mjx_imitation.report.figures import LEARNING_FIGURE, SUMMARY_FIGURE
 from mjx_imitation.report.readings import ALPHA, CLIMB_WINDOW
 from mjx_imitation.report.stats import _mean_std, _nanmean, welch
-from mjx_imitation.report.text import _f, _fallen_text, _kind_label, _md_table, _p, _pm
+from mjx_imitation.report.text import _f, _fallen_text, _kind_label, _kinds, _md_table, _p, _pm
 from mjx_imitation.rundir.results import CURVES
 from mjx_imitation.rundir.results import rows as _rows
 
 
 def _end_table(a: Analysis) -> list[str]:
     kind = a.similarity_kind
+    others = [k for k in _kinds(a) if k.name != kind]
     head = ["group", "runs", "D (m)", "final trials fell", "falls per trial (learning)", "E_M (m)",
-            f"S_m ({kind}, used)", "S posture" if kind != "posture" else "S motion"]
-    other = "motion_similarity" if kind == "posture" else "posture_similarity"
+            f"S_m ({kind}, used)", *(k.column for k in others)]
     return _md_table(head, [[g.label, str(len(g.rows)), _pm(g.stat("distance")), _fallen_text(g),
                              _pm(g.stat("falls_per_trial"), 4), _pm(g.stat("e_m")),
-                             _pm(g.stat("similarity"), 4), _pm(g.stat(other), 4)] for g in a.groups])
+                             _pm(g.stat("similarity"), 4), *(_pm(g.stat(k.field), 4) for k in others)]
+                            for g in a.groups])
 
 
 def _learning_lines(a: Analysis) -> list[str]:
@@ -32,18 +33,17 @@ def _learning_lines(a: Analysis) -> list[str]:
         return ["No learning update completed yet."]
     kind = a.similarity_kind
     P, M = a.num_parameters, a.num_policies
-    mark = {k: " (used)" if k == kind else "" for k in ("posture", "motion")}
+    measured = _kinds(a)
     lines = [f"Per update of the {P} learned parameters (M = {M} perturbed trials), mean over the "
              f"updates and the runs of each group; first -> last learning update "
              f"(0 -> {a.completed - 1}) for the perturbed trials. The SE is that of A+ - A- in E_L "
              f"units (mean over the parameters); S is over the non-fallen perturbed trials. "
              f"![learning signal]({LEARNING_FIGURE})", ""]
     head = ["group", "moved up", "moved down", "stayed", "SE(A+ - A-)", "fall fraction",
-            f"S posture{mark['posture']}", f"S motion{mark['motion']}"]
+            *(k.column + (" (used)" if k.name == kind else "") for k in measured)]
     rows = []
-    arrays = {f: a.rows(f) for f in ("moved_up", "moved_down", "stayed", "diff_se",
-                                     "trials_fall_fraction", "trials_posture_upright",
-                                     "trials_motion_upright")}
+    arrays = {f: a.rows(f) for f in ("moved_up", "moved_down", "stayed", "diff_se", "trials_fall_fraction",
+                                     *(k.upright_field for k in measured))}
 
     def first_last(name, idx, digits):
         v = arrays[name][idx]
@@ -53,9 +53,8 @@ def _learning_lines(a: Analysis) -> list[str]:
         idx = np.asarray(g.rows, int)
         rows.append([g.label] + [_f(_nanmean(arrays[f][idx]), 1)
                                  for f in ("moved_up", "moved_down", "stayed")]
-                    + [_f(_nanmean(arrays["diff_se"][idx]), 4), first_last("trials_fall_fraction", idx, 3),
-                       first_last("trials_posture_upright", idx, 4),
-                       first_last("trials_motion_upright", idx, 4)])
+                    + [_f(_nanmean(arrays["diff_se"][idx]), 4), first_last("trials_fall_fraction", idx, 3)]
+                    + [first_last(k.upright_field, idx, 4) for k in measured])
     lines += _md_table(head, rows)
     w = min(CLIMB_WINDOW, a.completed)
     lines += ["", f"Does learning climb? Per run: the mean over the last {w} updates "
@@ -143,7 +142,8 @@ def _fit_lines(a: Analysis) -> list[str]:
              f"before per run, mean ± standard error over the runs.", ""]
     head = ["S", "before (stock)", "after (fitted)", "gain", "SE", "gain > 2 SE"]
     rows = []
-    for name in ("similarity", "posture_similarity", "motion_similarity"):
+    labels = {"similarity": f"S_m ({kind}, fitted)", **{k.field: k.column for k in _kinds(a)}}
+    for name, label in labels.items():
         if name == f"{kind}_similarity":
             continue  # the same numbers as "similarity"
         fitted = _rows(a.doc, name, fit=True)
@@ -152,8 +152,6 @@ def _fit_lines(a: Analysis) -> list[str]:
         gain = after - before if before.shape == after.shape else np.full(len(base.rows), np.nan)
         m, s, k = _mean_std(gain)
         se = s / math.sqrt(k) if k > 1 else math.nan
-        label = {"similarity": f"S_m ({kind}, fitted)", "posture_similarity": "S posture",
-                 "motion_similarity": "S motion"}[name]
         rows.append([label, _pm(_mean_std(before), 4), _pm(_mean_std(after), 4),
                      f"{m:+.4f}" if math.isfinite(m) else "n/a", _f(se, 4),
                      "n/a" if not math.isfinite(se) else ("yes" if m > 2 * se else "no")])

@@ -8,6 +8,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from mjx_imitation.report.stats import _finite
+from mjx_imitation.similarity import kinds as similarity_kinds
 
 if TYPE_CHECKING:
     from mjx_imitation.report.analysis import Analysis, Group
@@ -45,7 +46,14 @@ def _not_finished(a: Analysis) -> str:
 
 
 def _kind_label(kind: str) -> str:
-    return {"posture": "posture, Eq. 2", "motion": "motion, centred postures"}.get(kind, kind)
+    return similarity_kinds.label_of(kind)
+
+
+def _kinds(a: Analysis) -> list:
+    """The registered similarity kinds (similarity.KINDS, in its order) that the run measured:
+    those whose fields metrics.json lists."""
+    fields = set(a.doc.get("fields") or ())
+    return [k for k in similarity_kinds.kinds_of() if k.field in fields and k.upright_field in fields]
 
 
 def _gains(a: Analysis, groups, name: str) -> list[str]:

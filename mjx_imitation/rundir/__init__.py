@@ -7,6 +7,7 @@ A run directory DIR holds
   demonstration.labels.json  its ground-truth labels
   demonstration.npz        the folded demonstrated walking cycle (demonstration.WalkDemonstration)
   checkpoints/<step>/      orbax checkpoints of the whole learning state (see :func:`empty_state`)
+  checkpoints/<step>/files.sha256  the SHA-256 of each of that checkpoint's files, checked first
   checkpoints/<step>/state.sha256  the SHA-256 of that checkpoint's state, checked on restore
   metrics.json             everything measured (schema below), rewritten atomically at each checkpoint
   evaluation.json          what ``mjx-imitation evaluate`` computed of the finished run for the
@@ -20,9 +21,9 @@ trial spec) is built once from a config; :func:`restore` gives a run back in one
 setup, metrics and the state of a checkpoint), the way brax's ``checkpoint.load`` does;
 :func:`read_metrics` is the one validator of metrics.json, raising :class:`RunDirError`.
 
-A corrupt checkpoint (a file missing, zeroed or with flipped bytes: orbax/tensorstore errors, or
-a state whose SHA-256 differs from the one written beside it) is skipped for the newest intact
-one, with an :class:`~mjx_imitation.errors.InputWarning` naming it and why
+A corrupt checkpoint (a file missing, zeroed or with flipped bytes: a SHA-256 that differs from
+files.sha256, orbax/tensorstore errors, or a state whose SHA-256 differs from state.sha256) is
+skipped for the newest intact one, with an :class:`~mjx_imitation.errors.InputWarning` naming it and why
 (:meth:`Checkpointer.restore_latest_intact`); :func:`restore` and ``train --resume`` go through it.
 
 Update numbering, the same everywhere: learning update u (u = 0 .. U) names the via-points after u
@@ -39,18 +40,19 @@ metrics.json schema (``SCHEMA_VERSION``):
   demonstration, trial, timing, schema_version.
 """
 
-from mjx_imitation.rundir.checkpoints import Checkpointer, _signals_held, as_numpy, state_digest  # noqa: F401  (_signals_held: train)
+from mjx_imitation.rundir.checkpoints import Checkpointer, as_numpy, state_digest
 from mjx_imitation.rundir.files import (CHECKPOINT_DIR, CONFIG_FILE, DEMONSTRATION_FILE, DIGEST_FILE, EVALUATION_FILE,
-                                        LOCK_FILE, METRICS_FILE, SCHEMA_VERSION, CorruptCheckpointError, RunDirError,
-                                        RunDirLockedError, RunLock, finite_or_null, write_bytes_atomic,
-                                        write_json_atomic, write_text_atomic)
+                                        FILES_DIGEST_FILE, LOCK_FILE, METRICS_FILE, SCHEMA_VERSION,
+                                        CorruptCheckpointError, RunDirError, RunDirLockedError, RunLock, finite_or_null,
+                                        write_bytes_atomic, write_json_atomic, write_text_atomic)
 from mjx_imitation.rundir.layout import RunDir, Setup
 from mjx_imitation.rundir.metrics import (as_stored, build_metrics, empty_state, metric_fields, read_metrics,
                                           trial_fields, validate_metrics)
 from mjx_imitation.rundir.restored import RestoredRun, restore
 
 __all__ = ["Checkpointer", "state_digest", "CHECKPOINT_DIR", "CONFIG_FILE", "DEMONSTRATION_FILE", "DIGEST_FILE",
-           "EVALUATION_FILE", "LOCK_FILE", "METRICS_FILE", "SCHEMA_VERSION", "CorruptCheckpointError", "RunDirError",
-           "RunDirLockedError", "RunLock", "finite_or_null", "write_bytes_atomic", "write_json_atomic",
-           "write_text_atomic", "RunDir", "Setup", "as_stored", "build_metrics", "empty_state", "metric_fields",
+           "EVALUATION_FILE", "FILES_DIGEST_FILE", "LOCK_FILE", "METRICS_FILE", "SCHEMA_VERSION",
+           "CorruptCheckpointError", "RunDirError", "RunDirLockedError", "RunLock", "finite_or_null",
+           "write_bytes_atomic", "write_json_atomic", "write_text_atomic", "RunDir", "Setup", "as_stored",
+           "build_metrics", "empty_state", "metric_fields",
            "read_metrics", "trial_fields", "validate_metrics", "RestoredRun", "as_numpy", "restore"]

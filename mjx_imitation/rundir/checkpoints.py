@@ -1,61 +1,62 @@
-"""Orbax checkpoints of a run's whole learning state, each with its SHA-256 beside it; a corrupt one
-is skipped for the newest intact one (and set aside), with a one-line warning."""
+"""Orbax checkpoints of a run's whole learning state, each with the SHA-256 of its files and of its
+state beside it; a corrupt one is skipped for the newest intact one (and set aside), with a one-line
+warning.
+
+A checkpoint's files are checked against ``files.sha256`` before orbax reads any of them: orbax
+reads a checkpoint's arrays concurrently in an asyncio loop that it closes at the first failed
+read, and the reads still in flight then call into the closed loop, each printing a
+``RuntimeError: Event loop is closed`` traceback; a checkpoint whose bytes are what orbax wrote
+gives none. ``state.sha256`` then checks the state restored (a checkpoint written before
+files.sha256 was is checked by orbax and state.sha256 alone).
+"""
 
 from __future__ import annotations
 
-import contextlib
 import hashlib
 import os
 import re
-import signal
-import sys
-import threading
 import warnings
 from pathlib import Path
 
 import numpy as np
 
 from mjx_imitation.errors import InputWarning
-from mjx_imitation.rundir.files import DIGEST_FILE, CorruptCheckpointError, RunDirError, write_text_atomic
+from mjx_imitation.rundir.files import (DIGEST_FILE, FILES_DIGEST_FILE, CorruptCheckpointError, RunDirError,
+                                        write_text_atomic)
+
+_OWN_FILES = frozenset({DIGEST_FILE, FILES_DIGEST_FILE})
 
 
-@contextlib.contextmanager
-def _signals_held(signums=(signal.SIGINT, signal.SIGTERM)):
-    """Hold SIGINT and SIGTERM for the block (in the main thread, where Python runs handlers),
-    then deliver each one that came to the handler that was in place before."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    pending = []
-    held = {}
-    for s in signums:
-        if signal.getsignal(s) is not None:  # None: a handler Python cannot put back
-            held[s] = signal.signal(s, lambda signum, frame: pending.append(signum))
-    try:
-        yield
-    finally:
-        for s, handler in held.items():
-            signal.signal(s, handler)
-        for s in dict.fromkeys(pending):
-            signal.raise_signal(s)
+def file_digests(step_dir: Path) -> dict[str, str]:
+    """SHA-256 (hex) of every file under a checkpoint's directory but the digest files, by path
+    relative to it (POSIX form)."""
+    out = {}
+    for path in sorted(step_dir.rglob("*")):
+        rel = path.relative_to(step_dir).as_posix()
+        if path.is_file() and rel not in _OWN_FILES:
+            h = hashlib.sha256()
+            with open(path, "rb") as f:
+                for block in iter(lambda: f.read(1 << 20), b""):
+                    h.update(block)
+            out[rel] = h.hexdigest()
+    return out
 
 
-def _drop_closed_loop_callbacks() -> None:
-    """After orbax fails a restore, the tensorstore reads still in flight call back into orbax's
-    closed asyncio loop, and each prints a RuntimeError('Event loop is closed') traceback through
-    sys.unraisablehook, after the one-line warning. They are harmless: from the first corrupt
-    checkpoint on, those (and only those) are dropped."""
-    previous = sys.unraisablehook
-    if getattr(previous, "drops_closed_loop", False):
-        return
+def _files_listing(digests: dict[str, str]) -> str:
+    """files.sha256's text: ``<sha256>  <path>`` lines, as sha256sum writes them."""
+    return "".join(f"{digest}  {rel}\n" for rel, digest in digests.items())
 
-    def hook(unraisable):
-        exc = unraisable.exc_value
-        if not (isinstance(exc, RuntimeError) and str(exc) == "Event loop is closed"):
-            previous(unraisable)
 
-    hook.drops_closed_loop = True
-    sys.unraisablehook = hook
+def _read_files_listing(text: str) -> dict[str, str]:
+    out = {}
+    for n, line in enumerate(text.splitlines(), 1):
+        digest, sep, rel = line.partition("  ")
+        if not sep or not re.fullmatch(r"[0-9a-f]{64}", digest) or not rel:
+            raise ValueError(f"line {n} is not '<sha256>  <path>'")
+        out[rel] = digest
+    if not out:
+        raise ValueError("it lists no file")
+    return out
 
 
 def _first_line(err, limit: int = 160) -> str:
@@ -114,26 +115,27 @@ class Checkpointer:
         return sorted(self.manager.all_steps())
 
     def save(self, step: int, tree) -> None:
-        """Write checkpoint ``step`` and its state.sha256; Ctrl-C or SIGTERM arriving meanwhile is
-        held until both are written (an interrupted orbax save leaves a half-made step)."""
-        with _signals_held():
-            self.manager.save(step, args=self._ocp.args.StandardSave(tree))
-            self.manager.wait_until_finished()
-            step_dir = self.directory / str(step)
-            if step_dir.is_dir():  # orbax's finished step (absent only for another step-name format)
-                write_text_atomic(step_dir / DIGEST_FILE, state_digest(as_numpy(tree)) + "\n")
+        """Write checkpoint ``step``, its files.sha256 and its state.sha256. Listed in
+        :data:`UNINTERRUPTIBLE`: an orbax save cut half-way leaves a half-made step."""
+        self.manager.save(step, args=self._ocp.args.StandardSave(tree))
+        self.manager.wait_until_finished()
+        step_dir = self.directory / str(step)
+        if step_dir.is_dir():  # orbax's finished step (absent only for another step-name format)
+            write_text_atomic(step_dir / FILES_DIGEST_FILE, _files_listing(file_digests(step_dir)))
+            write_text_atomic(step_dir / DIGEST_FILE, state_digest(as_numpy(tree)) + "\n")
 
     def restore(self, step: int, like):
         return self.manager.restore(step, args=self._ocp.args.StandardRestore(like))
 
     def restore_intact(self, step: int, like) -> dict:
-        """The state of checkpoint ``step`` as numpy arrays, checked: CorruptCheckpointError when
-        orbax cannot read it, its digest differs from state.sha256 or its ``step`` entry is wrong."""
+        """The state of checkpoint ``step`` as numpy arrays, checked: CorruptCheckpointError when a
+        file differs from files.sha256 or is missing, orbax cannot read it, its digest differs from
+        state.sha256 or its ``step`` entry is wrong."""
         where = self.directory / str(step)
+        _check_files(where, step)
         try:
             tree = as_numpy(self.restore(step, like))
         except self.CORRUPT as err:
-            _drop_closed_loop_callbacks()
             # A failed restore can leave the manager's item handlers set up for the broken step
             # (a missing item makes it expect several): a fresh manager reads the next one.
             self.manager.close()
@@ -197,6 +199,29 @@ class Checkpointer:
 
     def __exit__(self, *exc):
         self.close()
+
+
+# What a signal handler must not cut (mjx_imitation.cli._signals waits until they return).
+UNINTERRUPTIBLE = (Checkpointer.save,)
+
+
+def _check_files(where: Path, step: int) -> None:
+    """CorruptCheckpointError when a file that files.sha256 lists is missing or differs from it
+    (nothing to check where there is no files.sha256)."""
+    listing = where / FILES_DIGEST_FILE
+    if not listing.is_file():
+        return
+    try:
+        want = _read_files_listing(listing.read_text())
+    except (OSError, UnicodeDecodeError, ValueError) as err:
+        raise CorruptCheckpointError(where, step, f"{FILES_DIGEST_FILE} cannot be read ({err})") from None
+    have = file_digests(where)
+    missing = [rel for rel in want if rel not in have]
+    changed = [rel for rel in want if rel in have and have[rel] != want[rel]]
+    for kind, rels in (("missing", missing), ("changed (its SHA-256 differs from files.sha256)", changed)):
+        if rels:
+            more = f" and {len(rels) - 1} more" if len(rels) > 1 else ""
+            raise CorruptCheckpointError(where, step, f"{rels[0]}{more} {kind}")
 
 
 def as_numpy(tree):

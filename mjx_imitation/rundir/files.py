@@ -19,6 +19,7 @@ EVALUATION_FILE = "evaluation.json"
 DEMONSTRATION_FILE = "demonstration.npz"
 CHECKPOINT_DIR = "checkpoints"
 DIGEST_FILE = "state.sha256"  # in checkpoints/<step>/, beside orbax's files
+FILES_DIGEST_FILE = "files.sha256"  # in checkpoints/<step>/: the SHA-256 of each of orbax's files
 LOCK_FILE = ".lock"
 
 

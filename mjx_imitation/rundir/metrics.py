@@ -18,13 +18,13 @@ if TYPE_CHECKING:
 def metric_fields() -> tuple:
     from mjx_imitation import sweep
 
-    return sweep.UpdateMetrics._fields
+    return sweep.metric_fields()
 
 
 def trial_fields() -> tuple:
     from mjx_imitation import sweep
 
-    return sweep.TRIAL_FIELDS
+    return sweep.trial_fields()
 
 
 def empty_state(setup: Setup) -> dict:

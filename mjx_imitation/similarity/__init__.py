@@ -4,6 +4,8 @@ One module per equation: :mod:`~mjx_imitation.similarity.posture` (Eq. 2),
 :mod:`~mjx_imitation.similarity.period` (Eq. 3), :mod:`~mjx_imitation.similarity.phase` (Eq. 4),
 :mod:`~mjx_imitation.similarity.aligned` (Eq. 2 for motions that are not periodic), sharing
 :mod:`~mjx_imitation.similarity.common`; this package re-exports their public names.
+:mod:`~mjx_imitation.similarity.kinds` holds :data:`KINDS`, the registry of the kinds of S_m a
+training trial measures (``posture``, ``motion``, and any kind a user registers).
 
 Everything here works on link postures ``phi`` from :func:`mjx_imitation.skeleton.link_postures`
 (Eq. 1): arrays ``[T, N, 3]`` of unit vectors (dimensionless), T frames, N links (11). Every
@@ -63,15 +65,18 @@ the smoothing of rho) ask for ``Precision.HIGHEST`` so that GPUs do not silently
 
 from mjx_imitation.similarity.aligned import Alignment, aligned_similarity
 from mjx_imitation.similarity.common import masked_similarity, sample_clamped
+from mjx_imitation.similarity.kinds import KINDS, SimilarityKind
 from mjx_imitation.similarity.period import (Period, autocorrelation, centred_autocorrelation, gaussian_kernel, period,
                                             pick_period)
 from mjx_imitation.similarity.phase import Phase, circular_parabola_frac, phase, sample_cycle, warp_cycle
 from mjx_imitation.similarity.posture import similarity
 
 __all__ = [
+    "KINDS",
     "Alignment",
     "Period",
     "Phase",
+    "SimilarityKind",
     "aligned_similarity",
     "autocorrelation",
     "centred_autocorrelation",

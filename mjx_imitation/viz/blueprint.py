@@ -7,13 +7,13 @@ rerun is imported only inside this function (the GPU machines lack it).
 
 from __future__ import annotations
 
-from mjx_imitation.viz_recording import RECORDING_TIMELINE
-from mjx_imitation.viz_run import UPDATE_TIMELINE, _curve_name
+from mjx_imitation.viz.recording_view import RECORDING_TIMELINE
+from mjx_imitation.viz.run_view import UPDATE_TIMELINE, _curve_name
 
 
 def run_summary(entity: str, checkpoint_walks: bool = False) -> dict:
     """What :func:`blueprint` needs of a run: its entity prefix and the report's curve keys (a
-    live training run has no :func:`~mjx_imitation.viz_run.log_run` summary yet), and whether it
+    live training run has no :func:`~mjx_imitation.viz.run_view.log_run` summary yet), and whether it
     logs the best walks at every checkpoint (``train --rerun``'s panel of them)."""
     from mjx_imitation.rundir import results as run_results
 

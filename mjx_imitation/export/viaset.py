@@ -11,7 +11,7 @@ from collections.abc import Mapping
 import numpy as np
 
 from mjx_imitation import robot, viapoints
-from mjx_imitation.export_files import _ms
+from mjx_imitation.export.files import _ms
 
 ANGLE_DECIMALS = 6  # exported degrees are rounded to 1e-6 deg
 CLAMP_TOLERANCE_DEG = 1e-5  # float32 rounding of a parameter clipped at its bound

@@ -3,7 +3,7 @@
 ``mjx-imitation view DIR|FILE [FILE ...] [--save OUT.rrd] [--connect [ADDR]] [--serve] [--spawn]``
 logs every input, each under its own entity prefix ``/<name>`` (the file's stem or the run
 directory's name, made entity-safe), into one rerun recording, sent to every sink asked for.
-``mjx-imitation train --rerun SINK`` streams a run while it trains (:mod:`mjx_imitation.viz_live`).
+``mjx-imitation train --rerun SINK`` streams a run while it trains (:mod:`mjx_imitation.viz.live`).
 Nothing here needs a display: the viewer is spawned only with ``--spawn`` and only where a display
 exists.
 
@@ -13,19 +13,19 @@ raises a :class:`~mjx_imitation.errors.ConfigError` that says how to install it.
 
 The view is split by concern, each module importing only the ones listed before it:
 
-* :mod:`mjx_imitation.viz_geometry`: the numbers, no rerun (colours, quaternions, the robot's
+* :mod:`mjx_imitation.viz.geometry`: the numbers, no rerun (colours, quaternions, the robot's
   geoms, body poses from the MuJoCo C playback, the human's frame);
-* :mod:`mjx_imitation.viz_log`: the rerun primitives both logs share (the stream, entity names,
+* :mod:`mjx_imitation.viz.log`: the rerun primitives both logs share (the stream, entity names,
   scalar series, skeletons, the robot's geoms and poses);
-* :mod:`mjx_imitation.viz_sinks`: where a recording goes (.rrd, spawned viewer, ``connect``,
+* :mod:`mjx_imitation.viz.sinks`: where a recording goes (.rrd, spawned viewer, ``connect``,
   ``serve``), checked before the work, and the stream that writes a .rrd whole
   (:func:`recording`);
-* :mod:`mjx_imitation.viz_recording`: one recording FILE (:func:`log_recording`; its entity
+* :mod:`mjx_imitation.viz.recording_view`: one recording FILE (:func:`log_recording`; its entity
   layout is in that module's docstring);
-* :mod:`mjx_imitation.viz_run`: one training run DIR (:func:`log_run`; its entity layout there);
-* :mod:`mjx_imitation.viz_blueprint`: the viewer's layout (a run opens on the ``update``
+* :mod:`mjx_imitation.viz.run_view`: one training run DIR (:func:`log_run`; its entity layout there);
+* :mod:`mjx_imitation.viz.blueprint`: the viewer's layout (a run opens on the ``update``
   timeline, the learning curves);
-* :mod:`mjx_imitation.viz_live`: a run while it trains, in the layout of :mod:`viz_run`
+* :mod:`mjx_imitation.viz.live`: a run while it trains, in the layout of :mod:`run_view`
   (:class:`LiveRun`, :func:`live_training`);
 * this module: :func:`save` (every input into one recording) and :func:`summarize_rrd` (read a
   .rrd back), and the public names of the modules above, so callers import
@@ -40,20 +40,20 @@ from typing import Any, Callable, Sequence
 from mjx_imitation.errors import ConfigError, InputFileError
 # re-exported besides __all__: the defaults and the scale check (cli view), the label runs and the
 # quaternion rotation (tests)
-from mjx_imitation.viz_blueprint import blueprint as _blueprint
-from mjx_imitation.viz_blueprint import run_summary
-from mjx_imitation.viz_geometry import (  # noqa: F401
+from mjx_imitation.viz.blueprint import blueprint as _blueprint
+from mjx_imitation.viz.blueprint import run_summary
+from mjx_imitation.viz.geometry import (  # noqa: F401
     _quat_rotate, _runs_of, robot_geometry, simulate_poses,
 )
-from mjx_imitation.viz_live import CHECKPOINT_WALK_TIMELINE, LiveRun, live_training
-from mjx_imitation.viz_log import _check_scale, _rr, entity_part
-from mjx_imitation.viz_recording import (
+from mjx_imitation.viz.live import CHECKPOINT_WALK_TIMELINE, LiveRun, live_training
+from mjx_imitation.viz.log import _check_scale, _rr, entity_part
+from mjx_imitation.viz.recording_view import (
     DEFAULT_RECORDING_ROBOT_SCALE, DEFAULT_ROBOT_OFFSET_M, RECORDING_TIMELINE, log_recording,
 )
-from mjx_imitation.viz_run import (  # noqa: F401
+from mjx_imitation.viz.run_view import (  # noqa: F401
     DEFAULT_LANE_M, DEFAULT_RUN_ROBOT_SCALE, SIM_TIMELINE, UPDATE_TIMELINE, _curve_name, log_run,
 )
-from mjx_imitation.viz_sinks import (  # noqa: F401
+from mjx_imitation.viz.sinks import (  # noqa: F401
     DEFAULT_CONNECT_URL, Sinks, Stream, check_sinks, close_stream, connect_url, has_display,
     hold_until_interrupted, open_stream, recording, serving_line,
 )

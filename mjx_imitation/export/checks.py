@@ -15,7 +15,7 @@ import numpy as np
 import jax
 
 from mjx_imitation import robot, viapoints
-from mjx_imitation.export_files import _ms
+from mjx_imitation.export.files import _ms
 from mjx_imitation.servo_map import ServoMap, _plain_number
 
 LIMIT_TOLERANCE_DEG = 1e-9  # trajectory checks (float64): beyond the range by more is refused

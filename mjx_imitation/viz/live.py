@@ -1,5 +1,5 @@
 """A training run streamed to rerun while it trains (``mjx-imitation train --rerun SINK``), in the
-entity layout and blueprint of :mod:`mjx_imitation.viz_run`, so the live view is what
+entity layout and blueprint of :mod:`mjx_imitation.viz.run_view`, so the live view is what
 ``view RUNDIR`` shows of the same run:
 
 * after every learning update u: each group's mean of the report's curves at u (distance (m),
@@ -19,7 +19,7 @@ entity layout and blueprint of :mod:`mjx_imitation.viz_run`, so the live view is
   costs one MuJoCo C trial per group and checkpoint (about 0.1 s per walking step and group on
   a 2-core CPU), in the training loop's thread;
 * at the end of the launch, also when it is interrupted (Ctrl-C, SIGTERM): the final trial's
-  points (u = U) and each group's best walk on ``sim_time`` (``viz_run``'s code: the latest
+  points (u = U) and each group's best walk on ``sim_time`` (``viz.run_view``'s code: the latest
   checkpoint restored by ``rundir.restore``, one MuJoCo C rollout of one trial per group, plus
   the restore, a few seconds): what ``view DIR`` shows.
 
@@ -39,14 +39,14 @@ from typing import Callable, Iterator
 import numpy as np
 
 from mjx_imitation.errors import UsageError
-from mjx_imitation.viz_blueprint import blueprint, run_summary
-from mjx_imitation.viz_geometry import robot_geometry
-from mjx_imitation.viz_log import _check_scale, _duration_col, _rr, entity_part
-from mjx_imitation.viz_run import (
+from mjx_imitation.viz.blueprint import blueprint, run_summary
+from mjx_imitation.viz.geometry import robot_geometry
+from mjx_imitation.viz.log import _check_scale, _duration_col, _rr, entity_part
+from mjx_imitation.viz.run_view import (
     DEFAULT_LANE_M, DEFAULT_RUN_ROBOT_SCALE, SIM_TIMELINE, UPDATE_TIMELINE, _log_curve_means,
     _log_run_walks, _log_walk, _run_viaset, _walk_outcome,
 )
-from mjx_imitation.viz_sinks import Sinks, recording, serving_line
+from mjx_imitation.viz.sinks import Sinks, recording, serving_line
 
 CHECKPOINT_WALK_TIMELINE = "checkpoint_walk"
 WALKS_MODES = ("checkpoints", "end")  # when LiveRun replays the best walks
@@ -69,7 +69,7 @@ class LiveRun:
         logged from metrics.json by :meth:`start`).
       name: the entity prefix (default: the directory's name, as ``view RUNDIR``).
       robot, robot_scale, lane_m, seconds: the best walks at :meth:`finish` (and at the
-        checkpoints), as :func:`~mjx_imitation.viz_run.log_run` takes them.
+        checkpoints), as :func:`~mjx_imitation.viz.run_view.log_run` takes them.
       walks: "checkpoints" (the best walks also at every learning checkpoint, from the progress
         dict's ``checkpoint`` and ``theta``) or "end" (only at :meth:`finish`).
     """

@@ -10,7 +10,7 @@ and ``sim_time``: seconds of the replayed walk)::
                                          falls_per_trial (perturbed trials, updates 0 .. u),
                                          e_m (m) and similarity (S_m), one series per group
   /<name>/walks/<group>/robot            Transform3D (static): the group's lane and the scale
-  /<name>/walks/<group>/robot/bodies/... as for a recording (:mod:`mjx_imitation.viz_recording`):
+  /<name>/walks/<group>/robot/bodies/... as for a recording (:mod:`mjx_imitation.viz.recording_view`):
                                          the best run's final via-points replayed on sim_time,
                                          and its first pose at update 0 (so the robots keep
                                          their limbs on the update timeline)
@@ -30,8 +30,8 @@ from pathlib import Path
 import numpy as np
 
 from mjx_imitation.errors import ConfigError
-from mjx_imitation.viz_geometry import _color, robot_geometry, simulate_poses
-from mjx_imitation.viz_log import (
+from mjx_imitation.viz.geometry import _color, robot_geometry, simulate_poses
+from mjx_imitation.viz.log import (
     _check_scale, _duration_col, _log_robot_poses, _log_robot_static, _rr, _send_scalars,
     _stream, entity_part,
 )

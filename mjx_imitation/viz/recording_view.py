@@ -42,11 +42,11 @@ import numpy as np
 
 from mjx_imitation import palette, skeleton
 from mjx_imitation.errors import InputFileError, RecordingTooShortError
-from mjx_imitation.viz_geometry import (
+from mjx_imitation.viz.geometry import (
     _human_frame, _joint_colors, _link_colors, _runs_of, _simulate, floor_and_height,
     robot_geometry, segment_commands,
 )
-from mjx_imitation.viz_log import (
+from mjx_imitation.viz.log import (
     _check_scale, _duration_col, _log_robot_poses, _log_robot_static, _rr, _send_scalars,
     _send_skeleton, _stream, entity_part,
 )
@@ -195,7 +195,7 @@ def _log_truth(rec, root: str, path: Path, summary: dict) -> None:
         doc = demonstrator.read_labels(sidecar)
         fr = doc["frames"]
         tt = np.asarray(fr["time"], np.float64)
-        _log_labels(rec, f"{root}/truth/label", tt, fr["label"], demonstrator.MOTIONS)
+        _log_labels(rec, f"{root}/truth/label", tt, fr["label"], demonstrator.motion_names())
         _log_series(rec, f"{root}/truth/period", tt, fr["period"], "true period (s)",
                     (255, 200, 40))
         _log_series(rec, f"{root}/truth/phase", tt, fr["phase"], "true phase (cycles)",

@@ -16,7 +16,7 @@ import numpy as np
 
 from mjx_imitation import skeleton
 from mjx_imitation.errors import ConfigError
-from mjx_imitation.viz_geometry import _quat_rotate, _xyzw
+from mjx_imitation.viz.geometry import _quat_rotate, _xyzw
 
 
 # ----------------------------------------------------------------------------------------------

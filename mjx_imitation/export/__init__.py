@@ -3,8 +3,8 @@
 ``export(source, out, run=...)`` restores a run directory's checkpoint (``rundir.restore``), picks a
 run (``--run`` selector, default the best final E_M), turns its parameters into the via-point set
 exactly as the file will describe it, refuses a motion that breaks a limit
-(:mod:`mjx_imitation.export_checks`), maps the angles to servo units
-(:mod:`mjx_imitation.servo_map`) and writes JSON or CSV (:mod:`mjx_imitation.export_files`), with
+(:mod:`mjx_imitation.export.checks`), maps the angles to servo units
+(:mod:`mjx_imitation.servo_map`) and writes JSON or CSV (:mod:`mjx_imitation.export.files`), with
 the trial that measured exactly these via-points, their replay over the config's robustness set
 (:mod:`mjx_imitation.robustness`) and over a longer horizon. The file formats: ``docs/export_format.md``.
 """
@@ -22,13 +22,13 @@ import numpy as np
 
 from mjx_imitation import __version__, robot, viapoints
 from mjx_imitation.errors import ConfigError, InputFileError, MjxImitationError
-from mjx_imitation.export_checks import (  # noqa: F401  (re-exported: the export's public API)
+from mjx_imitation.export.checks import (  # noqa: F401  (re-exported: the export's public API)
     DEFAULT_CHECK_STEP_MS, Violation, format_ms, check_motion, refusal_message,
 )
-from mjx_imitation.export_viapoints import (  # noqa: F401  (re-exported)
+from mjx_imitation.export.viaset import (  # noqa: F401  (re-exported)
     ANGLE_DECIMALS, CLAMP_TOLERANCE_DEG, export_angles_deg, exported_viaset,
 )
-from mjx_imitation.export_files import (  # noqa: F401
+from mjx_imitation.export.files import (  # noqa: F401
     FORMAT, TRAJECTORY, _csv_text, _json_text, _jsonable, _ms, read_csv,
 )
 from mjx_imitation.servo_map import DEFAULT_SERVO_MAP, ServoMap, _plain_number, load_servo_map  # noqa: F401

@@ -2,8 +2,8 @@
 its body poses from the MuJoCo C playback, the human's frame and runs of equal labels.
 
 Everything here returns numpy arrays or plain Python values (MuJoCo quaternions stay w, x, y, z
-except where :func:`_xyzw` converts them); :mod:`mjx_imitation.viz_log`,
-:mod:`mjx_imitation.viz_recording` and :mod:`mjx_imitation.viz_run` turn them into rerun
+except where :func:`_xyzw` converts them); :mod:`mjx_imitation.viz.log`,
+:mod:`mjx_imitation.viz.recording_view` and :mod:`mjx_imitation.viz.run_view` turn them into rerun
 archetypes.
 """
 

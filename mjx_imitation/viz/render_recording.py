@@ -16,7 +16,7 @@ Over ``unknown`` frames and between segments it holds its last pose: nothing is 
 The person is drawn in the paper's hip-centred frame (Eq. 1: hips level, facing forward), so what
 the video compares is what the similarity S (Eq. 2) compares: link directions, not the person's
 path through the room. The skeleton is scaled to the robot's height (0.34 m against the person's
-height from the recording, ``viz_geometry.floor_and_height``), faces the robot's way (+x) and
+height from the recording, ``viz.geometry.floor_and_height``), faces the robot's way (+x) and
 stands ``skeleton_offset_m`` to the robot's right, on the floor the recording's ankles give.
 Each frame is labelled with the time, the label and its S.
 """
@@ -109,10 +109,10 @@ def _robot_tracks(model, segs, ends, physics) -> list[dict]:
     """Per segment (not unknown), in order: {'start', 'end': s on the recording's clock, 'qpos':
     [K, nq] its module played in MuJoCo C from the segment's start to its end (one row per control
     step, ``physics.control_dt``; x, y shifted to go on from the previous track's last pose),
-    'segment': the Segment}. The commands are ``viz_geometry.segment_commands``' (as the rerun
+    'segment': the Segment}. The commands are ``viz.geometry.segment_commands``' (as the rerun
     view's robot plays them)."""
     from mjx_imitation import engine_mujoco, rollout
-    from mjx_imitation.viz_geometry import segment_commands
+    from mjx_imitation.viz.geometry import segment_commands
 
     tracks, offset = [], np.zeros(2)
     for s, e, (start, commands, spec) in zip(segs, ends, segment_commands(model, segs, ends, physics)):
@@ -166,9 +166,9 @@ def render_recording(
       repertoire: a built repertoire to segment with (default: built here, ~8 s).
     """
     from mjx_imitation import mocap, robot, segmentation
-    from mjx_imitation import render as render_lib
+    from mjx_imitation.viz import render as render_lib
     from mjx_imitation.segments import segment_ends
-    from mjx_imitation.viz_geometry import floor_and_height
+    from mjx_imitation.viz.geometry import floor_and_height
 
     if seconds is not None and not (math.isfinite(seconds) and seconds > 0):
         raise ConfigError(f"render: --seconds must be > 0, got {seconds!r}")

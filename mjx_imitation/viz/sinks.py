@@ -174,7 +174,7 @@ def open_stream(save=None, spawn: bool = False, application_id: str = "mjx_imita
     beside its output instead). ``serve`` hosts rerun's gRPC server (port 9876, or a free one)
     and a web viewer (port 9090, or a free one) that connects to it, both up until the stream is
     closed. Raises ConfigError for sinks that cannot be opened."""
-    from mjx_imitation.viz_log import _rr
+    from mjx_imitation.viz.log import _rr
 
     rr = _rr()
     if sinks is None:
@@ -192,11 +192,13 @@ def open_stream(save=None, spawn: bool = False, application_id: str = "mjx_imita
     if sinks.connect is not None:
         out.append(rr.GrpcSink(sinks.connect))
     if sinks.serve:
-        if not hasattr(rr, "GrpcServerSink"):
+        # rerun 0.46 renamed GrpcServerSink to RelayServerSink (the old name warns)
+        server_sink = getattr(rr, "RelayServerSink", None) or getattr(rr, "GrpcServerSink", None)
+        if server_sink is None:
             raise ConfigError(f"{command}: serving needs rerun-sdk >= 0.26 (rr.GrpcServerSink); "
                               "pip install -U rerun-sdk")
         port = _free_port(DEFAULT_GRPC_PORT)
-        out.append(rr.GrpcServerSink(port=port))
+        out.append(server_sink(port=port))
         grpc_url = f"rerun+http://127.0.0.1:{port}/proxy"
         served = {"grpc": grpc_url, "web": None}
         web_port = _free_port(DEFAULT_WEB_PORT)

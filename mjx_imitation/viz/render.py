@@ -465,7 +465,7 @@ VIAPOINT_SUFFIXES = (".json", ".yaml", ".yml")  # viapoint_files' formats
 
 def is_recording(source) -> bool:
     """Whether ``source`` names a recording of a person (a file that is not a via-point file),
-    which :func:`mjx_imitation.render_recording.render_recording` films, rather than a motion,
+    which :func:`mjx_imitation.viz.render_recording.render_recording` films, rather than a motion,
     a via-point file or a run directory."""
     path = Path(source)
     return path.is_file() and path.suffix.lower() not in VIAPOINT_SUFFIXES
