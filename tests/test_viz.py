@@ -19,6 +19,7 @@ import pytest
 
 pytest.importorskip("rerun")
 
+from mjx_imitation.cli import _signals
 from mjx_imitation import demonstrator as dm  # noqa: E402
 from mjx_imitation import engine_mujoco, mocap, playback, robot, skeleton, viz  # noqa: E402
 from mjx_imitation.viz import blueprint as viz_blueprint  # noqa: E402
@@ -593,7 +594,7 @@ def test_hold_until_interrupted_says_where_and_returns_on_ctrl_c():
 
     before = signal.getsignal(signal.SIGTERM)
     served = {"grpc": "rerun+http://127.0.0.1:9876/proxy", "web": "http://127.0.0.1:9090/?url=x"}
-    viz.hold_until_interrupted(served, lines.append, sleep=sleep)
+    _signals.hold_until_interrupted(served, lines.append, sleep=sleep)
     assert lines == ["serving the recording at rerun+http://127.0.0.1:9876/proxy: watch it with "
                      "`rerun --connect rerun+http://127.0.0.1:9876/proxy` or in a browser at "
                      "http://127.0.0.1:9090/?url=x; Ctrl-C to stop"]
@@ -618,7 +619,7 @@ def test_hold_stops_on_ctrl_c_even_where_sigint_was_ignored_and_blocked():
             raise AssertionError("Ctrl-C did not reach the hold")
 
     try:
-        viz.hold_until_interrupted({"grpc": "rerun+http://127.0.0.1:1/proxy"}, lambda line: None,
+        _signals.hold_until_interrupted({"grpc": "rerun+http://127.0.0.1:1/proxy"}, lambda line: None,
                                    sleep=sleep)
         assert signal.getsignal(signal.SIGINT) is signal.SIG_IGN
         assert signal.SIGINT in signal.pthread_sigmask(signal.SIG_BLOCK, set())

@@ -36,6 +36,8 @@ import os
 import signal
 import sys
 import threading
+import time
+from typing import Callable
 
 __all__ = ["Terminated", "after_interrupt", "interrupts", "must_wait", "terminations"]
 
@@ -210,3 +212,45 @@ def after_interrupt(own_process: bool) -> None:
     exec("")  # noqa: S102  (clears the mark; the string is empty)
     if own_process and threading.current_thread() is threading.main_thread():
         signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def hold_until_interrupted(served: dict, say: Callable[[str], None], *, what: str = "the recording",
+                           sleep: Callable[[float], None] = time.sleep) -> None:
+    """Keep a served recording up until Ctrl-C (or SIGTERM), after saying where to watch it.
+
+    In the main thread, SIGINT raises KeyboardInterrupt and SIGINT / SIGTERM are unblocked for
+    the wait, also where the process inherited them ignored or blocked; both are put back after.
+
+    ``say`` gets one line (the CLI prints it on stderr); returns normally on the interrupt, so the
+    caller closes the stream and keeps its .rrd. ``sleep`` is the wait between checks (tests pass
+    one that interrupts).
+    """
+    from mjx_imitation.viz import sinks  # rerun's helpers: only when a recording is served
+
+    say(sinks.serving_line(served, what) + "; Ctrl-C to stop")
+    main = threading.current_thread() is threading.main_thread()  # where Python runs handlers
+    old = old_int = old_mask = None
+    if main:
+        def handler(signum, frame):
+            raise KeyboardInterrupt(f"signal {signum}")
+
+        old = signal.signal(signal.SIGTERM, handler)
+        old_int = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        if main:
+            # Ctrl-C must reach this loop even where the process was started with SIGINT ignored
+            # or blocked (a background job of a script, a parent whose native threads block it:
+            # the disposition and the mask are inherited), or the server would never stop; a
+            # signal already pending is delivered here, inside the try.
+            old_mask = signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT, signal.SIGTERM})
+        while True:
+            sleep(0.5)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        if old_mask is not None:
+            signal.pthread_sigmask(signal.SIG_SETMASK, old_mask)
+        if old_int is not None:
+            signal.signal(signal.SIGINT, old_int)
+        if old is not None:
+            signal.signal(signal.SIGTERM, old)

@@ -196,7 +196,7 @@ def _live(sinks, out, walks: str = "checkpoints"):
         print(line, file=sys.stderr, flush=True)
 
     return viz.live_training(sinks, out, say=say, walks=walks,
-                             hold=lambda served: viz.hold_until_interrupted(served, say,
+                             hold=lambda served: _signals.hold_until_interrupted(served, say,
                                                                             what="the training run"))
 
 

@@ -6,6 +6,7 @@ import json
 import sys
 
 from mjx_imitation import resources
+from mjx_imitation.cli import _signals
 from mjx_imitation.cli._common import check_number, check_output_file, check_outputs_not_inputs, output_errors
 from mjx_imitation.cli.segment import format_choices
 from mjx_imitation.errors import ConfigError
@@ -77,9 +78,7 @@ def _say(line: str) -> None:
 
 def _hold(served: dict) -> None:
     """--serve: everything is logged; serve it until Ctrl-C (SIGTERM too), said on stderr."""
-    from mjx_imitation import viz
-
-    viz.hold_until_interrupted(served, _say)
+    _signals.hold_until_interrupted(served, _say)
 
 
 def run(args) -> int:

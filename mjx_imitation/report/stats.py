@@ -54,7 +54,9 @@ def welch(a, b) -> float:
     a, b = _finite(a), _finite(b)
     if a.size < 2 or b.size < 2 or (np.ptp(a) == 0 and np.ptp(b) == 0):
         return math.nan
-    return float(stats.ttest_ind(a, b, equal_var=False).pvalue)
+    with warnings.catch_warnings():  # nearly constant samples: scipy warns, the p is still defined
+        warnings.simplefilter("ignore", RuntimeWarning)
+        return float(stats.ttest_ind(a, b, equal_var=False).pvalue)
 
 
 def _spearman_lower(x, y) -> tuple[float, float]:

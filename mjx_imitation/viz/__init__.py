@@ -55,7 +55,7 @@ from mjx_imitation.viz.run_view import (  # noqa: F401
 )
 from mjx_imitation.viz.sinks import (  # noqa: F401
     DEFAULT_CONNECT_URL, Sinks, Stream, check_sinks, close_stream, connect_url, has_display,
-    hold_until_interrupted, open_stream, recording, serving_line,
+    open_stream, recording, serving_line,
 )
 
 __all__ = [
@@ -65,7 +65,6 @@ __all__ = [
     "open_stream",
     "close_stream",
     "recording",
-    "hold_until_interrupted",
     "serving_line",
     "log_recording",
     "log_run",
@@ -114,7 +113,7 @@ def save(inputs, out: str | Path | None = None, *, spawn: bool = False, blueprin
     ``out`` is written whole or not at all (:func:`recording`: a temporary beside it, renamed to
     ``out`` once the stream is closed and removed on any error or interrupt). With ``serve``,
     ``hold(served)`` is called once everything is logged, before the stream (and the server) is
-    closed: the CLI's waits for Ctrl-C (:func:`hold_until_interrupted`), returning normally, so the
+    closed: the CLI's waits for Ctrl-C (:func:`mjx_imitation.cli._signals.hold_until_interrupted`), returning normally, so the
     .rrd is kept. ``robot_scale`` None uses 5 for recordings and 1 for runs; ``segmentation`` is
     passed to :func:`log_recording` (None: compute; False: skeleton only).
     """
