@@ -48,7 +48,7 @@ def launch(config: str, out: Path, overrides: list[str]) -> dict:
     for o in overrides:
         cmd += ["--set", o]
     print("$ " + " ".join(cmd), flush=True)
-    # The launch runs in its own session, and a Ctrl-C or SIGTERM here reaches it once, as SIGINT:
+    # The launch runs in its own process group, and a Ctrl-C or SIGTERM here reaches it once, as SIGINT:
     # it checkpoints, and the same command resumes it.
     proc = subprocess.Popen(cmd, start_new_session=True)
     forward = lambda signum, frame: proc.send_signal(signal.SIGINT)

@@ -126,7 +126,7 @@ sys.exit(code)
 
 
 def start(argv, work, **popen) -> tuple[subprocess.Popen, Path]:
-    """Start ``argv`` under LAUNCHER, in a session of its own; (the launcher, its RSS file)."""
+    """Start ``argv`` under LAUNCHER, in a process group of its own; (the launcher, its RSS file)."""
     fd, rss_file = tempfile.mkstemp(prefix="rss-", dir=work)
     os.close(fd)
     proc = subprocess.Popen([sys.executable, "-c", LAUNCHER, rss_file, *map(str, argv)], env=env(work),
@@ -135,7 +135,7 @@ def start(argv, work, **popen) -> tuple[subprocess.Popen, Path]:
 
 
 def send(proc: subprocess.Popen, sig) -> None:
-    """A signal to the command: SIGKILL to its whole session, anything else through the launcher."""
+    """A signal to the command: SIGKILL to its whole process group, anything else through the launcher."""
     if proc.poll() is None:
         os.killpg(proc.pid, sig) if sig == signal.SIGKILL else proc.send_signal(sig)
 
@@ -146,7 +146,7 @@ def train_args(out, *more) -> list[str]:
 
 
 def waited(proc: subprocess.Popen, rss_file: Path, timeout: float, t0: float) -> tuple[int, float, float]:
-    """Wait for a started command (its session killed after ``timeout`` s): its exit code,
+    """Wait for a started command (its process group killed after ``timeout`` s): its exit code,
     seconds since ``t0`` and peak RSS in MB (0 where the launcher could not say)."""
     timer = threading.Timer(timeout, send, (proc, signal.SIGKILL))
     timer.start()

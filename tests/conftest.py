@@ -9,7 +9,7 @@ os.environ.setdefault("JAX_PLATFORMS", "cpu")
 # the same program again: through a new jit wrapper, a new train.Programs, or in a subprocess (the
 # CLI, the wheel, the sharded runs). JAX's persistent cache gives each of those the executable that
 # was compiled first (the same HLO gives the same executable, so no result changes). One directory
-# per pytest session, inherited by the subprocesses; a user's own setting wins.
+# per pytest run, inherited by the subprocesses; a user's own setting wins.
 os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", tempfile.mkdtemp(prefix="mjx-imitation-test-jax-cache-"))
 
 from mjx_imitation import xla_cpu  # noqa: E402

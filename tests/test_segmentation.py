@@ -1,6 +1,6 @@
 """Tests of mjx_imitation.segmentation (paper Sec. 3): recognition, segmentation, period, API, CLI.
 
-The repertoire is built once per session (MuJoCo C playback of the via-point files, ~5 s); the
+The repertoire is built once per test run (MuJoCo C playback of the via-point files, ~5 s); the
 demonstrator gives recordings with exact ground truth. CPU only.
 """
 

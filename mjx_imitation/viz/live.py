@@ -14,7 +14,7 @@ entity layout and blueprint of :mod:`mjx_imitation.viz.run_view`, so the live vi
   ``/<name>/checkpoint_walks/<group>/robot`` (lanes as ``walks``) with its forward distance at
   ``/<name>/checkpoint_walks/<group>/distance`` and a line per walk at
   ``/<name>/checkpoint_walks/info``, on the timeline ``checkpoint_walk``: the k-th checkpoint's
-  walks of this session at k * (trial seconds + 1 s) onward, one after another, so the viewer
+  walks of this launch at k * (trial seconds + 1 s) onward, one after another, so the viewer
   plays how the walk changes over the learning without drawing two walks at the same time. It
   costs one MuJoCo C trial per group and checkpoint (about 0.1 s per walking step and group on
   a 2-core CPU), in the training loop's thread;
@@ -82,7 +82,7 @@ class LiveRun:
             raise UsageError(f"walks must be one of {', '.join(WALKS_MODES)}, got {walks!r}")
         self.walks = walks
         self._walk_setup = None  # (setup, model, geometry), built at the first checkpoint walk
-        self._checkpoint_walks = 0  # checkpoints whose walks were logged in this session
+        self._checkpoint_walks = 0  # checkpoints whose walks were logged in this launch
         self.rec, self.run_dir = rec, Path(run_dir)
         self.root = "/" + entity_part(name or self.run_dir.resolve().name)
         self.robot, self.robot_scale, self.lane_m, self.seconds = robot, robot_scale, lane_m, seconds
