@@ -230,6 +230,7 @@ class _Loop:
         self.robustness: dict | None = None  # metrics.json's robustness, once the final walks are replayed
         # this launch's start; the timing of the launches before a resume (None: not a resume)
         self.started, self.earlier = time.perf_counter(), None
+        self.metrics_step: int | None = None  # the step of the metrics.json this launch last wrote
 
     def _phase_of(self, step: int) -> str:
         return "fit" if step < self.setup.fit_updates else "learn"
@@ -342,12 +343,15 @@ class _Loop:
         tree["final_done"] = np.asarray(1, np.int32)
 
     def write_metrics(self, tree: dict) -> dict:
+        # the step whose metrics.json is on disk is recorded only once the write is done, so that
+        # an interrupt inside it leaves the file to be written again (see _run's KeyboardInterrupt)
         # wall time from launch to now, compile included, summed over the launches of the run
         before = self.earlier or {}
         self.timing["wall_s"] = float(before.get("wall_s") or 0.0) + time.perf_counter() - self.started
         self.timing["resumed"] = 0 if self.earlier is None else int(before.get("resumed") or 0) + 1
         doc = rundir.build_metrics(self.setup, tree, self.demo.summary(), self.timing, self.robustness)
         self.run_dir.write_metrics(doc)
+        self.metrics_step = int(tree["step"])
         return doc
 
 
@@ -476,8 +480,11 @@ def _run(setup: rundir.Setup, run_dir: rundir.RunDir, resuming: bool, placement,
         doc = loop.write_metrics(state_tree)
     except KeyboardInterrupt:
         step = int(state_tree["step"])  # the last committed update
+        # The interrupt may land between the checkpoint's save and its metrics.json: each is
+        # written when it does not yet hold this step.
         if step and ckpt.latest() != step:
             ckpt.save(step, state_tree)
+        if step and loop.metrics_step != step:
             loop.write_metrics(state_tree)
         ckpt.close()
         log(f"interrupted at checkpoint {step} of {total}; saved: resume with --resume")

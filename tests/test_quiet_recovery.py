@@ -82,6 +82,30 @@ def test_a_launch_ended_by_a_signal_says_one_line_and_resumes_the_same(finished,
     assert learned(out) == learned(finished)
 
 
+def test_an_interrupt_between_a_checkpoint_and_its_metrics_writes_them_before_it_ends(finished, tmp_path,
+                                                                                        monkeypatch):
+    """Ctrl-C while metrics.json of a just-saved checkpoint is being written: the launch writes it
+    again on its way out, so the saved run is complete, and a resume ends as the reference."""
+    out = tmp_path / "run"
+    real = rundir.RunDir.write_metrics
+    calls = []
+
+    def interrupted_once(self, doc):
+        calls.append(doc["completed_updates"])
+        if len(calls) == 1:
+            raise KeyboardInterrupt
+        real(self, doc)
+
+    monkeypatch.setattr(rundir.RunDir, "write_metrics", interrupted_once)
+    with pytest.raises(KeyboardInterrupt):
+        launch(out)
+    monkeypatch.undo()
+    assert len(calls) == 2 and calls[0] == calls[1] >= 1, calls
+    assert json.loads((out / "metrics.json").read_text())["completed_updates"] == calls[0]
+    launch(out, resume=True)
+    assert learned(out) == learned(finished)
+
+
 def _delete_data(step_dir):
     for p in (step_dir / "default").rglob("*"):
         if p.is_file() and p.parent.name == "d":
