@@ -13,13 +13,13 @@ files of this pytest process use one CPU device. So one SUBPROCESS (``_CHILD`` b
 sharded case with 4 fake CPU devices and writes what it saw to a JSON file that the tests here
 check. Compilation (30-160 s per MJX program on 2 cores) dominates, so the child builds ONE program
 (one train.Programs; the fit and the learning phase share it: same M, same chunk shape) and
-compiles it once per device, four in all:
+compiles it once per device, three in all (on a CPU a compiled program belongs to its device):
 
 - devices=1: the reference (the default device);
-- devices=4: 8 runs, 2 rounds of 4 chunks;
 - devices=3: 8 runs padded to 9 (3 rounds; the fit's 2 runs padded to 3);
-- devices=4 interrupted after the first update, resumed with devices=3 (no new program);
-- devices=8 and devices=5 with 4 visible: ConfigError naming the key, before any compilation (and
+- devices=2 (an even split: 4 rounds of 2 chunks) interrupted after the first update, resumed
+  with devices=3 (no new program);
+- devices=8 and devices=4 with 3 visible: ConfigError naming the key, before any compilation (and
   before the run directory is made), also through ``mjx-imitation train --devices 8``;
 - devices.chunked_runs on a cheap batched function with C = 3 (chunks of several runs, padding).
 
@@ -48,7 +48,7 @@ from mjx_imitation import devices
 from mjx_imitation.config import TrainConfig
 from mjx_imitation.errors import ConfigError
 
-FAKE_DEVICES = 4
+FAKE_DEVICES = 3
 QUICK_YAML = PROJECT_ROOT / "configs" / "quick.yaml"
 # The baseline's fit at the learning phase's M, so that both phases share one program.
 QUICK = ["engine=mjx", "learning.num_updates=3", "trial.walking_steps=2", "learning.num_policies=6",
@@ -70,7 +70,7 @@ report = {"visible": len(jax.devices()), "all": len(devices.select("all")), "err
 programs = train.Programs()
 quiet = lambda m: None
 
-for n in (8, 5):  # more than visible: an error naming the key, before anything is built
+for n in (8, 4):  # more than visible: an error naming the key, before anything is built
     run = out_root / f"too_many_{n}"
     t0 = time.perf_counter()
     try:
@@ -93,7 +93,7 @@ def fn(x, k):
 x = np.random.default_rng(1).standard_normal((7, 5, 16)).astype(np.float32)
 keys = np.asarray(jax.vmap(lambda r: jax.random.fold_in(jax.random.PRNGKey(0), r))(jnp.arange(7)))
 calls = {}
-for n in (1, 2, 3, 4):
+for n in (1, 2, 3):
     call = devices.ChunkProgram(jax.vmap(fn), chunks=3)
     calls[n] = {k: np.asarray(v) for k, v in call(devices.placement_for(n), x, keys).items()}
 # the chunks alone: runs 0-2, 3-5, and run 6 with two copies of itself (the padding)
@@ -120,7 +120,7 @@ def record(name, run, seconds):
     }
 
 
-for n in (1, 4, 3):
+for n in (1, 3):
     run = out_root / f"devices_{n}"
     t0 = time.perf_counter()
     train.train(quick, run, overrides=overrides + [f"devices={n}"], log=quiet, programs=programs)
@@ -139,12 +139,12 @@ def stop_after_first(info):
 run = out_root / "resumed"
 t0 = time.perf_counter()
 try:
-    train.train(quick, run, overrides=overrides + ["devices=4"], log=quiet, progress_fn=stop_after_first,
+    train.train(quick, run, overrides=overrides + ["devices=2"], log=quiet, progress_fn=stop_after_first,
                 programs=programs)
 except KeyboardInterrupt:
     pass
 train.train(quick, run, overrides=overrides + ["devices=3"], resume=True, log=quiet, programs=programs)
-record("devices=4 then resumed with devices=3", run, time.perf_counter() - t0)
+record("devices=2 then resumed with devices=3", run, time.perf_counter() - t0)
 report["programs"] = len(programs)
 report["compiled"] = compilations()
 (out_root / "report.json").write_text(json.dumps(report))
@@ -213,7 +213,6 @@ def _count_metrics_values(doc: dict) -> int:
 def test_child_sees_fake_devices(child):
     assert child["visible"] == FAKE_DEVICES and child["all"] == FAKE_DEVICES
     assert child["runs"]["devices=1"]["metrics_json"]["timing"]["devices"] == "1 x cpu:cpu"
-    assert child["runs"]["devices=4"]["metrics_json"]["timing"]["devices"] == "4 x cpu:cpu"
     assert child["runs"]["devices=3"]["metrics_json"]["timing"]["devices"] == "3 x cpu:cpu"
     assert child["programs_before_resume"] == 1  # fit and learning share it, every device set too
     assert child["compiled_before_resume"] == FAKE_DEVICES  # compiled once per device
@@ -230,31 +229,29 @@ def test_reference_learns_and_falls_are_counted(child):
     print("values compared in metrics.json:", _count_metrics_values(doc))
 
 
-def test_four_devices_match_one_bitwise(child):
-    _assert_bitwise_same_run(child["runs"]["devices=4"], child["runs"]["devices=1"])
-
-
 def test_uneven_split_pads_and_matches_one_bitwise(child):
     # 8 runs over 3 devices: padded to 9 with a copy of the last run, the copy dropped.
     _assert_bitwise_same_run(child["runs"]["devices=3"], child["runs"]["devices=1"])
 
 
-def test_resume_on_other_devices_matches_one_bitwise(child):
-    _assert_bitwise_same_run(child["runs"]["devices=4 then resumed with devices=3"], child["runs"]["devices=1"])
+def test_even_split_resumed_on_other_devices_matches_one_bitwise(child):
+    run = child["runs"]["devices=2 then resumed with devices=3"]
+    assert run["metrics_json"]["timing"]["devices"] == "3 x cpu:cpu"  # the launch that finished it
+    _assert_bitwise_same_run(run, child["runs"]["devices=1"])
 
 
 def test_chunks_of_several_runs(child):
-    """R = 7 in chunks of 3 on 1-4 devices: the shapes of R runs, bitwise the one-device result, and
+    """R = 7 in chunks of 3 on 1-3 devices: the shapes of R runs, bitwise the one-device result, and
     every chunk bitwise what the vmap-of-3 program gives for it called alone."""
     got = child["chunked"]
-    for n in ("1", "2", "3", "4"):
+    for n in ("1", "2", "3"):
         assert got["shapes"][n] == {"y": [7, 5, 16], "s": [7], "n": [7]}
         assert got["equal_to_one_device"][n], f"{n} devices"
     assert got["equal_to_chunk_calls"]
 
 
 def test_too_many_devices_is_a_config_error_before_compiling(child):
-    for n in ("8", "5"):
+    for n in ("8", "4"):
         err = child["errors"][n]
         assert err is not None, f"devices={n} with {FAKE_DEVICES} visible did not raise"
         assert err["message"].startswith(f"devices: {n} requested but only {FAKE_DEVICES} visible")
