@@ -7,9 +7,10 @@ call that compiles. All three run the stock walk from the same standing start:
   * ``playback_sps``: :func:`mjx_imitation.rollout.batched_rollout` (Hermite targets, servo speed
     limit, fall and NaN guard, link postures every control step);
   * ``mujoco_c_sps``: ``mujoco.rollout`` on all host cores with the same command sequence;
-  * ``c_engine_sps``: the MuJoCo C training engine (:class:`mjx_imitation.sweep_mujoco.MujocoUpdate`
-    ``.evaluate``: servo commands, mujoco.rollout, observation and trial evaluation) on the same
-    batch, threads and trial length: what training gets of ``mujoco_c_sps``.
+  * ``c_engine_sps``: the MuJoCo C training engine
+    (:class:`mjx_imitation.learning.sweep_mujoco.MujocoUpdate` ``.evaluate``: servo commands,
+    mujoco.rollout, observation and trial evaluation) on the same batch, threads and trial length:
+    what training gets of ``mujoco_c_sps``.
 """
 
 from __future__ import annotations
@@ -23,7 +24,8 @@ import numpy as np
 from mjx_imitation._mjx import mjx
 
 from mjx_imitation import config as config_lib
-from mjx_imitation import engine_mujoco, playback, resources, robot, rollout, sweep, sweep_mujoco, viapoints, xla_cpu
+from mjx_imitation import engine_mujoco, playback, resources, robot, rollout, viapoints, xla_cpu
+from mjx_imitation.learning import sweep, sweep_mujoco
 from mjx_imitation.progress import format_duration
 
 

@@ -28,8 +28,9 @@ from typing import Any
 
 import yaml
 
-from mjx_imitation import resources, robot, step_rules
+from mjx_imitation import resources, robot
 from mjx_imitation.errors import ConfigError
+from mjx_imitation.learning import step_rules
 
 
 @dataclasses.dataclass(frozen=True)
@@ -50,7 +51,7 @@ class LearningConfig:
     num_updates: updates per learning run (paper: 100).
     epsilon_deg: perturbation size epsilon for every learned parameter (degrees).
     eta_deg: step size eta (degrees).
-    step_rule: how the averages A+, A0, A- become a step (mjx_imitation.step_rules): a rule
+    step_rule: how the averages A+, A0, A- become a step (mjx_imitation.learning.step_rules): a rule
       registered in step_rules.RULES, packaged "paper" (Eq. 10: each parameter moves +-eta
       toward the side whose average beats both others), "kohl_stone" (Kohl & Stone 2004: the
       adjustment vector A+ - A-, 0 where A0 is best, scaled to the fixed total length eta) or
@@ -59,10 +60,10 @@ class LearningConfig:
       that names "kohl_stone".
     significance_z: z of "significant": a parameter moves only where |A+ - A-| > z SE(A+ - A-).
     servo_limits: keep every via-point set learning plays or steps to inside the servo's speed
-      limit and the joint ranges at every instant (mjx_imitation.servo_limits: perturbations and
-      steps shortened joint by joint as far as the limits require). false: only the joint-range
-      clip of the via-points themselves (the curve between them may break either limit, and the
-      simulation then rate-limits the servo commands).
+      limit and the joint ranges at every instant (mjx_imitation.learning.servo_limits:
+      perturbations and steps shortened joint by joint as far as the limits require). false: only
+      the joint-range clip of the via-points themselves (the curve between them may break either
+      limit, and the simulation then rate-limits the servo commands).
     joints: names of the learned joints; empty = every joint the motion file lists.
     viapoints: indices of the learned via-points; empty = all.
     """
@@ -158,8 +159,9 @@ class RobustnessConfig:
 
 @dataclasses.dataclass(frozen=True)
 class RandomizeConfig:
-    """Domain randomisation while learning (mjx_imitation.randomize), off unless ``enabled``: each
-    perturbed trial of an update plays under its own condition drawn from the run's key.
+    """Domain randomisation while learning (mjx_imitation.learning.randomize), off unless
+    ``enabled``: each perturbed trial of an update plays under its own condition drawn from the
+    run's key.
 
     friction, gain, mass: [low, high] of the uniform scales of the sliding friction, the servo
       gains and every body's mass and inertia. delay_ticks: [low, high] of the uniform integer
@@ -431,8 +433,8 @@ def registry_help() -> dict[str, str]:
     as they stand now: {"learning.step_rule": ..., "evaluation.similarity": ...}."""
     from mjx_imitation.similarity import kinds
 
-    return {"learning.step_rule": "how the averages A+, A0, A- become a step (mjx_imitation.step_rules): "
-                                  + step_rules.choices_text(),
+    return {"learning.step_rule": "how the averages A+, A0, A- become a step "
+                                  "(mjx_imitation.learning.step_rules): " + step_rules.choices_text(),
             "evaluation.similarity": "the S_m that enters E_L: " + kinds.choices_text()}
 
 

@@ -1,7 +1,8 @@
 """The trial engines and how a launch picks one (the config's ``engine``).
 
 Two engines play a training update's trials; everything else (perturbations, E_L, E_M, S_m, the
-step rules, checkpoints, metrics.json) is one code path (:class:`mjx_imitation.sweep.Learner`):
+step rules, checkpoints, metrics.json) is one code path
+(:class:`mjx_imitation.learning.sweep.Learner`):
 
 * ``mjx``: MJX, every run's M + 1 trials in one batched JAX program (sweep.make_update). Fast on a
   GPU; on a CPU it reaches a few thousand physics steps a second.

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import zlib
 
-from mjx_imitation.segmentation_config import UNKNOWN
+from mjx_imitation.segmentation.config import UNKNOWN
 
 __all__ = ["MOTION_RGB", "UNKNOWN_RGB", "motion_rgb", "motion_rgb_float", "motion_abbreviation"]
 

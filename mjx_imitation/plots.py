@@ -46,7 +46,7 @@ def _fit_label(ax, renderer, text: str, x0: float, x1: float) -> str | None:
 
 def _label_timeline(ax, res, renderer) -> None:
     """Segments as coloured spans, each named where its name (or abbreviation) fits inside it."""
-    from mjx_imitation.segments import segment_ends
+    from mjx_imitation.segmentation.segments import segment_ends
 
     segs = list(res.segments)
     # a segment runs from its first frame to the next frame (or the next segment's start), so

@@ -4,7 +4,7 @@ MuJoCo C.
 A module is the robot's link postures (Eq. 1, the same 11-link table as the human's) over one
 steady cycle of a loop motion (periodic modules: walk, waves) or over the whole of a non-periodic
 motion (stand, bow), stacked and padded into a :class:`Repertoire` pytree that the jitted core
-(:mod:`mjx_imitation.segmentation_core`) takes as an argument. Built in numpy / MuJoCo C, outside
+(:mod:`mjx_imitation.segmentation.core`) takes as an argument. Built in numpy / MuJoCo C, outside
 jit.
 """
 

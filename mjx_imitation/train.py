@@ -1,15 +1,15 @@
 """Config-driven training launches: the run loop (brax-style ``train(..., progress_fn)``).
 
 ``train(config, out_dir)`` resolves and validates the config, prepares the demonstration (its
-walking cycle, tau_m and alpha_m), builds the batched update of :mod:`mjx_imitation.sweep` once,
-and steps it: first the conventional baseline's fit (its runs only), then the learning phase for
-every run, then one more trial of the final via-points (``final`` in metrics.json), so what is
+walking cycle, tau_m and alpha_m), builds the batched update of :mod:`mjx_imitation.learning.sweep`
+once, and steps it: first the conventional baseline's fit (its runs only), then the learning phase
+for every run, then one more trial of the final via-points (``final`` in metrics.json), so what is
 checkpointed, exported and reported is what was measured. One jitted call per update, a
 ``progress_fn`` callback and a ``log`` line after each (with the ETA; before the first update of a
 phase, a line saying what compiles, and after it how long that took), an orbax checkpoint every
-``checkpoint_every`` updates (orbax writes into a temporary directory and renames it when
-complete, so a run killed at any moment leaves only restorable checkpoints), and metrics.json
-rewritten with every checkpoint.
+``checkpoint_every`` updates (orbax writes into a temporary directory and renames it when complete,
+so a run killed at any moment leaves only restorable checkpoints), and metrics.json rewritten with
+every checkpoint.
 The run directory's files and their schema belong to :mod:`mjx_imitation.rundir`.
 
 Determinism: the PRNG key of every update is a pure function of (seed, run, phase, update index)
@@ -32,10 +32,10 @@ import numpy as np
 
 from mjx_imitation import config as config_lib
 from mjx_imitation import demonstration as demo_lib
-from mjx_imitation import (devices, engine_mujoco, engines, resources, robustness, rollout, rundir,
-                           servo_limits, sweep, sweep_mujoco)
+from mjx_imitation import devices, engine_mujoco, engines, resources, robustness, rollout, rundir
 from mjx_imitation._mjx import mjx
 from mjx_imitation.errors import ConfigError, OutputError
+from mjx_imitation.learning import servo_limits, sweep, sweep_mujoco
 from mjx_imitation.progress import compiled_line, update_line
 
 

@@ -9,13 +9,14 @@ jitted core with the default :class:`~mjx_imitation.segmentation.SegmentationCon
 chosen per fold is then applied in numpy, as :func:`~mjx_imitation.segmentation.segment_recording`
 does after the core:
 
-* which of the four whole-recording unknown rules of :mod:`mjx_imitation.unknown_rules` are on
+* which of the four whole-recording unknown rules of :mod:`mjx_imitation.segmentation.unknown_rules`
+  are on
   (travel, deep bow, hands in front, seated bow: 16 subsets), and
 * an open-set decision on the core's per-frame output: none, the best module's Eq. 2 S below a
   threshold, or the margin between the best module's score and the best score of another motion
   below a threshold (``SIM_GRID``, ``MARGIN_GRID``),
 
-then the two-hand wave rule (:mod:`mjx_imitation.two_hand_wave`, always on) and the
+then the two-hand wave rule (:mod:`mjx_imitation.segmentation.two_hand_wave`, always on) and the
 ``min_segment_s`` merge. In each fold the combination maximising the balanced recall of
 the training people (the mean of the stand, walk, bow, wave_right, wave_left and wave_both
 recalls and the unknown recall of the non-repertoire frames, pooled over the training people) is chosen and
@@ -49,9 +50,12 @@ sys.path.insert(0, str(ROOT / "scripts"))
 
 from bench_segmentation import (EVAL, KINECT, MOTIONS, NON_REPERTOIRE, correct,  # noqa: E402
                                 dataset_of, read_labels)
-from mjx_imitation import mocap, segmentation as sg, segments  # noqa: E402
-from mjx_imitation import unknown_rules as ur  # noqa: E402
-from mjx_imitation.two_hand_wave import one_hand_label, two_hand_frames, two_hand_waves  # noqa: E402
+from mjx_imitation import mocap, segmentation as sg  # noqa: E402
+from mjx_imitation.segmentation import segments  # noqa: E402
+from mjx_imitation.segmentation import unknown_rules as ur  # noqa: E402
+from mjx_imitation.segmentation.two_hand_wave import (  # noqa: E402
+    one_hand_label, two_hand_frames, two_hand_waves,
+)
 
 RULES = ("travel", "deep_bow", "hands_front", "seated_bow")
 SIM_GRID = (0.2, 0.25, 0.3, 0.35, 0.4)

@@ -51,8 +51,9 @@ import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
-from mjx_imitation import config, devices, rundir, sweep, train  # noqa: E402
+from mjx_imitation import config, devices, rundir, train  # noqa: E402
 from mjx_imitation import demonstration as demo_lib  # noqa: E402
+from mjx_imitation.learning import sweep  # noqa: E402
 
 
 def _target(setup):

@@ -33,9 +33,10 @@ import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
-from mjx_imitation import bench, config, engine_mujoco, engines, rollout, rundir, sweep, train  # noqa: E402
+from mjx_imitation import bench, config, engine_mujoco, engines, rollout, rundir, train  # noqa: E402
 from mjx_imitation import demonstration as demo_lib  # noqa: E402
 from mjx_imitation._mjx import mjx  # noqa: E402
+from mjx_imitation.learning import sweep  # noqa: E402
 
 
 def _full_sweep(cfg, run_dir) -> float:

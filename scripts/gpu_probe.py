@@ -47,8 +47,9 @@ def main(argv=None) -> None:
     import jax
     import numpy as np
 
-    from mjx_imitation import config, devices, rundir, sweep, train
+    from mjx_imitation import config, devices, rundir, train
     from mjx_imitation import demonstration as demo_lib
+    from mjx_imitation.learning import sweep
 
     cfg = config.load(args.config, args.overrides)
     setup = rundir.Setup.of(cfg)

@@ -14,9 +14,10 @@ import numpy as np
 import pytest
 
 from conftest import PROJECT_ROOT
-from mjx_imitation import config, engine_mujoco, engines, evaluation, playback, robot, rollout, sweep, sweep_mujoco
+from mjx_imitation import config, engine_mujoco, engines, evaluation, playback, robot, rollout
 from mjx_imitation._mjx import mjx
 from mjx_imitation.errors import ConfigError
+from mjx_imitation.learning import sweep, sweep_mujoco
 
 QUICK = PROJECT_ROOT / "configs" / "quick.yaml"
 CALM_DEG, CALM_N = 0.5, 32  # perturbations that keep the stock walk far from a fall

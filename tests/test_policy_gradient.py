@@ -10,7 +10,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from mjx_imitation import evaluation, policy_gradient as pg
+from mjx_imitation import evaluation
+from mjx_imitation.learning import policy_gradient as pg
 
 ETA = 0.05
 

@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 
 from conftest import PROJECT_ROOT
-from mjx_imitation import (config, engine_mujoco, playback, randomize, robot, robustness, rollout, servo_limits,
-                           sweep, sweep_mujoco)
+from mjx_imitation import config, engine_mujoco, playback, robot, robustness, rollout
 from mjx_imitation._mjx import mjx
 from mjx_imitation.errors import ConfigError
+from mjx_imitation.learning import randomize, servo_limits, sweep, sweep_mujoco
 
 QUICK = PROJECT_ROOT / "configs" / "quick.yaml"
 

@@ -12,10 +12,11 @@ import numpy as np
 import pytest
 
 from conftest import PROJECT_ROOT, demo_recording
-from mjx_imitation import config, demonstrator as dm, playback, policy_gradient as pg, step_rules, sweep, train
+from mjx_imitation import config, demonstrator as dm, playback, train
 from mjx_imitation import segmentation as sg
 from mjx_imitation.demonstrator import motions
 from mjx_imitation.errors import ConfigError
+from mjx_imitation.learning import policy_gradient as pg, step_rules, sweep
 from mjx_imitation.registry import Registry, RegistryError
 from mjx_imitation.report import write_report
 from mjx_imitation.similarity import KINDS, SimilarityKind

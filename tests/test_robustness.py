@@ -8,8 +8,9 @@ import math
 import numpy as np
 import pytest
 
-from mjx_imitation import config, playback, robot, robustness, rollout, sweep
+from mjx_imitation import config, playback, robot, robustness, rollout
 from mjx_imitation.errors import ConfigError
+from mjx_imitation.learning import sweep
 
 SECONDS = 2.0
 

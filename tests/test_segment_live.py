@@ -1,4 +1,4 @@
-"""The streaming segmenter (mjx_imitation/segmentation_live.py) and ``segment FILE --live``."""
+"""The streaming segmenter (mjx_imitation/segmentation/live.py) and ``segment FILE --live``."""
 
 from __future__ import annotations
 
@@ -8,8 +8,9 @@ import numpy as np
 import pytest
 
 from conftest import MOCAP_DIR
-from mjx_imitation import cli, mocap, segmentation as sg, segmentation_live as lv
+from mjx_imitation import cli, mocap, segmentation as sg
 from mjx_imitation.errors import ConfigError, UsageError
+from mjx_imitation.segmentation import live as lv
 
 WALK = MOCAP_DIR / "bvh" / "dataset-2_walk_normal_001.bvh"  # 9 s, 30 Hz, one walk
 needs_data = pytest.mark.skipif(not WALK.exists(), reason="shared mocap data not present")

@@ -1,4 +1,4 @@
-"""Long recordings in bounded memory (mjx_imitation.segmentation_windows) and the bounds of a
+"""Long recordings in bounded memory (mjx_imitation.segmentation.windows) and the bounds of a
 recording (mjx_imitation.mocap.limits): chunked segmentation labels as the one-piece pass, clock
 gaps refused or split, spans, frame counts and NPZ sizes refused before allocation."""
 
@@ -11,12 +11,11 @@ import numpy as np
 import pytest
 
 from conftest import MOCAP_DIR
-from mjx_imitation import cli, demonstrator as dm, mocap, segmentation as sg, segments
-from mjx_imitation import segmentation_windows as windows
-from mjx_imitation import unknown_rules
+from mjx_imitation import cli, demonstrator as dm, mocap, segmentation as sg
 from mjx_imitation.errors import ClockGapError, RecordingLimitError
 from mjx_imitation.mocap.limits import RecordingLimits
 from mjx_imitation.mocap.recording import Recording
+from mjx_imitation.segmentation import segments, unknown_rules, windows
 
 UTK = MOCAP_DIR / "utkinect" / "joints" / "joints_s01_e01.txt"  # 114 s, walk, wave, other
 SHORT = MOCAP_DIR / "msr_action3d" / "a02_s01_e01_skeleton3D.txt"  # a 3 s horizontal wave

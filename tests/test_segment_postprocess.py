@@ -13,10 +13,10 @@ import pytest
 
 from conftest import MOCAP_DIR
 from mjx_imitation import mocap, segmentation as sg
-from mjx_imitation import segments as segments_mod
-from mjx_imitation import two_hand_wave as twh
 from mjx_imitation.errors import ConfigError
-from mjx_imitation.unknown_rules import recording_unknown
+from mjx_imitation.segmentation import segments as segments_mod
+from mjx_imitation.segmentation import two_hand_wave as twh
+from mjx_imitation.segmentation.unknown_rules import recording_unknown
 
 U = sg.UNKNOWN_INDEX
 UTK = MOCAP_DIR / "utkinect" / "joints" / "joints_s01_e01.txt"

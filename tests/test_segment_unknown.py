@@ -15,9 +15,9 @@ import pytest
 from conftest import MOCAP_DIR, demo_recording
 from mjx_imitation import demonstration, demonstrator as dm, mocap, playback, robot
 from mjx_imitation import segmentation as sg
-from mjx_imitation import segments as segments_mod
 from mjx_imitation.errors import ConfigError, RecordingTooShortError
-from mjx_imitation.segmentation_core import BODY_LINKS
+from mjx_imitation.segmentation import segments as segments_mod
+from mjx_imitation.segmentation.core import BODY_LINKS
 from mjx_imitation.skeleton import JOINT_INDEX, LINK_NAMES
 
 U = sg.UNKNOWN_INDEX

@@ -15,8 +15,8 @@ import pytest
 
 from conftest import MOCAP_DIR, demo_recording
 from mjx_imitation import cli, demonstrator as dm, mocap, segmentation as sg, similarity as sim
-from mjx_imitation import segmentation_core as core
 from mjx_imitation.errors import RecordingTooShortError
+from mjx_imitation.segmentation import core
 
 
 @pytest.fixture(scope="session")

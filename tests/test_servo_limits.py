@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 from conftest import PROJECT_ROOT
-from mjx_imitation import config, evaluation, playback, robot, servo_limits, sweep, viapoints
+from mjx_imitation import config, evaluation, playback, robot, viapoints
+from mjx_imitation.learning import servo_limits, sweep
 
 
 def _set(times, angles, period=None, rule="neighbours"):

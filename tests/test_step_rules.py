@@ -9,8 +9,9 @@ import numpy as np
 import optax
 import pytest
 
-from mjx_imitation import config, policy_gradient as pg, step_rules
+from mjx_imitation import config
 from mjx_imitation.errors import ConfigError
+from mjx_imitation.learning import policy_gradient as pg, step_rules
 
 INF = np.inf
 

@@ -12,9 +12,10 @@ import numpy as np
 import pytest
 
 from conftest import PROJECT_ROOT
-from mjx_imitation import config, export, playback, progress, rundir, sweep, train
+from mjx_imitation import config, export, playback, progress, rundir, train
 from mjx_imitation.cli import train as cli_train
 from mjx_imitation.errors import ConfigError
+from mjx_imitation.learning import sweep
 
 TINY = [
     "sweep.w_s=[0.0, 1.0]", "sweep.runs_per_weight=1", "sweep.baseline=false",

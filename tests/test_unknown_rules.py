@@ -1,5 +1,5 @@
-"""The whole-recording ``unknown`` rules (:mod:`mjx_imitation.unknown_rules`) on hand-made arrays
-with values worked out by hand, their config checks, and one recording through
+"""The whole-recording ``unknown`` rules (:mod:`mjx_imitation.segmentation.unknown_rules`) on
+hand-made arrays with values worked out by hand, their config checks, and one recording through
 :func:`~mjx_imitation.segmentation.segment_recording`. CPU only."""
 
 from __future__ import annotations
@@ -14,8 +14,8 @@ import pytest
 from conftest import demo_recording
 from mjx_imitation import demonstrator as dm
 from mjx_imitation import segmentation as sg
-from mjx_imitation import unknown_rules as ur
 from mjx_imitation.errors import ConfigError
+from mjx_imitation.segmentation import unknown_rules as ur
 from mjx_imitation.skeleton import JOINT_INDEX, NUM_JOINTS
 
 U = sg.UNKNOWN_INDEX

@@ -54,7 +54,7 @@ def add_parser(subparsers):
     p.add_argument("--plot", metavar="PNG",
                    help="draw labels, similarity of every module, period and phase over time")
     p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
-    live = p.add_argument_group("live (mjx_imitation/segmentation_live.py)")
+    live = p.add_argument_group("live (mjx_imitation/segmentation/live.py)")
     live.add_argument("--live", action="store_true",
                       help="replay one recording frame by frame at its own clock through the "
                       "streaming segmenter: print each label change as it is decided, with its "
@@ -108,7 +108,8 @@ def _limits(args):
 
 
 def run(args) -> int:
-    from mjx_imitation import segmentation, segments
+    from mjx_imitation import segmentation
+    from mjx_imitation.segmentation import segments
 
     limits = _limits(args)
     files = [Path(f) for f in args.files]
@@ -189,7 +190,8 @@ def _run_live(args, files, limits) -> int:
     import json
     import math
 
-    from mjx_imitation import mocap, segmentation, segmentation_live as live
+    from mjx_imitation import mocap, segmentation
+    from mjx_imitation.segmentation import live
 
     if not args.live:
         raise UsageError("--latency and --realtime need --live")

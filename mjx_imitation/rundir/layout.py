@@ -21,8 +21,9 @@ from mjx_imitation.rundir.metrics import read_metrics
 def _check_inside_servo_limits(motion, layout, model) -> None:
     """Learning starts from the motion's own curve and projects every step from there, so that
     curve must keep the servo's limits itself (ConfigError naming the first joint that does not)."""
-    from mjx_imitation import robot, servo_limits
+    from mjx_imitation import robot
     from mjx_imitation.errors import ConfigError
+    from mjx_imitation.learning import servo_limits
 
     limits = servo_limits.limits_of(model)
     viaset = layout.viaset(layout.theta0())
@@ -57,8 +58,9 @@ class Setup:
 
     @classmethod
     def of(cls, cfg: config_lib.TrainConfig) -> "Setup":
-        from mjx_imitation import playback, robot, rollout, sweep
+        from mjx_imitation import playback, robot, rollout
         from mjx_imitation.errors import ConfigError
+        from mjx_imitation.learning import sweep
 
         model = robot.load_model(cfg.physics)
         walk = playback.load_motion(cfg.motion, model)

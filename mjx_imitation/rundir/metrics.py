@@ -16,13 +16,13 @@ if TYPE_CHECKING:
 
 
 def metric_fields() -> tuple:
-    from mjx_imitation import sweep
+    from mjx_imitation.learning import sweep
 
     return sweep.metric_fields()
 
 
 def trial_fields() -> tuple:
-    from mjx_imitation import sweep
+    from mjx_imitation.learning import sweep
 
     return sweep.trial_fields()
 

@@ -190,7 +190,8 @@ class LiveRun:
     def _empty_doc(self) -> dict:
         """What ``run_results.curve`` reads of metrics.json, before the run has one: the config (M),
         the runs' groups and per_run rows to fill."""
-        from mjx_imitation import rundir, sweep
+        from mjx_imitation import rundir
+        from mjx_imitation.learning import sweep
 
         cfg = rundir.RunDir(self.run_dir).read_config()
         runs = sweep.Runs.of(cfg)

@@ -207,7 +207,7 @@ def _log_truth(rec, root: str, path: Path, summary: dict) -> None:
 
 def _log_recording_robot(rec, root, t, joints, segs, scale, offset_m, physics) -> None:
     from mjx_imitation import robot as robot_lib
-    from mjx_imitation.segments import segment_ends
+    from mjx_imitation.segmentation.segments import segment_ends
 
     rr = _rr()
     physics = physics or robot_lib.PhysicsConfig()

@@ -167,7 +167,7 @@ def render_recording(
     """
     from mjx_imitation import mocap, robot, segmentation
     from mjx_imitation.viz import render as render_lib
-    from mjx_imitation.segments import segment_ends
+    from mjx_imitation.segmentation.segments import segment_ends
     from mjx_imitation.viz.geometry import floor_and_height
 
     if seconds is not None and not (math.isfinite(seconds) and seconds > 0):

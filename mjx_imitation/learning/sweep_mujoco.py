@@ -1,7 +1,7 @@
 """The learning update on the MuJoCo C engine (``engine: mujoco``).
 
-The same :class:`mjx_imitation.sweep.Learner` as the MJX update, in three jitted steps around the
-engine:
+The same :class:`mjx_imitation.learning.sweep.Learner` as the MJX update, in three jitted steps
+around the engine:
 
   theta [R, P], keys [R] --ask (jit, vmap over runs)--> thetas [R, M + 1, P], signs [R, M, P]
     --per chunk of trials: servo commands (jit, rollout.commands_for: the MJX rollout's own)
@@ -23,8 +23,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from mjx_imitation import engine_mujoco, evaluation, randomize, rollout, servo_limits, sweep
+from mjx_imitation import engine_mujoco, evaluation, rollout
 from mjx_imitation.config import TrainConfig
+from mjx_imitation.learning import randomize, servo_limits, sweep
 from mjx_imitation.similarity import kinds as similarity_kinds
 
 

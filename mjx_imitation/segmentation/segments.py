@@ -1,6 +1,6 @@
 """Post-processing of the segmentation (numpy): runs, the minimum duration, segments, the result.
 
-The jitted core (:mod:`mjx_imitation.segmentation_core`) labels the frames of a regular analysis
+The jitted core (:mod:`mjx_imitation.segmentation.core`) labels the frames of a regular analysis
 grid; :func:`build_result` maps the grid back onto the recording's own frames and clock, merges
 runs shorter than ``config.min_segment_s`` there into a neighbour (:func:`merge_short_runs`:
 measured on the file's clock, as the segments are) and cuts the frames into
@@ -19,7 +19,7 @@ import math
 import numpy as np
 
 from mjx_imitation.repertoire import Repertoire
-from mjx_imitation.segmentation_config import NO_VOTE_INDEX, UNKNOWN, UNKNOWN_INDEX, SegmentationConfig
+from mjx_imitation.segmentation.config import NO_VOTE_INDEX, UNKNOWN, UNKNOWN_INDEX, SegmentationConfig
 
 __all__ = ["Segment", "SegmentationResult", "FrameRows", "build_result", "dumps", "join_results",
            "merge_short_runs", "segment_ends"]
@@ -324,7 +324,7 @@ def build_result(path, time, source_frame, grid_time, out: dict, repertoire: Rep
       path: the recording's file (kept in the result).
       time: [F] s, the source frames' times (file clock); source_frame: [F] their numbers.
       grid_time: [T] s, the analysis grid (``config.rate_hz``) the core ran on.
-      out: the core's :class:`~mjx_imitation.segmentation_core.SegmentArrays` as numpy arrays,
+      out: the core's :class:`~mjx_imitation.segmentation.core.SegmentArrays` as numpy arrays,
         cut to T frames (``{field: array}``).
       repertoire, config: those the core ran with.
     Maps every source frame to the nearest grid frame, applies the ``min_segment_s`` rule

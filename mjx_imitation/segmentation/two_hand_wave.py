@@ -8,8 +8,8 @@ best-scoring module of that motion): a two-hand wave is always read as the right
 which the robot performs; a one-hand wave keeps its hand, because the other forearm hangs.
 
 Applied by :func:`mjx_imitation.segmentation.segment_recording` (in one piece or chunk by
-chunk, :mod:`mjx_imitation.segmentation_windows`) and by the live segmenter
-(:mod:`mjx_imitation.segmentation_live`) to the core's label indices after the ``unknown``
+chunk, :mod:`mjx_imitation.segmentation.windows`) and by the live segmenter
+(:mod:`mjx_imitation.segmentation.live`) to the core's label indices after the ``unknown``
 rules and before the ``min_segment_s`` merge. The measure is a function of each frame alone
 (:func:`lower_forearm`), averaged over the centred box of ``config.unknown_window_s``; the
 runs are read after (:func:`two_hand_waves`).
@@ -20,9 +20,9 @@ from __future__ import annotations
 import numpy as np
 
 from mjx_imitation.repertoire import Repertoire
-from mjx_imitation.segmentation_config import SegmentationConfig
+from mjx_imitation.segmentation.config import SegmentationConfig
+from mjx_imitation.segmentation.unknown_rules import box_mean
 from mjx_imitation.skeleton import LINKS
-from mjx_imitation.unknown_rules import box_mean
 
 __all__ = ["ONE_HAND", "OTHER_HAND", "lower_forearm", "two_hand_frames", "two_hand_waves",
            "one_hand_label", "two_hand_wave"]

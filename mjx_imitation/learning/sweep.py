@@ -25,12 +25,14 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from mjx_imitation import (devices, evaluation, policy_gradient, randomize, robot, rollout, servo_limits,
-                           viapoints)
+from mjx_imitation import devices, evaluation, robot, rollout, viapoints
 from mjx_imitation.config import TrainConfig
 from mjx_imitation.errors import ConfigError
+from mjx_imitation.learning import policy_gradient, randomize, servo_limits
+from mjx_imitation.learning.update_metrics import (  # noqa: F401 (re-exported)
+    UpdateMetrics, metric_fields, trial_fields,
+)
 from mjx_imitation.similarity import kinds as similarity_kinds
-from mjx_imitation.update_metrics import UpdateMetrics, metric_fields, trial_fields  # noqa: F401 (re-exported)
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -258,7 +260,7 @@ class Learner(NamedTuple):
 
     What plays ``thetas`` and returns their :class:`~mjx_imitation.evaluation.TrialResult` is the
     engine's concern: MJX inside the same program (:func:`make_update`), or MuJoCo C between a
-    jitted ask and a jitted tell (:class:`mjx_imitation.sweep_mujoco.MujocoUpdate`).
+    jitted ask and a jitted tell (:class:`mjx_imitation.learning.sweep_mujoco.MujocoUpdate`).
     """
 
     ask: object

@@ -1,6 +1,6 @@
 """Segmentation of a long recording in bounded memory: the jitted core run on overlapping chunks.
 
-The core (:func:`mjx_imitation.segmentation_core.segment_arrays`) holds every sliding window of
+The core (:func:`mjx_imitation.segmentation.core.segment_arrays`) holds every sliding window of
 a recording at once: about 30 kB per analysis frame, 8.7 GB for a recording of 300,000 frames. A
 frame's outputs depend on a bounded neighbourhood of it only (:func:`context_frames`: 79 frames,
 2.6 s, either side at the defaults), so the analysis grid is cut into chunks of ``chunk_frames``
@@ -18,9 +18,9 @@ a threshold, are within that rounding). ``tests/test_segment_long.py`` checks it
 recordings, alone and tiled.
 
 The rules that read whole runs of a label or longer stretches of joints
-(:mod:`mjx_imitation.unknown_rules`) get per-frame measures from each chunk
-(:func:`mjx_imitation.unknown_rules.frame_measures`) and run once over the joined recording,
-as in one piece; so does the two-hand wave rule (:mod:`mjx_imitation.two_hand_wave`).
+(:mod:`mjx_imitation.segmentation.unknown_rules`) get per-frame measures from each chunk
+(:func:`mjx_imitation.segmentation.unknown_rules.frame_measures`) and run once over the joined recording,
+as in one piece; so does the two-hand wave rule (:mod:`mjx_imitation.segmentation.two_hand_wave`).
 Memory: the recording itself, one chunk of the core (about 400 MB at CHUNK_FRAMES, the compiled
 program's buffers), and about 150 bytes per analysis frame for the joined per-frame arrays
 (label, scores, measures).
@@ -34,10 +34,11 @@ import jax
 import numpy as np
 
 from mjx_imitation import similarity as sim
-from mjx_imitation.segmentation_config import UNKNOWN_INDEX, SegmentationConfig
-from mjx_imitation.segmentation_core import _banks, _segment_arrays
-from mjx_imitation.two_hand_wave import two_hand_wave
-from mjx_imitation.unknown_rules import FrameMeasures, frame_measures, join_measures, measures_unknown
+from mjx_imitation.segmentation.config import UNKNOWN_INDEX, SegmentationConfig
+from mjx_imitation.segmentation.core import _banks, _segment_arrays
+from mjx_imitation.segmentation.two_hand_wave import two_hand_wave
+from mjx_imitation.segmentation.unknown_rules import (FrameMeasures, frame_measures, join_measures,
+                                                      measures_unknown)
 
 __all__ = ["CHUNK_FRAMES", "IN_MEMORY_MAX_FRAMES", "chunk_count", "context_frames", "grid_length",
            "segment_windowed"]
@@ -143,7 +144,7 @@ def _plan(t_len: int, config: SegmentationConfig, chunk_frames: int):
 
 @functools.lru_cache(maxsize=8)
 def _bank_fn(config: SegmentationConfig):
-    """The jitted :func:`~mjx_imitation.segmentation_core._banks` of ``config``'s window."""
+    """The jitted :func:`~mjx_imitation.segmentation.core._banks` of ``config``'s window."""
     return jax.jit(lambda rep: _banks(rep, config, config.window_frames))
 
 
@@ -151,7 +152,7 @@ def segment_windowed(recording, repertoire, config: SegmentationConfig,
                      chunk_frames: int = CHUNK_FRAMES):
     """The core's per-frame outputs and the whole-recording unknown rules, chunk by chunk.
 
-    Returns (out, grid_time): ``out`` the dict :func:`mjx_imitation.segments.build_result` takes
+    Returns (out, grid_time): ``out`` the dict :func:`mjx_imitation.segmentation.segments.build_result` takes
     (label with the unknown and two-hand wave rules applied, similarity, score [T, M], s [T, M],
     period, phase, tau, valid, each [T] on the analysis grid) and grid_time [T] (s, the file's clock), equal to
     what :func:`mjx_imitation.segmentation.segment_recording` computes in one piece.

@@ -11,18 +11,18 @@ How a frame is decided (constant work per frame, whatever the stream's length):
     between the two source frames around a grid time, masked farther than ``max_gap_s`` from
     both), turned into link postures (Eq. 1, a jitted per-frame function) and written into a
     ring buffer of the last ``context + hop + lag`` grid frames (context:
-    :func:`mjx_imitation.segmentation_windows.context_frames`, 79 frames at the defaults; hop:
+    :func:`mjx_imitation.segmentation.windows.context_frames`, 79 frames at the defaults; hop:
     ``config.hop_frames``; lag: ``latency_s`` in frames, 10).
   * At frame t's deadline one jitted call of the offline core
-    (:func:`mjx_imitation.segmentation_core.segment_arrays`) runs on a fixed-shape array of
+    (:func:`mjx_imitation.segmentation.core.segment_arrays`) runs on a fixed-shape array of
     ``2 context + hop`` grid frames around t (167 at the defaults), starting on the offline
     pass's window grid (a multiple of ``hop`` frames from the stream's start) so that every
     complete window is a window of the offline pass. Frames that have not arrived yet are masked,
     as tracking gaps are: windows reaching past the newest frame are scored on the part that
     has arrived (at least ``min_window_valid`` of a window), the others do not vote. Then the
-    whole-recording rules (:mod:`mjx_imitation.unknown_rules`) and the two-hand wave rule
-    (:mod:`mjx_imitation.two_hand_wave`) read the same array up to the newest frame. The core
-    compiles once per (config, latency, repertoire).
+    whole-recording rules (:mod:`mjx_imitation.segmentation.unknown_rules`) and the two-hand wave
+    rule (:mod:`mjx_imitation.segmentation.two_hand_wave`) read the same array up to the newest
+    frame. The core compiles once per (config, latency, repertoire).
   * No ``min_segment_s`` merge: a label once decided is not revised.
 
 So in a steady motion the live labels are the offline ones; around a change of motion the live
@@ -49,15 +49,15 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from mjx_imitation import segmentation_windows as windows
 from mjx_imitation import skeleton
 from mjx_imitation.errors import ConfigError, UsageError
 from mjx_imitation.repertoire import Repertoire
-from mjx_imitation.segmentation_config import NO_VOTE_INDEX, UNKNOWN, UNKNOWN_INDEX, SegmentationConfig
-from mjx_imitation.segmentation_core import _segment_arrays
-from mjx_imitation.two_hand_wave import (lower_forearm, one_hand_label, two_hand_frames,
-                                         two_hand_waves)
-from mjx_imitation.unknown_rules import recording_unknown
+from mjx_imitation.segmentation import windows
+from mjx_imitation.segmentation.config import NO_VOTE_INDEX, UNKNOWN, UNKNOWN_INDEX, SegmentationConfig
+from mjx_imitation.segmentation.core import _segment_arrays
+from mjx_imitation.segmentation.two_hand_wave import (lower_forearm, one_hand_label, two_hand_frames,
+                                                      two_hand_waves)
+from mjx_imitation.segmentation.unknown_rules import recording_unknown
 
 __all__ = ["LATENCY_S", "LiveLabel", "LiveSegmenter", "LiveReplay", "replay", "agreement",
            "label_names"]
@@ -338,7 +338,7 @@ def agreement(live: LiveReplay, result, repertoire: Repertoire,
     """(fraction, frames): how many live labels equal the offline pass's on the frames after the
     first window (``config.window_s`` after the first frame) where the offline pass has a label
     (a live '' there counts as a disagreement). ``result``: the
-    :class:`~mjx_imitation.segments.SegmentationResult` of
+    :class:`~mjx_imitation.segmentation.segments.SegmentationResult` of
     :func:`mjx_imitation.segmentation.segment_recording` on the same recording, in one piece;
     NaN, 0 when no frame is compared."""
     config = config or SegmentationConfig()

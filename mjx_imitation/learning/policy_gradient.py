@@ -9,7 +9,7 @@ ask/tell:
   * :func:`averages` forms for each parameter the averages A+ (over the policies that had +eps
     for it), A0 and A-, the group sizes and the standard error of A+ - A-;
   * :func:`tell` turns them into the adjustment vector (:func:`adjustment`), hands it to the
-    configured step rule (an optax transformation, :mod:`mjx_imitation.step_rules`: Eq. 10
+    configured step rule (an optax transformation, :mod:`mjx_imitation.learning.step_rules`: Eq. 10
     itself, Kohl & Stone's fixed-length step, or Eq. 10 where the difference is significant),
     adds the step and clips to the joint limits. Eq. 10:
         theta += eta  if A+ > A0 and A+ > A-
@@ -28,7 +28,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from mjx_imitation import step_rules
+from mjx_imitation.learning import step_rules
 
 # A trial whose evaluation is not finite scores this (finite, so group means stay finite).
 BROKEN_SCORE = -1e6

@@ -1,8 +1,9 @@
 """The rules of the segmentation and their defaults (:class:`SegmentationConfig`).
 
 One frozen dataclass, hashable, so that it is a static argument of the jitted core
-(:mod:`mjx_imitation.segmentation_core`); the post-processing (:mod:`mjx_imitation.segments`) reads
-its label rules. Checked on construction (ConfigError naming the field).
+(:mod:`mjx_imitation.segmentation.core`); the post-processing
+(:mod:`mjx_imitation.segmentation.segments`) reads its label rules. Checked on construction
+(ConfigError naming the field).
 """
 
 from __future__ import annotations
@@ -110,7 +111,7 @@ class SegmentationConfig:
         Both defaults were chosen on the shared real recordings (``scripts/bench_segmentation.py``,
         ``docs/perf.md``) so that no labelled repertoire frame there becomes unknown; 0.31 for
         the link threshold already costs frames.
-      Held postures (:func:`mjx_imitation.segmentation_core.held_posture_unknown`): two
+      Held postures (:func:`mjx_imitation.segmentation.core.held_posture_unknown`): two
       per-frame posture measures (sines of angles, dimensionless), each averaged over a centred
       box of unknown_window_s (1.0 s, about one cycle; a motion, not a single frame):
       unknown_forearm_level: unknown where max over the two forearms of |phi_z| (the sine of
@@ -131,8 +132,9 @@ class SegmentationConfig:
         rule gives 19.4 % alone at accuracy 0.923. The target of 70 % is not met: jogging in
         place (0 %), the arm gestures labelled waves (push, pull, throw) and the walking part of
         carry/pickUp keep repertoire-like postures; see docs/perf.md.
-      Travel (:func:`mjx_imitation.unknown_rules.walk_without_travel`, on the pelvis track of the
-      recording, :func:`mjx_imitation.unknown_rules.pelvis_travel_speed`; applied by
+      Travel (:func:`mjx_imitation.segmentation.unknown_rules.walk_without_travel`, on the pelvis
+      track of the recording, :func:`mjx_imitation.segmentation.unknown_rules.pelvis_travel_speed`;
+      applied by
       :func:`segment_recording`, not by :func:`segment_arrays`, which sees link postures only):
       unknown_walk_travel: a frame labelled ``walk`` is unknown where the pelvis (HIP_CENTER)
         travels horizontally, in the recording's world frame, less than this speed (m/s) over
@@ -149,7 +151,7 @@ class SegmentationConfig:
         22.4 % -> 39.8 % (jogging in place 0 -> 56 %; held-out half 38.5 %), accuracy 0.931 ->
         0.930, mean recall 0.923 -> 0.922 (6 walk frames). Still not 70 %: push, pull, throw and
         jogging labelled as a wave keep a wave's arm postures.
-      Whole-recording rules (:mod:`mjx_imitation.unknown_rules`, applied by
+      Whole-recording rules (:mod:`mjx_imitation.segmentation.unknown_rules`, applied by
       :func:`segment_recording` like the travel rule; the windows are unknown_window_s boxes):
       unknown_bow_trunk: a frame labelled ``bow`` is unknown where the upper trunk link's
         vertical component (the cosine of its tilt) has its minimum over the window below this
@@ -181,8 +183,8 @@ class SegmentationConfig:
         with a frame where both forearms point up (the lower forearm's vertical component
         phi_z, averaged over the unknown_window_s box, above this: -0.3, neither forearm more
         than ~17 deg below horizontal; None: off) is a wave with both hands and is labelled
-        ``wave_right`` throughout (:mod:`mjx_imitation.two_hand_wave`): one stable answer where
-        the two one-hand modules match about equally. In the shared recordings the resting
+        ``wave_right`` throughout (:mod:`mjx_imitation.segmentation.two_hand_wave`): one stable
+        answer where the two one-hand modules match about equally. In the shared recordings the resting
         forearm of a one-hand wave averages -0.66 or lower, the two-hand waves' median -0.37 to
         0.87 per clip.
       min_segment_s: runs of one label (a module, or unknown) shorter than this are merged
@@ -192,7 +194,7 @@ class SegmentationConfig:
         segment is, from its first to its last frame on the file's clock, so no segment is
         shorter; a run with no labelled neighbour (between tracking gaps or clock gaps, or a
         whole recording) stays. Applied by :func:`segment_recording`, not by
-        :func:`segment_arrays` (:func:`mjx_imitation.segments.merge_short_runs`).
+        :func:`segment_arrays` (:func:`mjx_imitation.segmentation.segments.merge_short_runs`).
     """
 
     rate_hz: float = 30.0

@@ -1,8 +1,9 @@
 """Step rules of the policy gradient: optax transformations from the adjustment vector to a step.
 
-:func:`mjx_imitation.policy_gradient.tell` forms, for every parameter k, the averages A+, A0 and
-A- of the evaluations (paper Sec. 4.1) and from them the adjustment vector a [P] (Kohl & Stone
-2004, "Policy gradient reinforcement learning for fast quadrupedal locomotion", ICRA, Sec. IV):
+:func:`mjx_imitation.learning.policy_gradient.tell` forms, for every parameter k, the averages
+A+, A0 and A- of the evaluations (paper Sec. 4.1) and from them the adjustment vector a [P] (Kohl
+& Stone 2004, "Policy gradient reinforcement learning for fast quadrupedal locomotion", ICRA,
+Sec. IV):
 
     a_k = A+ - A-   where A0 is not the best of the three averages (strictly below A+ or A-),
     a_k = 0         where it is (ties with A0 included).

@@ -41,12 +41,12 @@ Data flow::
     so scoring all windows against all cells is one matrix product (tests check it equals
     sim.phase / sim.aligned_similarity cell by cell).
   then (numpy, :func:`segment_recording`): the whole-recording unknown rules
-  (:mod:`mjx_imitation.unknown_rules`: a walk without travel, a bow deeper than a bow or
-  begun or ended seated, a walk or wave while both hands are held together in front); a wave
-  with both hands read as the right arm's (:mod:`mjx_imitation.two_hand_wave`); frames are
-  mapped back to the source file's frames and clock; runs shorter than ``min_segment_s`` there
-  are merged into a neighbour; segments (runs of ``unknown`` frames are segments too: nothing
-  there is imitated).
+  (:mod:`mjx_imitation.segmentation.unknown_rules`: a walk without travel, a bow deeper than a
+  bow or begun or ended seated, a walk or wave while both hands are held together in front); a
+  wave with both hands read as the right arm's (:mod:`mjx_imitation.segmentation.two_hand_wave`);
+  frames are mapped back to the source file's frames and clock; runs shorter than
+  ``min_segment_s`` there are merged into a neighbour; segments (runs of ``unknown`` frames are
+  segments too: nothing there is imitated).
 
 A motion may have several modules, its styles (a via-point file's ``motion`` key: the waves
 are also performed as an arm sweep in front of the body): modules are scored separately, a frame
@@ -63,22 +63,24 @@ bucket (:func:`bucket_length`) so that many files compile a handful of times, no
 
 Layers, one file each (this module is the pipeline and the public API, re-exporting the rest):
 
-  :mod:`mjx_imitation.segmentation_config`  :class:`SegmentationConfig`, every rule and its default
-  :mod:`mjx_imitation.repertoire`           :func:`build_repertoire` (MuJoCo C), :class:`Repertoire`
-  :mod:`mjx_imitation.segmentation_core`    the jitted core :func:`segment_arrays`
-  :mod:`mjx_imitation.unknown_rules`        numpy: the unknown rules that read the joints or
-                                            whole runs of a label
-  :mod:`mjx_imitation.two_hand_wave`        numpy: one label for a wave with both hands
-  :mod:`mjx_imitation.segments`             numpy post-processing: runs, :class:`Segment`,
-                                            :class:`SegmentationResult`
-  :mod:`mjx_imitation.segmentation_windows` a long recording in chunks of the analysis grid
-                                            (bounded memory, the labels of one pass)
-  :mod:`mjx_imitation.mocap.limits`         the bounds of a recording (frames, span, clock
-                                            gaps) checked before anything is resampled
-  here                                      recording -> link postures
-                                            (:func:`human_link_postures`), padding
-                                            (:func:`pad_to`, :func:`bucket_length`),
-                                            :func:`segment_recording`
+  :mod:`mjx_imitation.segmentation.config`         :class:`SegmentationConfig`, every rule and its
+                                                   default
+  :mod:`mjx_imitation.repertoire`                  :func:`build_repertoire` (MuJoCo C),
+                                                   :class:`Repertoire`
+  :mod:`mjx_imitation.segmentation.core`           the jitted core :func:`segment_arrays`
+  :mod:`mjx_imitation.segmentation.unknown_rules`  numpy: the unknown rules that read the joints
+                                                   or whole runs of a label
+  :mod:`mjx_imitation.segmentation.two_hand_wave`  numpy: one label for a wave with both hands
+  :mod:`mjx_imitation.segmentation.segments`       numpy post-processing: runs, :class:`Segment`,
+                                                   :class:`SegmentationResult`
+  :mod:`mjx_imitation.segmentation.windows`        a long recording in chunks of the analysis grid
+                                                   (bounded memory, the labels of one pass)
+  :mod:`mjx_imitation.mocap.limits`                the bounds of a recording (frames, span, clock
+                                                   gaps) checked before anything is resampled
+  here                                             recording -> link postures
+                                                   (:func:`human_link_postures`), padding
+                                                   (:func:`pad_to`, :func:`bucket_length`),
+                                                   :func:`segment_recording`
 """
 
 from __future__ import annotations
@@ -89,20 +91,22 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from mjx_imitation import segmentation_windows as windows
-from mjx_imitation import segments, skeleton
+from mjx_imitation import skeleton
 from mjx_imitation.errors import RecordingTooShortError
 from mjx_imitation.mocap import limits as recording_limits
 from mjx_imitation.mocap.limits import RecordingLimits
 from mjx_imitation.repertoire import Repertoire, build_repertoire
-from mjx_imitation.segmentation_config import (NO_VOTE_INDEX, UNKNOWN, UNKNOWN_INDEX,
+from mjx_imitation.segmentation import segments, windows
+from mjx_imitation.segmentation.config import (NO_VOTE_INDEX, UNKNOWN, UNKNOWN_INDEX,
                                                SegmentationConfig)
-from mjx_imitation.segmentation_core import (SegmentArrays, held_posture_unknown, segment_arrays,
+from mjx_imitation.segmentation.core import (SegmentArrays, held_posture_unknown, segment_arrays,
                                              unknown_frames)
-from mjx_imitation.segments import Segment, SegmentationResult
-from mjx_imitation.two_hand_wave import lower_forearm, two_hand_wave
-from mjx_imitation.unknown_rules import (pelvis_travel_speed, recording_unknown,
-                                         walk_without_travel)
+from mjx_imitation.segmentation.segments import Segment, SegmentationResult
+# the function under another name: ``segmentation.two_hand_wave`` stays the submodule
+from mjx_imitation.segmentation.two_hand_wave import lower_forearm
+from mjx_imitation.segmentation.two_hand_wave import two_hand_wave as _two_hand_wave
+from mjx_imitation.segmentation.unknown_rules import (pelvis_travel_speed, recording_unknown,
+                                                      walk_without_travel)
 
 __all__ = [
     "SegmentationConfig",
@@ -189,12 +193,13 @@ def segment_recording(recording, repertoire: Repertoire | None = None,
     Resamples to ``config.rate_hz`` (:func:`human_link_postures`), pads to
     :func:`bucket_length`, runs :func:`segment_arrays`, applies the ``min_segment_s`` rule, maps
     the resampled frames back to every source frame kept by the reader (nearest in time) and
-    builds the segments (:func:`mjx_imitation.segments.build_result`). Before the merge, the
-    whole-recording ``unknown`` rules (:func:`mjx_imitation.unknown_rules.recording_unknown`:
+    builds the segments (:func:`mjx_imitation.segmentation.segments.build_result`). Before the
+    merge, the whole-recording ``unknown`` rules
+    (:func:`mjx_imitation.segmentation.unknown_rules.recording_unknown`:
     a walk whose pelvis does not travel, a bow deeper than a bow or begun or ended seated, a
     periodic label while the hands are held together in front) label their frames unknown, and
     a wave with both hands is labelled ``wave_right``
-    (:func:`mjx_imitation.two_hand_wave.two_hand_wave`). A
+    (:func:`mjx_imitation.segmentation.two_hand_wave.two_hand_wave`). A
     clip shorter than one cycle (``config.min_cycle_s``) is labelled, with no period. Raises RecordingTooShortError
     (naming the file) when no window holds ``config.min_window_valid`` of its frames valid
     (a clip under 0.6 s at the defaults, or one that is all tracking gaps). ``repertoire``: from
@@ -211,7 +216,7 @@ def segment_recording(recording, repertoire: Repertoire | None = None,
 
     Memory: a recording of at most ``IN_MEMORY_MAX_FRAMES`` analysis frames is segmented in one
     piece, a longer one in chunks of ``chunk_frames`` (default ``CHUNK_FRAMES``) analysis frames
-    (:mod:`mjx_imitation.segmentation_windows`), with the same labels and segments;
+    (:mod:`mjx_imitation.segmentation.windows`), with the same labels and segments;
     ``chunk_frames`` given: chunks whenever the recording is longer than that.
     """
     config = config or SegmentationConfig()
@@ -250,8 +255,8 @@ def _segment_piece(recording, repertoire: Repertoire, config: SegmentationConfig
         # the rules that need the joints or whole runs of a label (not in the core): unknown_rules
         out["label"] = np.where(recording_unknown(out["label"], phi, res.joints, mask, repertoire,
                                                   config), UNKNOWN_INDEX, out["label"])
-        out["label"] = two_hand_wave(out["label"], out["score"], lower_forearm(phi), mask,
-                                     repertoire, config)
+        out["label"] = _two_hand_wave(out["label"], out["score"], lower_forearm(phi), mask,
+                                      repertoire, config)
         grid_time = res.time
     if not out["valid"].any():
         need = config.min_window_valid * config.window_s

@@ -1,12 +1,12 @@
 """The jitted core of the segmentation: link postures in, per-frame labels, S, period, phase out.
 
 :func:`segment_arrays` is a pure JAX function of one recording's link postures [T, 11, 3] and
-mask [T], jitted with the :class:`~mjx_imitation.segmentation_config.SegmentationConfig` static
+mask [T], jitted with the :class:`~mjx_imitation.segmentation.config.SegmentationConfig` static
 and the :class:`~mjx_imitation.repertoire.Repertoire` a pytree, so it composes with an outer
 ``jax.jit`` / ``jax.vmap``. The data flow (sliding windows, Eq. 3's tau_m, Eq. 4's phase search
 for periodic modules, aligned Eq. 2 for non-periodic ones, the activity mismatch D, the per-frame
 Hann-weighted vote and its rules) is described in :mod:`mjx_imitation.segmentation`. No I/O, no
-numpy post-processing here (runs, segments: :mod:`mjx_imitation.segments`).
+numpy post-processing here (runs, segments: :mod:`mjx_imitation.segmentation.segments`).
 """
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ import numpy as np
 from mjx_imitation import similarity as sim
 from mjx_imitation import skeleton
 from mjx_imitation.repertoire import Repertoire
-from mjx_imitation.segmentation_config import NO_VOTE_INDEX, UNKNOWN_INDEX, SegmentationConfig
+from mjx_imitation.segmentation.config import NO_VOTE_INDEX, UNKNOWN_INDEX, SegmentationConfig
 
 __all__ = ["SegmentArrays", "segment_arrays", "unknown_frames", "held_posture_unknown", "BODY_LINKS",
            "FOREARM_LINKS", "THIGH_LINKS"]
@@ -98,7 +98,7 @@ def _box_sum(x, width: int):
     Each sum adds its own box's frames in order, so a frame's value does not depend on where the
     recording starts or how long it is (a running sum's rounding would: in float32 a sum over
     hours of frames no longer resolves one box), and a recording segmented in chunks
-    (:mod:`mjx_imitation.segmentation_windows`) gets the same values."""
+    (:mod:`mjx_imitation.segmentation.windows`) gets the same values."""
     pad = ((width // 2, width - width // 2 - 1),) + ((0, 0),) * (x.ndim - 1)
     return jax.lax.reduce_window(x, jnp.zeros((), x.dtype), jax.lax.add, (width,) + (1,) * (x.ndim - 1),
                                  (1,) * x.ndim, pad)
@@ -338,7 +338,7 @@ def _segment_arrays(link_postures, mask, repertoire, config, nearest_valid=None,
     # nearest_valid: how a frame finds the window its period and phase come from; None: the
     # nearest valid window's centre where the [frames, windows] distance matrix is small
     # (<= 4e6 cells), else the nearest window's centre by arithmetic. The windowed pass
-    # (mjx_imitation.segmentation_windows) passes the rule the whole recording would get, and
+    # (mjx_imitation.segmentation.windows) passes the rule the whole recording would get, and
     # the robot banks (_banks, the same for every chunk) made once instead of per chunk.
     phi = jnp.asarray(link_postures, jnp.float32)
     t_len = phi.shape[0]

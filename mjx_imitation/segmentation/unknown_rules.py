@@ -1,6 +1,6 @@
 """The ``unknown`` rules that read a whole recording: numpy, after the jitted core.
 
-The core (:mod:`mjx_imitation.segmentation_core`) labels each frame with its best module and
+The core (:mod:`mjx_imitation.segmentation.core`) labels each frame with its best module and
 already turns some frames ``unknown`` from link postures alone (a similarity too low, a body link
 far from the module, a held posture no module has). The rules here need what the core does not
 see, the joints in the recording's world frame or whole runs of one label, and are applied by
@@ -18,7 +18,7 @@ recording measured chunk by chunk and joined gets the same masks (:func:`measure
                (:func:`hands_in_front`, :func:`periodic_hands_in_front`)
   seated bow   a ``bow`` run that begins or ends seated or squatting (:func:`seated_bow`)
 
-Thresholds are :class:`~mjx_imitation.segmentation_config.SegmentationConfig` fields, each
+Thresholds are :class:`~mjx_imitation.segmentation.config.SegmentationConfig` fields, each
 documented there with how it was chosen; windows are centred boxes of
 ``config.unknown_window_s`` at ``config.rate_hz`` (the travel rule:
 ``config.unknown_travel_window_s``).
@@ -31,7 +31,7 @@ from typing import NamedTuple
 import numpy as np
 
 from mjx_imitation.repertoire import Repertoire
-from mjx_imitation.segmentation_config import SegmentationConfig
+from mjx_imitation.segmentation.config import SegmentationConfig
 from mjx_imitation.skeleton import JOINT_INDEX, LINKS
 
 __all__ = ["HandsFeatures", "FrameMeasures", "pelvis_travel_speed", "travel_speed",
@@ -221,7 +221,7 @@ def periodic_hands_in_front(label, hands: HandsFeatures, repertoire: Repertoire,
 def thighs_forward(link_postures, mask, config: SegmentationConfig) -> np.ndarray:
     """[T]: the horizontal part of the mean of the two thighs' postures (Eq. 1), box-averaged over
     ``unknown_window_s``: the measure of the core's thighs-forward rule
-    (:func:`mjx_imitation.segmentation_core.held_posture_unknown`), ~0 standing, ~1 seated."""
+    (:func:`mjx_imitation.segmentation.core.held_posture_unknown`), ~0 standing, ~1 seated."""
     return box_mean(thigh_measure(link_postures), mask, _window(config))
 
 
@@ -285,7 +285,8 @@ class FrameMeasures(NamedTuple):
     forward, raised: the smaller forearm phi_y and the larger forearm phi_z (:class:`HandsFeatures`
     before the box mean); gap: wrist distance over shoulder width, 0 where ``gap_ok`` is False
     (an invalid frame, no wrist, shoulders closer than 1 mm); thighs: :func:`thigh_measure`;
-    lower: the smaller forearm phi_z (the measure of :mod:`mjx_imitation.two_hand_wave`).
+    lower: the smaller forearm phi_z (the measure of
+    :mod:`mjx_imitation.segmentation.two_hand_wave`).
     Every field is a function of its own frame only, so the measures of a long recording can be
     computed piece by piece and joined; the windows are applied to the joined arrays
     (:func:`measures_unknown`).
