@@ -275,7 +275,9 @@ def test_evaluate_stores_the_replay_of_the_exported_via_points_and_the_report_sh
         return {"seconds": 0.5, "conditions": 36, "engine": "mujoco",
                 "stock": {"fall_fraction": 0.0, "fall_fraction_se": 0.0, "distance_mean_m": 0.1, "distance_se_m": 0.0},
                 "per_run": {"fall_fraction": [0.25] * R, "fall_fraction_se": [0.07] * R,
-                            "distance_mean_m": [0.4] * R, "distance_se_m": [0.01] * R}}
+                            # falling with the run's index: each group's first run is the best over the set
+                            "distance_mean_m": [round(0.5 - 0.01 * r, 6) for r in range(R)],
+                            "distance_se_m": [0.01] * R}}
 
     monkeypatch.setattr(robustness, "run_replays", run_replays)
     monkeypatch.setattr(run_evaluation, "reachable", lambda setup, demo: {"posture": 0.95, "stock_posture": 0.94})
@@ -285,13 +287,21 @@ def test_evaluate_stores_the_replay_of_the_exported_via_points_and_the_report_sh
     stored = rundir.RunDir(path).read_evaluation()
     assert stored["reachable"] == {"posture": 0.95, "stock_posture": 0.94}
     md = report.write_report(path).read_text()
-    best = report.best_runs(doc)
+    groups = report.analyse(path).groups
+    by_trial = report.best_runs(doc)  # metrics.json holds no replay: the best final E_M
     e_m = np.array(doc["final"]["per_run"]["e_m"])
-    for g in report.analyse(path).groups:  # the best final E_M, as export picks
-        assert best[g.label] == g.rows[int(np.argmax(e_m[g.rows]))]
+    for g in groups:
+        assert by_trial[g.label] == g.rows[int(np.argmax(e_m[g.rows]))]
+    # with the stored replay, as export picks: the best E_M over the set, the group's first run
+    best = report.best_runs(doc, stored["robustness"])
+    assert best == {g.label: g.rows[0] for g in groups} and best != by_trial
     text = section(md, "Robustness")
     assert "(36 conditions)" in text and "The stock walk falls in 0.000 of them." in text
-    assert re.search(r"\| w_S=0\.6 \| 5 \(1\) \| 0\.501 \| 0\.501 \| 0\.250 \| 0\.400 ± 0\.010 \|", text)
+    r = best["w_S=0.6"]
+    penalty = doc["config"]["evaluation"]["fall_penalty_m"]
+    row = (f"| w_S=0.6 | {r} ({doc['runs'][r]['seed']}) | {doc['final']['per_run']['distance'][r]:.3f} | "
+           f"{e_m[r]:.3f} | 0.250 | {0.5 - 0.01 * r:.3f} ± 0.010 | {0.5 - 0.01 * r - 0.25 * penalty:.3f} |")
+    assert row in text, (row, text)
     assert "0.9500" in section(md, "Baseline fit")
     rundir.RunDir(path).write_evaluation({})  # nothing stored: the report says how to get it
     md = report.write_report(path).read_text()

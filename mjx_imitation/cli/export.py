@@ -30,8 +30,9 @@ def add_parser(subparsers):
                    help="a train run directory (its latest checkpoint) or DIR/checkpoints/<step>")
     p.add_argument("--run", action="append", metavar="SELECTOR",
                    help="the run: w_S=<weight> or baseline, and seed=<n>, e.g. w_S=0.6,seed=0 or "
-                   "baseline,seed=1 (or index=<i>); without seed the best final E_M of the group; "
-                   "default: the run with the best final E_M")
+                   "baseline,seed=1 (or index=<i>); without seed the group's best (below); "
+                   "default: the best run: the highest E_M over the robustness set when the final "
+                   "walks were replayed, else the highest final E_M")
     p.add_argument("--format", choices=("json", "csv"),
                    help="json (a via-point file) or csv; default: from --out's suffix")
     p.add_argument("--out", required=True, metavar="FILE", help="the file to write (.json for JSON)")

@@ -32,8 +32,8 @@ def add_parser(subparsers):
         "FILE.png, a strip of key frames labelled with their times. SOURCE is a repertoire motion "
         f"({', '.join(motion_names())}, ...), a via-point file (.yaml/.json, as `play` "
         "and `export` write them) or a training run directory (or DIR/checkpoints/<step>): then "
-        "its learned walk, the run chosen as `export` chooses it (--run, default the best final "
-        "E_M). SOURCE may also be a recording of a person (any other file: the formats of "
+        "its learned walk, the run chosen as `export` chooses it (--run, default the best run: "
+        "the highest E_M over the robustness set, or the highest final E_M). SOURCE may also be a recording of a person (any other file: the formats of "
         "`segment`): it is segmented, the robot plays each recognised motion in turn (holding its "
         "pose over unknown frames), and the person's skeleton is drawn beside it at the robot's "
         "size in the hip-centred frame the similarity compares (--no-skeleton: the robot only); "
@@ -53,7 +53,7 @@ def add_parser(subparsers):
                    help="for a recording: the robot only, without the person beside it")
     p.add_argument("--run", metavar="SELECTOR",
                    help="for a run directory: w_S=<weight> or baseline, and seed=<n>, e.g. "
-                   "w_S=0.6,seed=0 (or index=<i>), as for export; default: the best final E_M")
+                   "w_S=0.6,seed=0 (or index=<i>), as for export; default: the best run, as export picks it")
     p.add_argument("--seconds", type=float, metavar="S",
                    help="seconds to play (default: a walk's 10 steps, five cycles of another "
                    f"loop, or a motion to its end plus 2 s; at most {resources.SIM_MAX_SECONDS:g})")

@@ -85,6 +85,8 @@ class Checkpoint:
       metrics: field -> [R] values of the last learning update done (None before the first),
         from metrics.json when it holds that update, else from the checkpoint itself.
       metrics_source: "metrics.json", "checkpoint" or None.
+      robust_e_m: [R] the final walks' E_M over the robustness set (rundir.results.robust_e_m)
+        when this is the final checkpoint and metrics.json holds their replay, else None.
       joint_ranges_deg: the model's joint ranges (degrees), by joint name.
     """
 
@@ -100,6 +102,7 @@ class Checkpoint:
     metrics: dict | None
     metrics_source: str | None
     joint_ranges_deg: dict
+    robust_e_m: np.ndarray | None = None
 
 
 def _resolve_source(path: Path) -> tuple[Path, int | None]:
@@ -136,6 +139,12 @@ def load_checkpoint(source) -> Checkpoint:
     F = setup.fit_updates
     fit_done, learn_done = min(run.step, F), max(0, run.step - F)
     metrics, msource = checkpoint_metrics(rd, setup, tree, run.step)
+    robust = None
+    if msource == "metrics.json final":  # the replay of exactly these (the final) via-points
+        from mjx_imitation.rundir import results as run_results
+
+        doc = rd.read_metrics()
+        robust = run_results.robust_e_m(doc, doc.get("robustness") or rd.read_evaluation().get("robustness"))
     return Checkpoint(
         run_dir=run_dir,
         checkpoint_dir=rd.checkpoint_dir / str(run.step),
@@ -149,6 +158,7 @@ def load_checkpoint(source) -> Checkpoint:
         metrics=metrics,
         metrics_source=msource,
         joint_ranges_deg=robot.joint_ranges_deg(setup.model),
+        robust_e_m=robust,
     )
 
 
@@ -229,7 +239,9 @@ def _parse_selector(text: str) -> dict:
 
 
 def select_run(ckpt: Checkpoint, selector: str | None = None) -> tuple[int, str]:
-    """(run index, how it was chosen) for ``--run selector`` (None: the best final E_M)."""
+    """(run index, how it was chosen) for ``--run selector`` (None: the best of all runs): of
+    several candidates, the highest E_M over the robustness set where the final walks were
+    replayed (rundir.results.robust_e_m), else the highest E_M of the checkpoint's trial."""
     runs = ckpt.runs
     candidates = list(range(runs.count))
     if selector is not None:
@@ -262,9 +274,13 @@ def select_run(ckpt: Checkpoint, selector: str | None = None) -> tuple[int, str]
         )
     from mjx_imitation.rundir import results as run_results
 
+    what = "all runs" if selector is None else f"the runs matching --run {selector}"
+    if ckpt.robust_e_m is not None:
+        best = run_results.best_of(ckpt.robust_e_m, candidates)
+        return best, (f"best E_M over the robustness set ({float(ckpt.robust_e_m[best]):.6g} m; final trial "
+                      f"{float(ckpt.metrics['e_m'][best]):.6g} m at update {ckpt.learn_updates}) of {what}")
     best = run_results.best_of(ckpt.metrics["e_m"], candidates)
     value = float(ckpt.metrics["e_m"][best])
-    what = "all runs" if selector is None else f"the runs matching --run {selector}"
     return best, f"best final E_M ({value:.6g} m at update {ckpt.learn_updates}) of {what}"
 
 

@@ -17,7 +17,7 @@ import numpy as np
 from mjx_imitation import rundir
 from mjx_imitation.report.readings import Claim, readings
 from mjx_imitation.report.stats import _mean_std
-from mjx_imitation.rundir.results import best_runs, curve
+from mjx_imitation.rundir.results import best_runs, curve, robust_e_m
 from mjx_imitation.rundir.results import final as _final
 from mjx_imitation.rundir.results import num_policies as _num_policies
 from mjx_imitation.rundir.results import rows as _rows
@@ -206,15 +206,16 @@ def stored_robustness(a: Analysis, stored: dict | None) -> dict:
     """The robustness of each group's best final walk, from a stored replay (metrics.json's
     ``robustness``, written by training, or ``mjx-imitation evaluate``'s): {"rows": [{group, run,
     seed, distance_m, e_m, fall_fraction, points, fall_fraction_se, set_distance_m,
-    set_distance_se_m}], "stock": fraction, "points": conditions}, or {"message": why there is none}.
-    The best run is the one ``export`` picks (run_results.best_runs)."""
+    set_distance_se_m, set_e_m}], "stock": fraction, "points": conditions}, or {"message": why there is none}.
+    The best run is the one ``export`` picks (run_results.best_runs over this replay)."""
     if not a.finished:
         return {"message": "not computed: the run has no final trial yet"}
     if not stored:
         return {"message": "not stored in the run: training stores it (evaluate_robustness: true), "
                            f"or run `mjx-imitation evaluate {a.path.parent}`"}
     per = stored["per_run"]
-    best = best_runs(a.doc)
+    best = best_runs(a.doc, stored)
+    set_e_m = robust_e_m(a.doc, stored)
     rows = []
     for g in a.groups:
         r = best[g.label]
@@ -222,5 +223,6 @@ def stored_robustness(a: Analysis, stored: dict | None) -> dict:
                      "distance_m": float(_final(a.doc, "distance")[r]), "e_m": float(_final(a.doc, "e_m")[r]),
                      "fall_fraction": per["fall_fraction"][r], "points": stored["conditions"],
                      "fall_fraction_se": per["fall_fraction_se"][r],
-                     "set_distance_m": per["distance_mean_m"][r], "set_distance_se_m": per["distance_se_m"][r]})
+                     "set_distance_m": per["distance_mean_m"][r], "set_distance_se_m": per["distance_se_m"][r],
+                     "set_e_m": None if set_e_m is None else float(set_e_m[r])})
     return {"stock": stored["stock"]["fall_fraction"], "points": stored["conditions"], "rows": rows}

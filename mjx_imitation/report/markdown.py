@@ -181,8 +181,8 @@ def _robustness_lines(a: Analysis) -> list[str]:
     if "message" in r:
         return [r["message"][:1].upper() + r["message"][1:] + "."]
     points = f" ({r['points']} conditions)" if r.get("points") else ""
-    lines = [f"For the best final walk of each group (the run with the highest final E_M, the one "
-             f"`export` picks), replayed in MuJoCo C for one trial over the config's robustness set"
+    lines = [f"For the best final walk of each group (the run with the highest E_M over this set, the "
+             f"one `export` picks), replayed in MuJoCo C for one trial over the config's robustness set"
              f"{points}: friction x servo gain x mass x control delay, each with its own start noise. "
              f"The stock walk falls in {_f(r['stock'], 3)} of them.", ""]
 
@@ -191,9 +191,11 @@ def _robustness_lines(a: Analysis) -> list[str]:
             return "n/a"
         return f"{_f(x['set_distance_m'])} ± {_f(x['set_distance_se_m'])}"
 
-    return lines + _md_table(["group", "run (seed)", "final D (m)", "final E_M (m)", "set falls", "set D (m)"],
+    set_e_m = lambda x: "n/a" if x.get("set_e_m") is None else _f(x["set_e_m"])
+    return lines + _md_table(["group", "run (seed)", "final D (m)", "final E_M (m)", "set falls", "set D (m)",
+                              "set E_M (m)"],
                              [[x["group"], f"{x['run']} ({x['seed']})", _f(x["distance_m"]),
-                               _f(x["e_m"]), _f(x["fall_fraction"], 3), dist(x)] for x in r["rows"]])
+                               _f(x["e_m"]), _f(x["fall_fraction"], 3), dist(x), set_e_m(x)] for x in r["rows"]])
 
 
 def _get(d, *keys, default=None):

@@ -3,7 +3,8 @@
 The one reading of a metrics.json document (:func:`mjx_imitation.rundir.read_metrics`) that the
 report, export, the viewer and render share: :func:`curve` (one quantity of every run over the
 learning updates, the final trial at u = U), :func:`best_runs` (the run ``export`` picks by
-default in each group: the highest final E_M) and :data:`CURVES`, the paper's Figs. 11-14.
+default in each group: the highest E_M of the final walk over the robustness set, or of its one
+final trial when the run holds no replay) and :data:`CURVES`, the paper's Figs. 11-14.
 Pure: numpy on a document; nothing is read or simulated here.
 """
 
@@ -15,7 +16,7 @@ import numpy as np
 
 from mjx_imitation.rundir.metrics import trial_fields
 
-__all__ = ["Curve", "CURVES", "rows", "final", "num_policies", "curve", "best_of", "best_runs"]
+__all__ = ["Curve", "CURVES", "rows", "final", "num_policies", "curve", "robust_e_m", "best_of", "best_runs"]
 
 
 class Curve(NamedTuple):
@@ -89,6 +90,27 @@ def curve(doc: dict, key: str) -> tuple[np.ndarray, np.ndarray]:
     return x, values
 
 
+def robust_e_m(doc: dict, replay: dict | None = None) -> np.ndarray | None:
+    """[R] each final walk's E_M (Eq. 12) averaged over the robustness set, m: the mean distance
+    over its conditions minus P_M times its fall fraction (E_M is linear in both). ``replay``: the
+    stored replay of the final walks (default metrics.json's ``robustness``; ``mjx-imitation
+    evaluate`` stores it in evaluation.json instead). None when there is none or it does not
+    cover every run.
+
+    Why the best walk is chosen by it: a walk for a robot must do well over the conditions the
+    robot may meet, and one nominal trial of a walk near a fall can turn on the last bits of its
+    angles (the farthest single trial is often the most fragile walk).
+    """
+    rob = (replay if replay is not None else doc.get("robustness")) or {}
+    per_run = rob.get("per_run") or {}
+    mean, fell = per_run.get("distance_mean_m"), per_run.get("fall_fraction")
+    if mean is None or fell is None or len(mean) != len(doc["runs"]) or len(fell) != len(mean):
+        return None
+    penalty = float(doc["config"]["evaluation"]["fall_penalty_m"])
+    nan = lambda v: [np.nan if x is None else float(x) for x in v]
+    return np.asarray(nan(mean), np.float64) - penalty * np.asarray(nan(fell), np.float64)
+
+
 def best_of(e_m, candidates: list[int]) -> int:
     """The run of ``candidates`` (indices into ``e_m``, at least one) with the highest E_M: NaN
     (and any other non-finite value) counts as worst, ties go to the first candidate. The rule of
@@ -98,15 +120,25 @@ def best_of(e_m, candidates: list[int]) -> int:
     return candidates[int(np.argmax(values))]
 
 
-def best_runs(doc: dict) -> dict[str, int]:
-    """The best run of each group: the highest final E_M, as ``export`` chooses (:func:`best_of`:
-    NaN counts as worst, ties go to the first run). While the run has no final trial: the highest
-    E_M of the last measured update (the group's first run before any update)."""
+def best_e_m(doc: dict, replay: dict | None = None) -> tuple[np.ndarray, str]:
+    """([R] the E_M the best runs are chosen by, what it is): over the robustness set
+    (:func:`robust_e_m`) once the final walks are replayed; else the final trial's; while the
+    run has no final trial, the last measured update's (zeros before any update)."""
+    over_set = robust_e_m(doc, replay) if doc.get("final") is not None else None
+    if over_set is not None:
+        return over_set, "E_M over the robustness set"
     if doc.get("final") is not None:
-        e_m = final(doc, "e_m")
-    else:
-        measured = rows(doc, "e_m")
-        e_m = measured[:, -1] if measured.shape[1] else np.zeros(len(doc["runs"]))
+        return final(doc, "e_m"), "final E_M"
+    measured = rows(doc, "e_m")
+    if measured.shape[1]:
+        return measured[:, -1], "E_M of the last update"
+    return np.zeros(len(doc["runs"])), "no E_M yet"
+
+
+def best_runs(doc: dict, replay: dict | None = None) -> dict[str, int]:
+    """The best run of each group, as ``export`` chooses (:func:`best_of` of :func:`best_e_m`:
+    NaN counts as worst, ties go to the first run)."""
+    e_m, _ = best_e_m(doc, replay)
     out = {}
     for g in doc["groups"]:
         idx = [i for i, r in enumerate(doc["runs"]) if r["group"] == g]

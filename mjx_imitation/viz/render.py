@@ -450,7 +450,8 @@ def learned_walk(source, run: str | None = None):
     """(physics, via-point set, run label, how chosen) of one run of a training run directory.
 
     The run is chosen exactly as ``mjx-imitation export`` chooses it (``--run`` selector, default
-    the best final E_M), and the via-points are the ones export writes.
+    the best E_M over the robustness set, or the best final E_M), and the via-points are the ones
+    export writes.
     """
     from mjx_imitation import export
 
