@@ -61,8 +61,8 @@ def _stream(n, rate=30.0, seed=0):
 
 
 def test_work_per_frame_is_one_fixed_shape_call(rep):
-    seg = lv.LiveSegmenter(rep)
-    step = lv._step_fn(seg.config, seg.frames)
+    seg = lv.LiveSegmenter(rep)  # compiles its step (or finds it compiled)
+    step = lv.step_program
     compiled = step._cache_size()
     for n in (40, 200):  # a short and a longer stream: the same compiled step, one call per hop
         seg = lv.LiveSegmenter(rep)
@@ -70,7 +70,7 @@ def test_work_per_frame_is_one_fixed_shape_call(rep):
         out = [x for tt, j in zip(t, joints) for x in seg.push(tt, j)] + seg.finish()
         assert [x.frame for x in out] == list(range(n))
         assert seg.steps == -(-n // seg.config.hop_frames)
-        assert step._cache_size() == compiled == 1
+        assert step._cache_size() == compiled >= 1  # nothing new compiled
     assert seg.frames == 81 + 9 + 79  # whole hops of context before, a block, context after
 
 

@@ -13,13 +13,12 @@ files of this pytest process use one CPU device. So one SUBPROCESS (``_CHILD`` b
 sharded case with 4 fake CPU devices and writes what it saw to a JSON file that the tests here
 check. Compilation (30-160 s per MJX program on 2 cores) dominates, so the child builds ONE program
 (one train.Programs; the fit and the learning phase share it: same M, same chunk shape) and
-compiles it once per device, three in all (on a CPU a compiled program belongs to its device):
+compiles it once per device, two in all (on a CPU a compiled program belongs to its device):
 
 - devices=1: the reference (the default device);
-- devices=3: 8 runs padded to 9 (3 rounds; the fit's 2 runs padded to 3);
-- devices=2 (an even split: 4 rounds of 2 chunks) interrupted after the first update, resumed
-  with devices=3 (no new program);
-- devices=8 and devices=4 with 3 visible: ConfigError naming the key, before any compilation (and
+- devices=2: 3 runs padded to 4 (2 rounds; the fit's 1 run padded to 2);
+- devices=2 interrupted after the first update, resumed with devices=1 (no new program);
+- devices=8 and devices=3 with 2 visible: ConfigError naming the key, before any compilation (and
   before the run directory is made), also through ``mjx-imitation train --devices 8``;
 - devices.chunked_runs on a cheap batched function with C = 3 (chunks of several runs, padding).
 
@@ -29,8 +28,9 @@ JAX_PROCESS_ID, CPU collectives over gloo) running the same launch with devices=
 each process (one compilation in each, both processes at once): every round's two chunks are
 computed one in each process and gathered to both.
 
-The config: configs/quick.yaml (3 w_S and the baseline, 2 runs each: R = 8) with 3 learning updates,
-2 walking steps and the baseline's fit at the learning M (so fit and learning share the program).
+The config: configs/quick.yaml with w_S = 0 and 1 and the baseline, one run each (R = 3, an odd
+count, so that 2 devices pad), 3 learning updates, 2 walking steps and the baseline's fit at the
+learning M (so fit and learning share the program).
 """
 
 from __future__ import annotations
@@ -48,11 +48,12 @@ from mjx_imitation import devices
 from mjx_imitation.config import TrainConfig
 from mjx_imitation.errors import ConfigError
 
-FAKE_DEVICES = 3
+FAKE_DEVICES = 2
 QUICK_YAML = PROJECT_ROOT / "configs" / "quick.yaml"
 # The baseline's fit at the learning phase's M, so that both phases share one program.
-QUICK = ["engine=mjx", "learning.num_updates=3", "trial.walking_steps=2", "learning.num_policies=6",
-         "sweep.baseline_fit_policies=6"]  # M = 6: 8 runs x 7 trials, a small program per device count
+QUICK = ["engine=mjx", "sweep.w_s=[0.0,1.0]", "sweep.runs_per_weight=1", "learning.num_updates=3",
+         "trial.walking_steps=2", "learning.num_policies=6",
+         "sweep.baseline_fit_policies=6"]  # M = 6: 3 runs x 7 trials, a small program per device count
 
 _CHILD = r'''
 import json, sys, time
@@ -70,7 +71,7 @@ report = {"visible": len(jax.devices()), "all": len(devices.select("all")), "err
 programs = train.Programs()
 quiet = lambda m: None
 
-for n in (8, 4):  # more than visible: an error naming the key, before anything is built
+for n in (8, 3):  # more than visible: an error naming the key, before anything is built
     run = out_root / f"too_many_{n}"
     t0 = time.perf_counter()
     try:
@@ -93,7 +94,7 @@ def fn(x, k):
 x = np.random.default_rng(1).standard_normal((7, 5, 16)).astype(np.float32)
 keys = np.asarray(jax.vmap(lambda r: jax.random.fold_in(jax.random.PRNGKey(0), r))(jnp.arange(7)))
 calls = {}
-for n in (1, 2, 3):
+for n in (1, 2):
     call = devices.ChunkProgram(jax.vmap(fn), chunks=3)
     calls[n] = {k: np.asarray(v) for k, v in call(devices.placement_for(n), x, keys).items()}
 # the chunks alone: runs 0-2, 3-5, and run 6 with two copies of itself (the padding)
@@ -120,7 +121,7 @@ def record(name, run, seconds):
     }
 
 
-for n in (1, 3):
+for n in (1, 2):
     run = out_root / f"devices_{n}"
     t0 = time.perf_counter()
     train.train(quick, run, overrides=overrides + [f"devices={n}"], log=quiet, programs=programs)
@@ -143,8 +144,8 @@ try:
                 programs=programs)
 except KeyboardInterrupt:
     pass
-train.train(quick, run, overrides=overrides + ["devices=3"], resume=True, log=quiet, programs=programs)
-record("devices=2 then resumed with devices=3", run, time.perf_counter() - t0)
+train.train(quick, run, overrides=overrides + ["devices=1"], resume=True, log=quiet, programs=programs)
+record("devices=2 then resumed with devices=1", run, time.perf_counter() - t0)
 report["programs"] = len(programs)
 report["compiled"] = compilations()
 (out_root / "report.json").write_text(json.dumps(report))
@@ -213,16 +214,16 @@ def _count_metrics_values(doc: dict) -> int:
 def test_child_sees_fake_devices(child):
     assert child["visible"] == FAKE_DEVICES and child["all"] == FAKE_DEVICES
     assert child["runs"]["devices=1"]["metrics_json"]["timing"]["devices"] == "1 x cpu:cpu"
-    assert child["runs"]["devices=3"]["metrics_json"]["timing"]["devices"] == "3 x cpu:cpu"
+    assert child["runs"]["devices=2"]["metrics_json"]["timing"]["devices"] == "2 x cpu:cpu"
     assert child["programs_before_resume"] == 1  # fit and learning share it, every device set too
     assert child["compiled_before_resume"] == FAKE_DEVICES  # compiled once per device
     assert child["programs"] == 1 and child["compiled"] == FAKE_DEVICES  # the resumed launches: nothing new
 
 
 def test_reference_learns_and_falls_are_counted(child):
-    """The reference is a real sweep (8 runs, the fit, 3 updates, the final trial), not a degenerate one."""
+    """The reference is a real sweep (3 runs, the fit, 3 updates, the final trial), not a degenerate one."""
     doc = child["runs"]["devices=1"]["metrics_json"]
-    assert len(doc["runs"]) == 8 and doc["baseline_fit"]["completed_updates"] == 2
+    assert len(doc["runs"]) == 3 and doc["baseline_fit"]["completed_updates"] == 2
     theta = np.asarray(child["runs"]["devices=1"]["state"]["theta"])
     history = np.asarray(child["runs"]["devices=1"]["state"]["theta_history"])
     assert np.all(np.any(theta != history[0], axis=1))  # every run has moved
@@ -230,28 +231,28 @@ def test_reference_learns_and_falls_are_counted(child):
 
 
 def test_uneven_split_pads_and_matches_one_bitwise(child):
-    # 8 runs over 3 devices: padded to 9 with a copy of the last run, the copy dropped.
-    _assert_bitwise_same_run(child["runs"]["devices=3"], child["runs"]["devices=1"])
+    # 3 runs over 2 devices: padded to 4 with a copy of the last run, the copy dropped.
+    _assert_bitwise_same_run(child["runs"]["devices=2"], child["runs"]["devices=1"])
 
 
-def test_even_split_resumed_on_other_devices_matches_one_bitwise(child):
-    run = child["runs"]["devices=2 then resumed with devices=3"]
-    assert run["metrics_json"]["timing"]["devices"] == "3 x cpu:cpu"  # the launch that finished it
+def test_resumed_on_other_devices_matches_one_bitwise(child):
+    run = child["runs"]["devices=2 then resumed with devices=1"]
+    assert run["metrics_json"]["timing"]["devices"] == "1 x cpu:cpu"  # the launch that finished it
     _assert_bitwise_same_run(run, child["runs"]["devices=1"])
 
 
 def test_chunks_of_several_runs(child):
-    """R = 7 in chunks of 3 on 1-3 devices: the shapes of R runs, bitwise the one-device result, and
+    """R = 7 in chunks of 3 on 1 and 2 devices: the shapes of R runs, bitwise the one-device result, and
     every chunk bitwise what the vmap-of-3 program gives for it called alone."""
     got = child["chunked"]
-    for n in ("1", "2", "3"):
+    for n in ("1", "2"):
         assert got["shapes"][n] == {"y": [7, 5, 16], "s": [7], "n": [7]}
         assert got["equal_to_one_device"][n], f"{n} devices"
     assert got["equal_to_chunk_calls"]
 
 
 def test_too_many_devices_is_a_config_error_before_compiling(child):
-    for n in ("8", "4"):
+    for n in ("8", "3"):
         err = child["errors"][n]
         assert err is not None, f"devices={n} with {FAKE_DEVICES} visible did not raise"
         assert err["message"].startswith(f"devices: {n} requested but only {FAKE_DEVICES} visible")

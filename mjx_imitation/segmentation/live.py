@@ -91,16 +91,15 @@ class LiveLabel(NamedTuple):
         return self.decided_at - self.time + self.compute_s
 
 
-@functools.lru_cache(maxsize=8)
-def _step_fn(config: SegmentationConfig, frames: int):
-    """The jitted per-frame step: the core on ``frames`` grid frames, the label array [frames]
-    and the similarity [hop] and scores [hop, M] at positions ``p`` out."""
+def _step(phi, mask, p, rep, banks, config: SegmentationConfig):
+    """The per-frame step: the core on the F grid frames of ``phi`` [F, 11, 3], the label array
+    [F] and the similarity [hop] and scores [hop, M] at positions ``p`` [hop] out."""
+    out = _segment_arrays(phi, mask, rep, config, nearest_valid=True, banks=banks)
+    return out.label, out.similarity[p], out.score[p]
 
-    def step(phi, mask, p, rep, banks):
-        out = _segment_arrays(phi, mask, rep, config, nearest_valid=True, banks=banks)
-        return out.label, out.similarity[p], out.score[p]
 
-    return jax.jit(step)
+step_program = jax.jit(_step, static_argnames=("config",))
+"""The jitted :func:`_step`: one program per config and frame count, kept by JAX."""
 
 
 _postures = jax.jit(skeleton.link_postures)  # [16, 3] float32 -> [11, 3], as the offline pass
@@ -140,8 +139,8 @@ class LiveSegmenter:
         self._phi = np.zeros((n, 11, 3), np.float32)
         self._joints = np.zeros((n, len(skeleton.JOINT_NAMES), 3))
         self._mask = np.zeros(n, bool)
-        self._banks = windows._bank_fn(config)(repertoire)
-        self._step = _step_fn(config, self.frames)
+        self._banks = windows.bank_postures(repertoire, config)
+        self._step = functools.partial(step_program, config=config)
         # compiled before the stream starts, so that no label waits for XLA
         jax.block_until_ready(self._step(self._phi[:1].repeat(self.frames, 0),
                                          np.zeros(self.frames, bool),

@@ -28,8 +28,6 @@ program's buffers), and about 150 bytes per analysis frame for the joined per-fr
 
 from __future__ import annotations
 
-import functools
-
 import jax
 import numpy as np
 
@@ -142,10 +140,13 @@ def _plan(t_len: int, config: SegmentationConfig, chunk_frames: int):
     return chunks, bool(n_win * total <= 4_000_000)
 
 
-@functools.lru_cache(maxsize=8)
-def _bank_fn(config: SegmentationConfig):
-    """The jitted :func:`~mjx_imitation.segmentation.core._banks` of ``config``'s window."""
-    return jax.jit(lambda rep: _banks(rep, config, config.window_frames))
+_banks_jit = jax.jit(_banks, static_argnames=("config", "num_frames"))
+
+
+def bank_postures(repertoire, config: SegmentationConfig):
+    """The robot postures every window of ``config`` is scored against
+    (:func:`~mjx_imitation.segmentation.core._banks`), jitted (JAX keeps one program per config)."""
+    return _banks_jit(repertoire, config, config.window_frames)
 
 
 def segment_windowed(recording, repertoire, config: SegmentationConfig,
@@ -170,7 +171,7 @@ def segment_windowed(recording, repertoire, config: SegmentationConfig,
     }  # fmt: skip
     mask_all = np.empty(t_len, bool)
     measures: list[FrameMeasures] = []
-    banks = _bank_fn(config)(repertoire)  # the same robot postures for every chunk: made once
+    banks = bank_postures(repertoire, config)  # the same robot postures for every chunk: made once
     for start, frames, keep_from, keep_to in chunks:
         stop = min(start + frames, t_len)
         phi, mask, res = human_link_postures(recording, config, start=start, stop=stop, rows=frames)
