@@ -51,6 +51,7 @@ sys.path.insert(0, str(ROOT / "scripts"))
 from bench_segmentation import (EVAL, KINECT, MOTIONS, NON_REPERTOIRE, correct,  # noqa: E402
                                 dataset_of, read_labels)
 from mjx_imitation import mocap, segmentation as sg  # noqa: E402
+from mjx_imitation.cli import _common as cli_common  # noqa: E402
 from mjx_imitation.segmentation import segments  # noqa: E402
 from mjx_imitation.segmentation import unknown_rules as ur  # noqa: E402
 from mjx_imitation.segmentation.two_hand_wave import (  # noqa: E402
@@ -257,9 +258,7 @@ def main(argv=None) -> int:
               f"{sp['accuracy']['mean']:.3f} +- {sp['accuracy']['std']:.3f}, unknown recall "
               f"{sp['unknown_recall']['mean']:.3f} +- {sp['unknown_recall']['std']:.3f}; choices "
               f"{r['choices']}")
-    if args.json:
-        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.json).write_text(json.dumps(result, indent=2) + "\n")
+    cli_common.write_json(result, args.json, echo=False)
     return 0
 
 

@@ -208,9 +208,7 @@ def main() -> int:
         "skipped_counts": skipped, "results": results,
     }
     if devices.is_primary():
-        print(json.dumps(out, indent=2))
-        if args.json:
-            Path(args.json).write_text(json.dumps(out, indent=2) + "\n")
+        cli_common.write_json(out, args.json)
     return 0
 
 

@@ -59,6 +59,7 @@ sys.path.insert(0, str(ROOT))
 
 from mjx_imitation import demonstrator as dm  # noqa: E402
 from mjx_imitation import mocap, segmentation as sg  # noqa: E402
+from mjx_imitation.cli import _common as cli_common  # noqa: E402
 from mjx_imitation.mocap.recording import Recording, robot_frame_np  # noqa: E402
 from mjx_imitation.skeleton import JOINT_INDEX  # noqa: E402
 
@@ -194,9 +195,7 @@ def long_bench(args) -> int:
     finally:
         if not args.long_dir:
             shutil.rmtree(work, ignore_errors=True)
-    if args.json:
-        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.json).write_text(json.dumps(result, indent=2) + "\n")
+    cli_common.write_json(result, args.json, echo=False)
     return 0 if all(r["exit_code"] == 0 for r in result["runs"]) else 1
 
 
@@ -474,9 +473,7 @@ def main(argv=None) -> int:
         }  # fmt: skip
         print(f"\nspeed: 10 min at 30 Hz segmented in {best:.3f} s = {600 / best:.0f}x real time "
               f"on {os.cpu_count()} CPU cores (demonstrator frame accuracy {acc:.3f})")
-    if args.json:
-        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.json).write_text(json.dumps(result, indent=2) + "\n")
+    cli_common.write_json(result, args.json, echo=False)
     return 0
 
 

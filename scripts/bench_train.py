@@ -16,7 +16,6 @@ metrics files are not written (that is the trainer's I/O, not its compute).
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import tempfile
 import time
@@ -50,9 +49,7 @@ def _full_only(cfg, args) -> int:
         wall = _full_sweep(cfg, args.run_dir or Path(tmp) / "run")
     result = {"device": f"{jax.devices()[0].platform}:{jax.devices()[0].device_kind}",
               "config": args.config, "overrides": args.set, "sweep_wall_s": wall}
-    print(json.dumps(result, indent=2))
-    if args.json:
-        Path(args.json).write_text(json.dumps(result, indent=2) + "\n")
+    cli_common.write_json(result, args.json)
     return 0
 
 
@@ -177,9 +174,7 @@ def main() -> int:
         with tempfile.TemporaryDirectory() as tmp:
             result["sweep_wall_s"] = _full_sweep(cfg, args.run_dir or Path(tmp) / "run")
         print(f"whole sweep: {result['sweep_wall_s']:.1f} s")
-    print(json.dumps(result, indent=2))
-    if args.json:
-        Path(args.json).write_text(json.dumps(result, indent=2) + "\n")
+    cli_common.write_json(result, args.json)
     return 0
 
 

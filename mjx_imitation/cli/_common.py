@@ -229,13 +229,15 @@ def write_text_atomic(path, text: str) -> None:
         raise OutputError(f"{path}: cannot write: {err.strerror or err}") from None
 
 
-def write_json(obj, path: str | None) -> None:
+def write_json(obj, path: str | None, *, echo: bool = True) -> None:
     """Print ``obj`` as JSON on stdout and, unless ``path`` is None or "-", write it there too
-    (atomically: :func:`write_text_atomic`)."""
+    (atomically: :func:`write_text_atomic`). ``echo=False``: only the file (the benchmarks that
+    print a summary of their own instead); "-" still means stdout."""
     text = json.dumps(obj, indent=2)
     if path and path != "-":
         write_text_atomic(path, text + "\n")
-    print(text)
+    if echo or path == "-":
+        print(text)
 
 
 def plural(n: int, noun: str, plural_form: str | None = None) -> str:

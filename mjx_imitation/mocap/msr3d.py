@@ -16,12 +16,10 @@ Camera frame as the other Kinect-style files: +y up by default, rotated to +z.
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 
 from mjx_imitation.errors import InputFileError
-from mjx_imitation.mocap.recording import Recording, default_up, finish, parse_table, read_text
+from mjx_imitation.mocap.recording import Recording, finish, read_table_file
 from mjx_imitation.skeleton import JOINT_NAMES
 
 FRAME_RATE_HZ = 15.0
@@ -56,17 +54,15 @@ WHAT = "x y z confidence of one joint"
 
 def read(path, *, up_axis=None) -> Recording:
     """Read an MSR Action3D skeleton file. See the module docstring for the rules."""
-    path = Path(path)
-    up = default_up(up_axis, "y")
-    lines = read_text(path).splitlines()
-    values, linenos = parse_table(
-        path, lines, 4, WHAT, column_names=lambda k: ("x", "y", "z", "confidence")[k]
+    path, up, values, linenos = read_table_file(
+        path,
+        up_axis,
+        4,
+        WHAT,
+        column_names=lambda k: ("x", "y", "z", "confidence")[k],
+        empty=f"empty file: expected {JOINTS_PER_FRAME} lines of 4 numbers ({WHAT}) per frame",
     )
     n = values.shape[0]
-    if n == 0:
-        raise InputFileError(
-            path, f"empty file: expected {JOINTS_PER_FRAME} lines of 4 numbers ({WHAT}) per frame"
-        )
     if n % JOINTS_PER_FRAME:
         nf, rest = divmod(n, JOINTS_PER_FRAME)
         raise InputFileError(

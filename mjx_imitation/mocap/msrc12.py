@@ -15,19 +15,9 @@ joint with w = 0 or stored as exactly 0, 0, 0).
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 
-from mjx_imitation.errors import InputFileError
-from mjx_imitation.mocap.recording import (
-    Recording,
-    default_up,
-    finish,
-    kinect_column_name,
-    parse_table,
-    read_text,
-)
+from mjx_imitation.mocap.recording import Recording, finish, kinect_column_name, read_table_file
 from mjx_imitation.mocap.utkinect import KINECT_V1_JOINTS, KINECT_V1_TO_16
 
 NCOLS = 1 + 20 * 4
@@ -42,18 +32,13 @@ def tick_to_microseconds(tick):
 
 def read(path, *, up_axis=None) -> Recording:
     """Read an MSRC-12 skeleton csv. See the module docstring for the rules."""
-    path = Path(path)
-    up = default_up(up_axis, "y")
-    lines = read_text(path).splitlines()
-    values, linenos = parse_table(
+    path, up, values, linenos = read_table_file(
         path,
-        lines,
+        up_axis,
         NCOLS,
         WHAT,
         column_names=kinect_column_name("timestamp", KINECT_V1_JOINTS, "xyzw"),
     )
-    if values.shape[0] == 0:
-        raise InputFileError(path, f"empty file: expected lines of {NCOLS} numbers ({WHAT})")
     j = values[:, 1:].reshape(-1, 20, 4)[:, list(KINECT_V1_TO_16), :]
     conf = (j[..., 3] != 0).astype(np.float64)
     # Rows that were all zero in the file (coordinates and w) are untracked.

@@ -390,6 +390,34 @@ def _locate_table_error(path, lines, ncols, what, first_line, column_names):
                 )
 
 
+def read_table_file(
+    path,
+    up_axis,
+    ncols: int,
+    what: str,
+    *,
+    column_names=None,
+    empty: str | None = None,
+) -> tuple[Path, Any, np.ndarray, np.ndarray]:
+    """The start of a reader of a table of numbers: the up axis, then the file's rows.
+
+    The up axis (the caller's ``up_axis``, else 'y', the Kinect camera's up) is validated before
+    the file is read, so a bad option is reported before a bad file. Returns (path, up axis,
+    values [N, ncols] float64, 1-based line numbers [N]) as :func:`parse_table`, with N > 0:
+    a file without rows raises InputFileError with ``empty`` (default: "empty file: expected
+    lines of {ncols} numbers ({what})").
+    """
+    path = Path(path)
+    up = default_up(up_axis, "y")
+    lines = read_text(path).splitlines()
+    values, linenos = parse_table(path, lines, ncols, what, column_names=column_names)
+    if values.shape[0] == 0:
+        raise InputFileError(
+            path, empty or f"empty file: expected lines of {ncols} numbers ({what})"
+        )
+    return path, up, values, linenos
+
+
 def kinect_column_name(first: str, joint_names: Sequence[str], per_joint: Sequence[str]):
     """Column namer for error messages: column 0 is ``first``, then joints x ``per_joint``."""
 

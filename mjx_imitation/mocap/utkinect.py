@@ -15,19 +15,10 @@ The format has no confidence: 1 for every joint (0 for a joint stored as exactly
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 
 from mjx_imitation.errors import InputFileError
-from mjx_imitation.mocap.recording import (
-    Recording,
-    default_up,
-    finish,
-    kinect_column_name,
-    parse_table,
-    read_text,
-)
+from mjx_imitation.mocap.recording import Recording, finish, kinect_column_name, read_table_file
 from mjx_imitation.skeleton import JOINT_NAMES
 
 FRAME_RATE_HZ = 30.0
@@ -64,18 +55,13 @@ WHAT = "frame, 20 joints x 3"
 
 def read(path, *, up_axis=None) -> Recording:
     """Read a UTKinect-Action3D joints file. See the module docstring for the rules."""
-    path = Path(path)
-    up = default_up(up_axis, "y")
-    lines = read_text(path).splitlines()
-    values, linenos = parse_table(
+    path, up, values, linenos = read_table_file(
         path,
-        lines,
+        up_axis,
         NCOLS,
         WHAT,
         column_names=kinect_column_name("frame number", KINECT_V1_JOINTS, "xyz"),
     )
-    if values.shape[0] == 0:
-        raise InputFileError(path, f"empty file: expected lines of {NCOLS} numbers ({WHAT})")
     frame = values[:, 0]
     bad = np.flatnonzero((frame != np.round(frame)) | (frame < 0))
     if bad.size:

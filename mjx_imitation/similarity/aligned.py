@@ -10,8 +10,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from mjx_imitation.similarity.common import (_as_mask, _check_phi, _float_dtype, _jit, masked_similarity,
-                                             sample_clamped)
+from mjx_imitation.similarity.common import _as_mask, _human_robot, _jit, masked_similarity, sample_clamped
 
 
 class Alignment(NamedTuple):
@@ -75,20 +74,12 @@ def aligned_similarity(
     Returns:
       :class:`Alignment` (similarity, speed, offset_s, s_grid, speeds, offsets_s).
     """
-    human_phi = jnp.asarray(human_phi)
-    robot_phi = jnp.asarray(robot_phi)
-    _check_phi("human_phi", human_phi)
-    _check_phi("robot_phi", robot_phi)
-    if human_phi.shape[1] != robot_phi.shape[1]:
-        raise ValueError("human_phi and robot_phi must have the same number of links")
+    human_phi, robot_phi, dtype = _human_robot(human_phi, robot_phi, "robot_phi")
     if num_speeds < 1 or num_offsets < 1:
         raise ValueError("num_speeds and num_offsets must be >= 1")
     if not 0 < min_speed <= max_speed:
         raise ValueError(f"need 0 < min_speed <= max_speed, got {min_speed}, {max_speed}")
     num_frames = human_phi.shape[0]
-    dtype = _float_dtype(human_phi, robot_phi)
-    human_phi = human_phi.astype(dtype)
-    robot_phi = robot_phi.astype(dtype)
     m = _as_mask(mask, num_frames, dtype)
     fs_h = jnp.asarray(frame_rate_hz, dtype)
     fs_r = fs_h if robot_frame_rate_hz is None else jnp.asarray(robot_frame_rate_hz, dtype)

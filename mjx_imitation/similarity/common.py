@@ -40,6 +40,28 @@ def _as_mask(mask, num_frames: int, dtype):
     return mask.astype(dtype)
 
 
+def _human_robot(human_phi, robot_phi, robot_name: str):
+    """A human window and a robot motion checked and cast for Eq. 2 against each other.
+
+    Args:
+      human_phi: [T, N, 3] human window.
+      robot_phi: [R, N, 3] robot postures (any R: the caller samples them onto the T frames).
+      robot_name: the robot argument's name, for the error messages.
+    Returns:
+      (human_phi, robot_phi, dtype): both as arrays of their common float dtype. Raises
+      ValueError for a wrong shape or different numbers of links N. The mask is left to the
+      caller (:func:`_as_mask`, after its own argument checks).
+    """
+    human_phi = jnp.asarray(human_phi)
+    robot_phi = jnp.asarray(robot_phi)
+    _check_phi("human_phi", human_phi)
+    _check_phi(robot_name, robot_phi)
+    if human_phi.shape[1] != robot_phi.shape[1]:
+        raise ValueError(f"human_phi and {robot_name} must have the same number of links")
+    dtype = _float_dtype(human_phi, robot_phi)
+    return human_phi.astype(dtype), robot_phi.astype(dtype), dtype
+
+
 def _safe_normalize(v):
     norm = jnp.linalg.norm(v, axis=-1, keepdims=True)
     return v / jnp.maximum(norm, _EPS)

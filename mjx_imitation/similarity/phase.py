@@ -8,7 +8,8 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from mjx_imitation.similarity.common import _as_mask, _check_phi, _float_dtype, _jit, masked_similarity, _sample_wrapped
+from mjx_imitation.similarity.common import (_as_mask, _check_phi, _float_dtype, _human_robot, _jit, masked_similarity,
+                                             _sample_wrapped)
 
 
 class Phase(NamedTuple):
@@ -120,18 +121,10 @@ def phase(
       :class:`Phase` (alpha_s in [0, P), alpha_frac in [0, 1), s_alpha [num_alpha], the grid,
       s_max).
     """
-    human_phi = jnp.asarray(human_phi)
-    robot_cycle_phi = jnp.asarray(robot_cycle_phi)
-    _check_phi("human_phi", human_phi)
-    _check_phi("robot_cycle_phi", robot_cycle_phi)
-    if human_phi.shape[1] != robot_cycle_phi.shape[1]:
-        raise ValueError("human_phi and robot_cycle_phi must have the same number of links")
+    human_phi, robot_cycle_phi, dtype = _human_robot(human_phi, robot_cycle_phi, "robot_cycle_phi")
     if num_alpha < 1:
         raise ValueError(f"num_alpha must be >= 1, got {num_alpha}")
     num_frames = human_phi.shape[0]
-    dtype = _float_dtype(human_phi, robot_cycle_phi)
-    human_phi = human_phi.astype(dtype)
-    robot_cycle_phi = robot_cycle_phi.astype(dtype)
     m = _as_mask(mask, num_frames, dtype)
     big_p = jnp.asarray(robot_period_s, dtype)
     length = robot_cycle_phi.shape[0] if cycle_frames is None else jnp.asarray(cycle_frames)
