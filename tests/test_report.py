@@ -292,9 +292,12 @@ def test_evaluate_stores_the_replay_of_the_exported_via_points_and_the_report_sh
     e_m = np.array(doc["final"]["per_run"]["e_m"])
     for g in groups:
         assert by_trial[g.label] == g.rows[int(np.argmax(e_m[g.rows]))]
-    # with the stored replay, as export picks: the best E_M over the set, the group's first run
+    # with the stored replay, as export picks: the best E_M over the set (the group's first run)
+    # among the walks whose final trial did not fall
     best = report.best_runs(doc, stored["robustness"])
-    assert best == {g.label: g.rows[0] for g in groups} and best != by_trial
+    stood = [r for r in range(len(doc["runs"])) if not doc["final"]["per_run"]["fell"][r]]
+    want = {g.label: next((r for r in g.rows if r in stood), g.rows[0]) for g in groups}
+    assert best == want and best != by_trial
     text = section(md, "Robustness")
     assert "(36 conditions)" in text and "The stock walk falls in 0.000 of them." in text
     r = best["w_S=0.6"]

@@ -241,7 +241,8 @@ def _parse_selector(text: str) -> dict:
 def select_run(ckpt: Checkpoint, selector: str | None = None) -> tuple[int, str]:
     """(run index, how it was chosen) for ``--run selector`` (None: the best of all runs): of
     several candidates, the highest E_M over the robustness set where the final walks were
-    replayed (rundir.results.robust_e_m), else the highest E_M of the checkpoint's trial."""
+    replayed (rundir.results.robust_e_m), among those whose final trial did not fall (all, if
+    every one fell), else the highest E_M of the checkpoint's trial."""
     runs = ckpt.runs
     candidates = list(range(runs.count))
     if selector is not None:
@@ -275,10 +276,12 @@ def select_run(ckpt: Checkpoint, selector: str | None = None) -> tuple[int, str]
     from mjx_imitation.rundir import results as run_results
 
     what = "all runs" if selector is None else f"the runs matching --run {selector}"
-    if ckpt.robust_e_m is not None:
-        best = run_results.best_of(ckpt.robust_e_m, candidates)
+    if ckpt.robust_e_m is not None:  # among the walks that did not fall in their final trial
+        stood = ~(np.asarray(ckpt.metrics["fell"]) > 0.5)
+        best = run_results.best_of(ckpt.robust_e_m, candidates, stood)
+        among = "" if not any(stood[c] for c in candidates) else " that did not fall in their final trial"
         return best, (f"best E_M over the robustness set ({float(ckpt.robust_e_m[best]):.6g} m; final trial "
-                      f"{float(ckpt.metrics['e_m'][best]):.6g} m at update {ckpt.learn_updates}) of {what}")
+                      f"{float(ckpt.metrics['e_m'][best]):.6g} m at update {ckpt.learn_updates}) of {what}{among}")
     best = run_results.best_of(ckpt.metrics["e_m"], candidates)
     value = float(ckpt.metrics["e_m"][best])
     return best, f"best final E_M ({value:.6g} m at update {ckpt.learn_updates}) of {what}"

@@ -181,8 +181,8 @@ def _robustness_lines(a: Analysis) -> list[str]:
     if "message" in r:
         return [r["message"][:1].upper() + r["message"][1:] + "."]
     points = f" ({r['points']} conditions)" if r.get("points") else ""
-    lines = [f"For the best final walk of each group (the run with the highest E_M over this set, the "
-             f"one `export` picks), replayed in MuJoCo C for one trial over the config's robustness set"
+    lines = [f"For the best final walk of each group (the run with the highest E_M over this set of "
+             f"those that did not fall in their final trial, the one `export` picks), replayed in MuJoCo C for one trial over the config's robustness set"
              f"{points}: friction x servo gain x mass x control delay, each with its own start noise. "
              f"The stock walk falls in {_f(r['stock'], 3)} of them.", ""]
 

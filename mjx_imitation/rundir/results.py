@@ -3,8 +3,8 @@
 The one reading of a metrics.json document (:func:`mjx_imitation.rundir.read_metrics`) that the
 report, export, the viewer and render share: :func:`curve` (one quantity of every run over the
 learning updates, the final trial at u = U), :func:`best_runs` (the run ``export`` picks by
-default in each group: the highest E_M of the final walk over the robustness set, or of its one
-final trial when the run holds no replay) and :data:`CURVES`, the paper's Figs. 11-14.
+default in each group: the highest E_M of the final walk over the robustness set among the
+walks whose final trial did not fall, or the highest final E_M when the run holds no replay) and :data:`CURVES`, the paper's Figs. 11-14.
 Pure: numpy on a document; nothing is read or simulated here.
 """
 
@@ -111,37 +111,43 @@ def robust_e_m(doc: dict, replay: dict | None = None) -> np.ndarray | None:
     return np.asarray(nan(mean), np.float64) - penalty * np.asarray(nan(fell), np.float64)
 
 
-def best_of(e_m, candidates: list[int]) -> int:
+def best_of(e_m, candidates: list[int], eligible=None) -> int:
     """The run of ``candidates`` (indices into ``e_m``, at least one) with the highest E_M: NaN
-    (and any other non-finite value) counts as worst, ties go to the first candidate. The rule of
+    (and any other non-finite value) counts as worst, ties go to the first candidate. With
+    ``eligible`` ([R] bools), only the eligible candidates compete, unless none is. The rule of
     :func:`best_runs` and of ``export``'s default run."""
+    if eligible is not None:
+        candidates = [c for c in candidates if eligible[c]] or list(candidates)
     values = np.asarray(e_m, np.float64)[candidates]
     values = np.where(np.isfinite(values), values, -np.inf)
     return candidates[int(np.argmax(values))]
 
 
-def best_e_m(doc: dict, replay: dict | None = None) -> tuple[np.ndarray, str]:
-    """([R] the E_M the best runs are chosen by, what it is): over the robustness set
-    (:func:`robust_e_m`) once the final walks are replayed; else the final trial's; while the
-    run has no final trial, the last measured update's (zeros before any update)."""
+def best_e_m(doc: dict, replay: dict | None = None) -> tuple[np.ndarray, np.ndarray | None, str]:
+    """([R] the E_M the best runs are chosen by, [R] which runs may be chosen or None (all), what
+    it is). Once the final walks are replayed: their E_M over the robustness set
+    (:func:`robust_e_m`), among the walks whose final trial did not fall (a walk for a robot must
+    walk the trial it learned on, and do best over the conditions it may meet); else the final
+    trial's E_M; while the run has no final trial, the last measured update's (zeros before any
+    update)."""
     over_set = robust_e_m(doc, replay) if doc.get("final") is not None else None
     if over_set is not None:
-        return over_set, "E_M over the robustness set"
+        return over_set, ~(final(doc, "fell") > 0.5), "E_M over the robustness set"
     if doc.get("final") is not None:
-        return final(doc, "e_m"), "final E_M"
+        return final(doc, "e_m"), None, "final E_M"
     measured = rows(doc, "e_m")
     if measured.shape[1]:
-        return measured[:, -1], "E_M of the last update"
-    return np.zeros(len(doc["runs"])), "no E_M yet"
+        return measured[:, -1], None, "E_M of the last update"
+    return np.zeros(len(doc["runs"])), None, "no E_M yet"
 
 
 def best_runs(doc: dict, replay: dict | None = None) -> dict[str, int]:
     """The best run of each group, as ``export`` chooses (:func:`best_of` of :func:`best_e_m`:
     NaN counts as worst, ties go to the first run)."""
-    e_m, _ = best_e_m(doc, replay)
+    e_m, eligible, _ = best_e_m(doc, replay)
     out = {}
     for g in doc["groups"]:
         idx = [i for i, r in enumerate(doc["runs"]) if r["group"] == g]
         if idx:
-            out[g] = best_of(e_m, idx)
+            out[g] = best_of(e_m, idx, eligible)
     return out

@@ -18,7 +18,8 @@ and ``sim_time``: seconds of the replayed walk)::
   /<name>/walks/<group>/info             TextLog: which run, its final trial, the replayed result
 
 The best run of a group is the one ``export`` picks (``run_results.best_runs``: the highest E_M
-over the robustness set once the final walks are replayed, else the highest final E_M); its via-points are the latest checkpoint's (``rundir.restore``), the final
+over the robustness set of the final walks that did not fall in their final trial, once they are
+replayed; else the highest final E_M); its via-points are the latest checkpoint's (``rundir.restore``), the final
 ones once the run is done.
 """
 
