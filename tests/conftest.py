@@ -9,8 +9,11 @@ os.environ.setdefault("JAX_PLATFORMS", "cpu")
 # the same program again: through a new jit wrapper, a new train.Programs, or in a subprocess (the
 # CLI, the wheel, the sharded runs). JAX's persistent cache gives each of those the executable that
 # was compiled first (the same HLO gives the same executable, so no result changes). One directory
-# per pytest run, inherited by the subprocesses; a user's own setting wins.
-os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", tempfile.mkdtemp(prefix="mjx-imitation-test-jax-cache-"))
+# per pytest run, made by the first process that loads this file (pytest-xdist's workers inherit
+# it), inherited by the subprocesses, and removed at the end; a user's own setting wins.
+_OWN_CACHE = None
+if "JAX_COMPILATION_CACHE_DIR" not in os.environ:
+    _OWN_CACHE = os.environ["JAX_COMPILATION_CACHE_DIR"] = tempfile.mkdtemp(prefix="mjx-imitation-test-jax-cache-")
 
 from mjx_imitation import xla_cpu  # noqa: E402
 
@@ -27,6 +30,13 @@ MOCAP_DIR = PROJECT_ROOT.parent / "shared" / "data" / "mocap"
 # alone at the end. Only the order changes; every test still runs.
 _LONGEST_FIRST = ("test_sharding.py", "test_install.py", "test_train.py", "test_cli_play.py",
                   "test_reliability.py", "test_cpu_batch.py", "test_playback.py", "test_segmentation.py")
+
+
+def pytest_sessionfinish(session):
+    if _OWN_CACHE is not None and not hasattr(session.config, "workerinput"):  # the process that made it
+        import shutil
+
+        shutil.rmtree(_OWN_CACHE, ignore_errors=True)
 
 
 def pytest_collection_modifyitems(items):
