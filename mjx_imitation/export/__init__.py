@@ -144,7 +144,8 @@ def load_checkpoint(source) -> Checkpoint:
         from mjx_imitation.rundir import results as run_results
 
         doc = rd.read_metrics()
-        robust = run_results.robust_e_m(doc, doc.get("robustness") or rd.read_evaluation().get("robustness"))
+        replay = doc.get("robustness") or rd.read_evaluation().get("robustness")
+        robust = run_results.robust_e_m(doc, replay)
     return Checkpoint(
         run_dir=run_dir,
         checkpoint_dir=rd.checkpoint_dir / str(run.step),

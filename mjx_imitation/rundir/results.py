@@ -4,7 +4,8 @@ The one reading of a metrics.json document (:func:`mjx_imitation.rundir.read_met
 report, export, the viewer and render share: :func:`curve` (one quantity of every run over the
 learning updates, the final trial at u = U), :func:`best_runs` (the run ``export`` picks by
 default in each group: the highest E_M of the final walk over the robustness set among the
-walks whose final trial did not fall, or the highest final E_M when the run holds no replay) and :data:`CURVES`, the paper's Figs. 11-14.
+walks whose final trial did not fall, or the highest final E_M when the run holds no replay)
+and :data:`CURVES`, the paper's Figs. 11-14.
 Pure: numpy on a document; nothing is read or simulated here.
 """
 
