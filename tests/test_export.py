@@ -148,8 +148,8 @@ def test_default_run_is_the_best_final_e_m(run_dir, tmp_path, capsys):
     ],
 )
 def test_run_selector(run_dir, selector, index, how):
-    ckpt = export.load_checkpoint(run_dir.path)
-    assert export.select_run(ckpt, selector) == (index, how)
+    ckpt = rundir.load_checkpoint(run_dir.path)
+    assert rundir.select_run(ckpt, selector) == (index, how)
 
 
 def test_unknown_run_lists_the_runs(run_dir, tmp_path):
@@ -322,7 +322,7 @@ def test_robustness_set_plays_the_exported_viapoints(run_dir, monkeypatch):
     monkeypatch.setattr(robustness, "replay",
                         lambda physics, viaset, seconds, *rest, **kw: seen.append(viaset) or "played")
     restored = rundir.restore(run_dir.path)
-    ckpt = export.load_checkpoint(run_dir.path)
+    ckpt = rundir.load_checkpoint(run_dir.path)
     for r in range(ckpt.runs.count):
         assert robustness.replay_theta(restored.setup, np.asarray(restored.state["theta"])[r]) == "played"
         exported, _, _, _ = export.export_viaset(ckpt, r)
@@ -556,7 +556,7 @@ def test_real_run_directory_round_trip(tmp_path):
     run = rundir.restore(src)
     layout, runs, tree = run.setup.layout, run.setup.runs, run.state
     index = json.loads(out.read_text())["metadata"]["provenance"]["run"]["index"]
-    assert summary["run"] == export.run_label(runs, index)
+    assert summary["run"] == rundir.run_label(runs, index)
     ck = _checkpoint_set(layout, tree["theta"][index])
     ts = np.arange(0, 2001) / 1000.0
     a = np.asarray(viapoints.sample(playback.load_motion(out), ts))

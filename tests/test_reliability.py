@@ -185,7 +185,7 @@ def test_corrupt_latest_checkpoint_is_skipped_by_restore_and_export(finished, tm
     with pytest.raises(rundir.CorruptCheckpointError, match=r"checkpoints/2: "):
         rundir.restore(out, 2)  # asked for by name: an error, not a fallback
     with pytest.warns(InputWarning, match="corrupt checkpoint skipped"):
-        assert export.load_checkpoint(out).step == 1
+        assert rundir.load_checkpoint(out).step == 1
 
 
 def test_every_checkpoint_corrupt_is_one_error(finished, tmp_path):

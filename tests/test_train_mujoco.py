@@ -80,7 +80,7 @@ def test_every_learned_walk_exports_inside_the_servo_limits(reference, tmp_path)
 
     out, doc, _ = reference
     for r in doc["runs"]:
-        label = export.run_label(rundir.restore(out).setup.runs, r["index"])
+        label = rundir.run_label(rundir.restore(out).setup.runs, r["index"])
         summary = export.export(out, tmp_path / f"run{r['index']}.json", run=label)
         assert summary["max_speed_deg_s"] <= summary["speed_limit_deg_s"]
         assert summary["saturated_joints"] == []

@@ -19,7 +19,10 @@ A run directory DIR holds
 Everything else reaches a run through here: :class:`Setup` (model, walk, parameter layout, runs,
 trial spec) is built once from a config; :func:`restore` gives a run back in one call (its config,
 setup, metrics and the state of a checkpoint), the way brax's ``checkpoint.load`` does;
-:func:`read_metrics` is the one validator of metrics.json, raising :class:`RunDirError`.
+:func:`read_metrics` is the one validator of metrics.json, raising :class:`RunDirError`;
+:func:`load_checkpoint` gives the commands (export, render) a run's checkpoint as a
+:class:`Checkpoint`, and :func:`select_run` picks one of its runs for a ``--run`` selector or the
+best one (:mod:`~mjx_imitation.rundir.selection`).
 
 A corrupt checkpoint (a file missing, zeroed or with flipped bytes: a SHA-256 that differs from
 files.sha256, orbax/tensorstore errors, or a state whose SHA-256 differs from state.sha256) is
@@ -49,10 +52,13 @@ from mjx_imitation.rundir.layout import RunDir, Setup
 from mjx_imitation.rundir.metrics import (as_stored, build_metrics, empty_state, metric_fields, read_metrics,
                                           trial_fields, validate_metrics)
 from mjx_imitation.rundir.restored import RestoredRun, restore
+from mjx_imitation.rundir.selection import (Checkpoint, checkpoint_metrics, load_checkpoint, run_label, select_run,
+                                            trial_seconds)
 
 __all__ = ["Checkpointer", "state_digest", "CHECKPOINT_DIR", "CONFIG_FILE", "DEMONSTRATION_FILE", "DIGEST_FILE",
            "EVALUATION_FILE", "FILES_DIGEST_FILE", "LOCK_FILE", "METRICS_FILE", "SCHEMA_VERSION",
            "CorruptCheckpointError", "RunDirError", "RunDirLockedError", "RunLock", "finite_or_null",
            "write_bytes_atomic", "write_json_atomic", "write_text_atomic", "RunDir", "Setup", "as_stored",
            "build_metrics", "empty_state", "metric_fields",
-           "read_metrics", "trial_fields", "validate_metrics", "RestoredRun", "as_numpy", "restore"]
+           "read_metrics", "trial_fields", "validate_metrics", "RestoredRun", "as_numpy", "restore",
+           "Checkpoint", "checkpoint_metrics", "load_checkpoint", "run_label", "select_run", "trial_seconds"]

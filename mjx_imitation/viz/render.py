@@ -435,7 +435,7 @@ class Source:
     """A thing to render: the model to play it on, its via-point set and how it was chosen.
 
     label: a short name for messages (the motion's name, or the run's ``w_S=...,seed=...``).
-    how: for a training run, how the run was chosen (export.select_run's words); else None.
+    how: for a training run, how the run was chosen (rundir.select_run's words); else None.
     """
 
     model: object
@@ -453,12 +453,12 @@ def learned_walk(source, run: str | None = None):
     the best E_M over the robustness set, or the best final E_M), and the via-points are the ones
     export writes.
     """
-    from mjx_imitation import export
+    from mjx_imitation import export, rundir
 
-    ckpt = export.load_checkpoint(source)
-    index, how = export.select_run(ckpt, run)
+    ckpt = rundir.load_checkpoint(source)
+    index, how = rundir.select_run(ckpt, run)
     viaset, _, _, _ = export.export_viaset(ckpt, index)
-    return ckpt.cfg.physics, viaset, export.run_label(ckpt.runs, index), how, export.trial_seconds(ckpt)
+    return ckpt.cfg.physics, viaset, rundir.run_label(ckpt.runs, index), how, rundir.trial_seconds(ckpt)
 
 
 VIAPOINT_SUFFIXES = (".json", ".yaml", ".yml")  # viapoint_files' formats
