@@ -78,6 +78,9 @@ def _main(argv) -> int:
         from mjx_imitation import xla_cpu
 
         xla_cpu.configure()  # before any JAX computation: the XLA:CPU LAPACK deadlock fix
+        from mjx_imitation import compile_cache
+
+        compile_cache.configure()  # a later command loads what an earlier one compiled
         return args.func(args)
     except MjxImitationError as err:
         print(f"error: {err}", file=sys.stderr)
