@@ -158,15 +158,27 @@ def test_a_checkpoint_whose_files_changed_is_skipped_before_orbax_reads_it(finis
         assert rundir.restore(out).step == 2
 
 
-# orbax's failed read of a checkpoint without files.sha256 still prints its closed-loop noise
-@pytest.mark.filterwarnings("ignore::pytest.PytestUnraisableExceptionWarning")
-def test_a_checkpoint_without_files_sha256_is_checked_by_orbax_and_state_sha256(finished, tmp_path):
+@pytest.mark.parametrize("kind, reason", [
+    ("manifest deleted", r"default/manifest\.ocdbt missing"),
+    ("data files deleted", r"no data file in default/"),
+])
+def test_a_checkpoint_without_files_sha256_is_checked_for_orbaxs_files_before_orbax_reads_it(
+        finished, tmp_path, kind, reason):
     out = tmp_path / "run"
     shutil.copytree(finished, out)
     for step in ("2", "3"):
         (out / "checkpoints" / step / rundir.FILES_DIGEST_FILE).unlink()
     assert rundir.restore(out).step == 3  # intact: restored as before files.sha256 existed
-    (out / "checkpoints" / "3" / "default" / "manifest.ocdbt").unlink()
-    with pytest.warns(InputWarning, match=r"checkpoints/3: corrupt checkpoint skipped for checkpoint 2: "
-                                          r"cannot be restored \(ValueError: NOT_FOUND"):
+    CORRUPTIONS[kind](out / "checkpoints" / "3")
+    with pytest.warns(InputWarning, match=r"checkpoints/3: corrupt checkpoint skipped for checkpoint 2: " + reason):
         assert rundir.restore(out).step == 2
+
+
+def test_the_committed_runs_checkpoints_pass_the_check_of_orbaxs_files():
+    """Their checkpoints were written before files.sha256 existed: orbax's files are all there."""
+    from mjx_imitation.rundir import checkpoints
+
+    steps = sorted((PROJECT_ROOT / "docs" / "bench").glob("**/checkpoints/[0-9]*"))
+    assert steps
+    for step_dir in steps:
+        checkpoints._check_files(step_dir, int(step_dir.name))

@@ -6,8 +6,10 @@ A checkpoint's files are checked against ``files.sha256`` before orbax reads any
 reads a checkpoint's arrays concurrently in an asyncio loop that it closes at the first failed
 read, and the reads still in flight then call into the closed loop, each printing a
 ``RuntimeError: Event loop is closed`` traceback; a checkpoint whose bytes are what orbax wrote
-gives none. ``state.sha256`` then checks the state restored (a checkpoint written before
-files.sha256 was is checked by orbax and state.sha256 alone).
+gives none. ``state.sha256`` then checks the state restored. A checkpoint written before
+files.sha256 was is checked for orbax's own files first (its metadata, its OCDBT manifest, at
+least one data file), then by orbax and state.sha256: a data file lost among several can still
+reach orbax's noisy failure there.
 """
 
 from __future__ import annotations
@@ -210,6 +212,7 @@ def _check_files(where: Path, step: int) -> None:
     (nothing to check where there is no files.sha256)."""
     listing = where / FILES_DIGEST_FILE
     if not listing.is_file():
+        _check_orbax_layout(where, step)
         return
     try:
         want = _read_files_listing(listing.read_text())
@@ -222,6 +225,20 @@ def _check_files(where: Path, step: int) -> None:
         if rels:
             more = f" and {len(rels) - 1} more" if len(rels) > 1 else ""
             raise CorruptCheckpointError(where, step, f"{rels[0]}{more} {kind}")
+
+
+# The files of an orbax (OCDBT) checkpoint that every restore reads, relative to the step's directory.
+_ORBAX_FILES = ("default/_METADATA", "default/manifest.ocdbt")
+
+
+def _check_orbax_layout(where: Path, step: int) -> None:
+    """CorruptCheckpointError when a checkpoint without files.sha256 lacks a file that every
+    orbax restore reads (:data:`_ORBAX_FILES`) or has no data file (``default/**/d/*``)."""
+    for rel in _ORBAX_FILES:
+        if not (where / rel).is_file():
+            raise CorruptCheckpointError(where, step, f"{rel} missing")
+    if not any(p.is_file() and p.parent.name == "d" for p in (where / "default").rglob("*")):
+        raise CorruptCheckpointError(where, step, "no data file in default/ (default/**/d/* missing)")
 
 
 def as_numpy(tree):
