@@ -158,6 +158,7 @@ def test_a_checkpoint_whose_files_changed_is_skipped_before_orbax_reads_it(finis
         assert rundir.restore(out).step == 2
 
 
+@pytest.mark.filterwarnings("error::pytest.PytestUnraisableExceptionWarning")  # orbax's closed-loop noise
 @pytest.mark.parametrize("kind, reason", [
     ("manifest deleted", r"default/manifest\.ocdbt missing"),
     ("data files deleted", r"no data file in default/"),
