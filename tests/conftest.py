@@ -32,8 +32,8 @@ _LONGEST_FIRST = ("test_sharding.py", "test_install.py", "test_train.py", "test_
                   "test_reliability.py", "test_cpu_batch.py", "test_playback.py", "test_segmentation.py")
 
 
-def pytest_sessionfinish(session):
-    if _OWN_CACHE is not None and not hasattr(session.config, "workerinput"):  # the process that made it
+def pytest_unconfigure(config):
+    if _OWN_CACHE is not None and not hasattr(config, "workerinput"):  # the process that made it
         import shutil
 
         shutil.rmtree(_OWN_CACHE, ignore_errors=True)

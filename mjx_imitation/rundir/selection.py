@@ -40,8 +40,9 @@ class Checkpoint:
       metrics: field -> [R] values of the last learning update done (None before the first),
         from metrics.json when it holds that update, else from the checkpoint itself.
       metrics_source: "metrics.json", "checkpoint" or None.
-      robust_e_m: [R] the final walks' E_M over the robustness set (rundir.results.robust_e_m)
-        when this is the final checkpoint and metrics.json holds their replay, else None.
+      robust_choice: ([R] the final walks' E_M over the robustness set, [R] which of them may be
+        chosen: those that did not fall in their final trial), as rundir.results.best_e_m gives
+        them, when this is the final checkpoint and the run holds their replay; else None.
       joint_ranges_deg: the model's joint ranges (degrees), by joint name.
     """
 
@@ -57,7 +58,7 @@ class Checkpoint:
     metrics: dict | None
     metrics_source: str | None
     joint_ranges_deg: dict
-    robust_e_m: np.ndarray | None = None
+    robust_choice: tuple[np.ndarray, np.ndarray] | None = None
 
 
 def _resolve_source(path: Path) -> tuple[Path, int | None]:
@@ -93,12 +94,14 @@ def load_checkpoint(source) -> Checkpoint:
     setup, tree = run.setup, run.state
     F = setup.fit_updates
     fit_done, learn_done = min(run.step, F), max(0, run.step - F)
-    metrics, msource = checkpoint_metrics(rd, setup, tree, run.step)
-    robust = None
+    doc = rd.read_metrics() if rd.metrics_path.is_file() else None
+    metrics, msource = checkpoint_metrics(rd, setup, tree, run.step, doc=doc)
+    choice = None
     if msource == "metrics.json final":  # the replay of exactly these (the final) via-points
-        doc = rd.read_metrics()
         replay = doc.get("robustness") or rd.read_evaluation().get("robustness")
-        robust = run_results.robust_e_m(doc, replay)
+        e_m, eligible, _ = run_results.best_e_m(doc, replay)
+        if eligible is not None:
+            choice = (e_m, eligible)
     return Checkpoint(
         run_dir=run_dir,
         checkpoint_dir=rd.checkpoint_dir / str(run.step),
@@ -112,13 +115,14 @@ def load_checkpoint(source) -> Checkpoint:
         metrics=metrics,
         metrics_source=msource,
         joint_ranges_deg=robot.joint_ranges_deg(setup.model),
-        robust_e_m=robust,
+        robust_choice=choice,
     )
 
 
-def checkpoint_metrics(rd, setup, tree, step: int):
+def checkpoint_metrics(rd, setup, tree, step: int, doc: dict | None = None):
     """The trial of the via-points this checkpoint holds: ({trial field: [R]}, source) or
-    (None, None) when they have not been played yet.
+    (None, None) when they have not been played yet. ``doc``: the run's metrics.json when the
+    caller has read it already (else it is read here, when there is one).
 
     Learning update u's via-points (checkpoint F + u) are measured by update u + 1 (metrics.json
     ``per_run[f][r][u]``), and the last ones by the final trial (``final``); see rundir.py.
@@ -128,7 +132,8 @@ def checkpoint_metrics(rd, setup, tree, step: int):
     if u < 0:
         return None, None  # inside the baseline's fit
     fields = trial_fields()
-    doc = rd.read_metrics() if rd.metrics_path.is_file() else None
+    if doc is None and rd.metrics_path.is_file():
+        doc = rd.read_metrics()
     if u == U:
         if doc is not None and doc["final"] is not None:
             return {f: _nan_array(doc["final"]["per_run"][f]) for f in fields}, "metrics.json final"
@@ -193,7 +198,7 @@ def _parse_selector(text: str) -> dict:
 def select_run(ckpt: Checkpoint, selector: str | None = None) -> tuple[int, str]:
     """(run index, how it was chosen) for ``--run selector`` (None: the best of all runs): of
     several candidates, the highest E_M over the robustness set where the final walks were
-    replayed (rundir.results.robust_e_m), among those whose final trial did not fall (all, if
+    replayed (rundir.results.best_e_m), among those whose final trial did not fall (all, if
     every one fell), else the highest E_M of the checkpoint's trial."""
     runs = ckpt.runs
     candidates = list(range(runs.count))
@@ -226,11 +231,11 @@ def select_run(ckpt: Checkpoint, selector: str | None = None) -> tuple[int, str]
             f"(e.g. --run {run_label(runs, candidates[0])})"
         )
     what = "all runs" if selector is None else f"the runs matching --run {selector}"
-    if ckpt.robust_e_m is not None:  # among the walks that did not fall in their final trial
-        stood = ~(np.asarray(ckpt.metrics["fell"]) > 0.5)
-        best = run_results.best_of(ckpt.robust_e_m, candidates, stood)
+    if ckpt.robust_choice is not None:  # among the walks that did not fall in their final trial
+        e_m, stood = ckpt.robust_choice
+        best = run_results.best_of(e_m, candidates, stood)
         among = "" if not any(stood[c] for c in candidates) else " that did not fall in their final trial"
-        return best, (f"best E_M over the robustness set ({float(ckpt.robust_e_m[best]):.6g} m; final trial "
+        return best, (f"best E_M over the robustness set ({float(e_m[best]):.6g} m; final trial "
                       f"{float(ckpt.metrics['e_m'][best]):.6g} m at update {ckpt.learn_updates}) of {what}{among}")
     best = run_results.best_of(ckpt.metrics["e_m"], candidates)
     value = float(ckpt.metrics["e_m"][best])
